@@ -1,0 +1,108 @@
+"""Preset robots: the thesis's chapter-5 robot and the chapter-4 robot of Li, Ge and Ming (2007)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mobman.robot import DiffDriveBase, Link, RobotSpec
+
+__all__ = ["thesis_5dof", "li_ge_ming_2007", "PRESETS", "get"]
+
+_THESIS_DEFAULTS: dict[str, float] = {
+    "m_b": 32.0, "m1": 3.0, "m2": 3.0, "I_b": 1.0, "I1": 1.0, "I2": 1.0,
+    "l1": 1.0, "l2": 1.0, "lc2": 1.0, "R": 0.5, "D": 1.0, "g": 9.8,
+}
+
+
+def thesis_5dof(**overrides: float) -> RobotSpec:
+    """The 5-DOF mobile manipulator of the thesis's chapter 5 (Table 5.2, read as in ERRATA).
+
+    q = [x, y, theta_b, theta_1, theta_2]. Link 1 is a vertical column of height ``l1``
+    turning about the vertical axis through the axle midpoint, its CoM on that axis and
+    its inertia ``I1`` times the identity (only the moment about the vertical enters the
+    dynamics). Link 2 is pitched by theta_2 from the horizontal (positive lifts), its
+    CoM at ``lc2`` along the link with inertia ``I2`` times the identity about the CoM,
+    and the end effector at ``l2``. Table 5.2's L1 = L2 = 1 give l1 = 1, l2 = lc2 = 1
+    (ERRATA, "Parameters"); D = 1 m is the half track of the MATLAB code (the thesis's
+    2D is the distance between the wheels).
+
+    Parameters
+    ----------
+    **overrides : float
+        Any of m_b, m1, m2, I_b, I1, I2, l1, l2, lc2, R, D, g.
+
+    Returns
+    -------
+    RobotSpec
+
+    Raises
+    ------
+    ValueError
+        On an unknown override name or an invalid value.
+    """
+    unknown = sorted(set(overrides) - set(_THESIS_DEFAULTS))
+    if unknown:
+        raise ValueError(f"thesis_5dof: unknown override(s) {', '.join(unknown)} "
+                         f"(allowed: {', '.join(_THESIS_DEFAULTS)})")
+    p = {**_THESIS_DEFAULTS, **overrides}
+    eye = lambda s: ((s, 0.0, 0.0), (0.0, s, 0.0), (0.0, 0.0, s))  # noqa: E731
+    base = DiffDriveBase(wheel_radius=p["R"], half_track=p["D"], mass=p["m_b"],
+                         yaw_inertia=p["I_b"])
+    link1 = Link(name="link1", mass=p["m1"], com=(0.0, 0.0, 0.5 * p["l1"]), inertia=eye(p["I1"]),
+                 axis=(0.0, 0.0, 1.0))
+    link2 = Link(name="link2", mass=p["m2"], com=(p["lc2"], 0.0, 0.0), inertia=eye(p["I2"]),
+                 origin_xyz=(0.0, 0.0, p["l1"]), axis=(0.0, -1.0, 0.0))
+    return RobotSpec(name="thesis_5dof", base=base, links=(link1, link2),
+                     ee_xyz=(p["l2"], 0.0, 0.0), gravity=p["g"])
+
+
+def li_ge_ming_2007() -> RobotSpec:
+    """The chapter-4 robot (thesis Table 4.1, after Li, Ge and Ming 2007).
+
+    Table 4.1 gives m = m1 = m2 = 1 kg, I_p = 0.5, I1 = I2 = 1 kg m^2, R = 1 m,
+    l1 = l2 = 0.5 m, d = 1 m, g = 9.8. What the table leaves open, and how it is read
+    here:
+
+    - The arm is mounted d = 1 m ahead of the axle midpoint, on the base's forward axis
+      (x), at floor height.
+    - Half track D = 1 m (the table gives none; the paper's l).
+    - Wheel spin inertia Iw = 1 kg m^2 each (named in Appendix A.4, not valued).
+    - The base's CoM is at the axle midpoint.
+    - The arm has the same structure as the chapter-5 robot: link 1 a vertical column of
+      height l1 = 0.5 m, CoM on its axis, inertia I1 times the identity; link 2 pitched
+      by theta_2 from the horizontal, CoM at its tip (distance l2 = 0.5 m, as Appendix
+      A.4's gravity term m2 g l2 suggests), inertia I2 times the identity, end effector
+      at l2.
+    - The table's "m^2" for the wheel radius and "Length of Link 2 (l1)" are typos
+      (ERRATA M3).
+
+    Returns
+    -------
+    RobotSpec
+    """
+    eye = lambda s: ((s, 0.0, 0.0), (0.0, s, 0.0), (0.0, 0.0, s))  # noqa: E731
+    base = DiffDriveBase(wheel_radius=1.0, half_track=1.0, mass=1.0, yaw_inertia=0.5,
+                         wheel_inertia=1.0)
+    link1 = Link(name="link1", mass=1.0, com=(0.0, 0.0, 0.25), inertia=eye(1.0))
+    link2 = Link(name="link2", mass=1.0, com=(0.5, 0.0, 0.0), inertia=eye(1.0),
+                 origin_xyz=(0.0, 0.0, 0.5), axis=(0.0, -1.0, 0.0))
+    return RobotSpec(name="li_ge_ming_2007", base=base, links=(link1, link2),
+                     mount_xyz=(1.0, 0.0, 0.0), ee_xyz=(0.5, 0.0, 0.0), gravity=9.8)
+
+
+PRESETS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007}
+
+
+def get(name: str, **overrides: Any) -> RobotSpec:
+    """Return a preset robot by name.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a preset.
+    """
+    try:
+        factory = PRESETS[name]
+    except KeyError:
+        raise ValueError(f"robot: unknown preset {name!r} (available: {', '.join(PRESETS)})") from None
+    return factory(**overrides)
