@@ -1,21 +1,29 @@
 """Symbolic derivation of the mobile manipulator's model (symengine).
 
-From a :class:`~mobman.robot.RobotSpec` this builds, without ever typing a matrix:
+From a :class:`~mobman.robot.RobotSpec` this builds, without typing a single matrix:
 
 - the forward kinematics of every link frame and of the end effector;
-- body Jacobians from the kinematic chain (geometric, no differentiation);
+- body Jacobians from the kinematic chain (geometric: joint axis x lever arm);
 - M(q) = sum_i m Jv^T Jv - Jv^T [R h]x Jw + Jw^T [R h]x Jv + Jwb^T J_o Jwb, linear in the
-  standard inertial parameters (mass, first moment h = m c and inertia J_o about the
-  link frame origin, both in the link frame);
+  standard inertial parameters of each body (mass m, first moment h = m c and inertia
+  J_o about the link frame origin, both in the link frame);
 - C(q, q_dot) from the Christoffel symbols of M, G(q) from the potential energy;
 - the rolling constraint A(q) and its null-space basis H(q) in the wheel-rate or the
-  (v, omega) form, the reduced Mbar, Cbar, Gbar, and the Slotine-Li regressor.
+  (v, omega) form, the reduced Mbar, Cbar, Gbar and the Slotine-Li regressor.
 
-Geometry (link origins, axes, R, D, g) enters as numbers; inertial parameters are
-symbols p[k], so that one generated model serves every robot with the same geometry.
-The spin inertia of the wheels is not a q-space term: the wheel angles are not
-coordinates, and the wheels' kinetic energy 1/2 Iw (phi_R_dot^2 + phi_L_dot^2) enters
-the reduced dynamics exactly as Iw Hw^T Hw, with Hw the constant map eta -> wheel rates.
+Scaling. Expressions are written in terms of *frame symbols*: the entries of each body's
+rotation R_i and origin o_i are symbols with their own definitions (R_i = R_parent C_i
+Rot(a_i, q_i)), so that nothing is ever expanded along the chain. Derivatives with respect
+to q follow the chain rule through the exact rules dR_i/dq_k = [w_k]x R_i and
+do_i/dq_k = w_k x (o_i - o_k) (w_k the world axis of coordinate k), which keeps every
+expression polynomial in size. :mod:`mobman.model.codegen` evaluates the definitions in
+order.
+
+Geometry (link origins, axes, R, D, g) enters as numbers; inertial parameters are symbols
+p[k], so one generated model serves every robot with the same geometry. The spin inertia
+of the wheels is not a q-space term: the wheel angles are not coordinates, and the wheels'
+kinetic energy 1/2 Iw (phi_R_dot^2 + phi_L_dot^2) enters the reduced dynamics exactly as
+Iw Hw^T Hw, with Hw the constant map from eta to wheel rates.
 """
 
 from __future__ import annotations
@@ -38,9 +46,16 @@ _BASE_PARAMS = ("m_b", "mx_b", "my_b", "Izz_b", "Iw")
 def parameter_names(robot: RobotSpec) -> list[str]:
     """Names of the standard inertial parameters, in the order of the parameter vector.
 
-    The base contributes its mass, first moments and yaw inertia about the axle
-    midpoint, and the wheel spin inertia; link i contributes its mass, first moments
-    m c and the six entries of its inertia about the joint frame origin (link frame).
+    Parameters
+    ----------
+    robot : RobotSpec
+
+    Returns
+    -------
+    list of str
+        The base's mass, first moments and yaw inertia about the axle midpoint, and the
+        wheel spin inertia; for link i its mass, first moments m c and the six entries of
+        its inertia about the joint frame origin (in the link frame).
     """
     names = list(_BASE_PARAMS)
     for i in range(robot.n_links):
@@ -49,7 +64,7 @@ def parameter_names(robot: RobotSpec) -> list[str]:
 
 
 def parameter_values(robot: RobotSpec) -> np.ndarray:
-    """The standard parameter vector of ``robot`` (see :func:`parameter_names`)."""
+    """The standard parameter vector of ``robot``, ordered as :func:`parameter_names`."""
     b = robot.base
     cx, cy, _ = b.com
     vals = [b.mass, b.mass * cx, b.mass * cy, b.yaw_inertia + b.mass * (cx * cx + cy * cy),
@@ -63,7 +78,7 @@ def parameter_values(robot: RobotSpec) -> np.ndarray:
 
 
 def _num(x: float) -> se.Basic:
-    """A number as a symengine constant; exact integers and round-off zeros made exact."""
+    """A number as a symengine constant; integers and round-off zeros made exact."""
     x = float(x)
     if abs(x) < 1e-14:
         return se.Integer(0)
@@ -73,11 +88,16 @@ def _num(x: float) -> se.Basic:
 
 
 def _nummat(a: np.ndarray) -> se.DenseMatrix:
-    a = np.asarray(a, dtype=float)
+    a = np.atleast_2d(np.asarray(a, dtype=float))
     return se.DenseMatrix(a.shape[0], a.shape[1], [_num(v) for v in a.ravel()])
 
 
-def _rpy(r: float, p: float, y: float) -> np.ndarray:
+def _numvec(a) -> se.DenseMatrix:
+    return se.DenseMatrix([_num(v) for v in np.asarray(a, dtype=float).ravel()])
+
+
+def rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
+    """Rotation matrix Rz(yaw) Ry(pitch) Rx(roll) of URDF roll-pitch-yaw angles."""
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
@@ -85,35 +105,37 @@ def _rpy(r: float, p: float, y: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def _axis_rotation(axis: tuple[float, float, float], angle: se.Basic) -> se.DenseMatrix:
+def _axis_rotation(axis, angle: se.Basic) -> se.DenseMatrix:
     """Rodrigues' rotation about a numeric unit axis, exact for coordinate axes."""
     k = np.asarray(axis, dtype=float)
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     c, s = se.cos(angle), se.sin(angle)
-    eye = np.eye(3)
-    kk = kx @ kx
-    entries = [_num(eye[i, j]) + s * _num(kx[i, j]) + (1 - c) * _num(kk[i, j])
-               for i in range(3) for j in range(3)]
-    return se.DenseMatrix(3, 3, [se.expand(e) for e in entries])
+    eye, kk = np.eye(3), kx @ kx
+    return se.DenseMatrix(3, 3, [se.expand(_num(eye[i, j]) + s * _num(kx[i, j]) + (1 - c) * _num(kk[i, j]))
+                                 for i in range(3) for j in range(3)])
 
 
-def _skew(v: se.DenseMatrix) -> se.DenseMatrix:
+def _skew(v) -> se.DenseMatrix:
     return se.DenseMatrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
 
 
-def _cross(a: se.DenseMatrix, b: se.DenseMatrix) -> se.DenseMatrix:
+def _cross(a, b) -> se.DenseMatrix:
     return se.DenseMatrix([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                            a[0] * b[1] - a[1] * b[0]])
 
 
+def _mat(rows: int, cols: int, f) -> se.DenseMatrix:
+    return se.DenseMatrix(rows, cols, [f(i, j) for i in range(rows) for j in range(cols)])
+
+
 @dataclass
 class SymbolicModel:
-    """The symbolic model of one robot (symengine expressions).
+    """The symbolic model of one robot.
 
-    Attributes hold symbols (``q``, ``qd``, ``eta``, ``eta_r``, ``eta_r_dot``, ``p``) and
-    expressions (``ee``, ``J_ee``, ``M``, ``C``, ``G``, ``A``, ``H``, ``H_dot``, ``B``,
-    ``Hw``, ``Mbar``, ``Cbar``, ``Gbar``, ``Y``, ``frames``). ``qd`` appears in C; in
-    reduced quantities q_dot is replaced by H(q) eta.
+    Expressions are in the coordinates ``q``, velocities ``qd`` (full) or ``eta``
+    (reduced), the regressor's ``eta_r``, ``eta_r_dot``, the parameters ``p``, and the
+    frame symbols defined, in order, by ``defs`` (symbol, expression) pairs. Use
+    :meth:`expand` to substitute the definitions and get expressions in q alone.
     """
 
     robot: RobotSpec
@@ -125,32 +147,42 @@ class SymbolicModel:
     eta_r_dot: list
     p: list
     param_names: list[str]
-    frames: list = field(default_factory=list)  # (R, o) of base, then each link
-    ee: se.DenseMatrix | None = None
-    J_ee: se.DenseMatrix | None = None
-    J_task: se.DenseMatrix | None = None
-    J_task_dot: se.DenseMatrix | None = None
+    defs: list = field(default_factory=list)
+    frames: list = field(default_factory=list)      # (R, o) of the base, then each link
+    ee: se.DenseMatrix | None = None                 # (3, 1)
+    points: se.DenseMatrix | None = None             # (n + 2, 3): axle midpoint, joints, EE
+    J_ee: se.DenseMatrix | None = None               # (3, nq) d p_EE / dq
+    J_ee_dot: se.DenseMatrix | None = None           # (3, nq) along q_dot = qd
     M: se.DenseMatrix | None = None
-    C: se.DenseMatrix | None = None
+    C: se.DenseMatrix | None = None                  # Christoffel form, in qd
     G: se.DenseMatrix | None = None
-    A: se.DenseMatrix | None = None
-    H: se.DenseMatrix | None = None
-    H_dot: se.DenseMatrix | None = None
-    Hw: se.DenseMatrix | None = None
-    B: se.DenseMatrix | None = None
-    Mbar: se.DenseMatrix | None = None
-    Cbar: se.DenseMatrix | None = None
-    Gbar: se.DenseMatrix | None = None
-    Y: se.DenseMatrix | None = None
-    points: se.DenseMatrix | None = None
+    A: se.DenseMatrix | None = None                  # (1, nq)
+    H: se.DenseMatrix | None = None                  # (nq, n_eta)
+    H_dot: se.DenseMatrix | None = None              # along q_dot = H eta
+    Hw: se.DenseMatrix | None = None                 # (2, n_eta) wheel rates = Hw eta
+    B: se.DenseMatrix | None = None                  # (nq, n_eta) input map of [tau_R, tau_L, tau_arm]
+    dM: dict = field(default_factory=dict)           # k -> dM/dq_k
 
     @property
     def nq(self) -> int:
+        """Number of coordinates."""
         return len(self.q)
 
     @property
     def n_eta(self) -> int:
+        """Number of reduced velocities."""
         return len(self.eta)
+
+    @property
+    def n_p(self) -> int:
+        """Number of standard parameters."""
+        return len(self.p)
+
+    def expand(self, expr):
+        """Substitute the frame definitions into ``expr`` (last first): an expression in q."""
+        for sym, val in reversed(self.defs):
+            expr = expr.subs({sym: val})
+        return expr
 
 
 def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
@@ -168,74 +200,118 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
     SymbolicModel
     """
     if velocities not in VELOCITY_FORMS:
-        raise ValueError(f"velocities: expected one of {VELOCITY_FORMS}, got {velocities!r}")
+        raise ValueError(f"velocities: expected one of {', '.join(VELOCITY_FORMS)}, got {velocities!r}")
     n = robot.n_links
-    nq = n + 3
-    q = list(se.symbols(" ".join(f"q{i}" for i in range(nq))))
-    qd = list(se.symbols(" ".join(f"qd{i}" for i in range(nq))))
-    eta = list(se.symbols(" ".join(f"e{i}" for i in range(n + 2))))
-    eta_r = list(se.symbols(" ".join(f"er{i}" for i in range(n + 2))))
-    eta_r_dot = list(se.symbols(" ".join(f"erd{i}" for i in range(n + 2))))
+    nq, ne = n + 3, n + 2
+    sy = lambda base, k: list(se.symbols(" ".join(f"{base}{i}" for i in range(k)) + " "))  # noqa: E731
+    q, qd = sy("q", nq), sy("qd", nq)
     names = parameter_names(robot)
-    p = list(se.symbols(" ".join(f"p{i}" for i in range(len(names)))))
-    sm = SymbolicModel(robot=robot, velocities=velocities, q=q, qd=qd, eta=eta, eta_r=eta_r,
-                       eta_r_dot=eta_r_dot, p=p, param_names=names)
-    zero3 = se.zeros(3, 1)
+    sm = SymbolicModel(robot=robot, velocities=velocities, q=q, qd=qd, eta=sy("e", ne),
+                       eta_r=sy("er", ne), eta_r_dot=sy("erd", ne), p=sy("p", len(names)),
+                       param_names=names)
+    p = sm.p
     ez = se.DenseMatrix([0, 0, 1])
 
-    # ---------------------------------------------------------- kinematics
-    th = q[2]
-    rb = se.DenseMatrix([[se.cos(th), -se.sin(th), 0], [se.sin(th), se.cos(th), 0], [0, 0, 1]])
-    ob = se.DenseMatrix([q[0], q[1], 0])
-    sm.frames.append((rb, ob))
-    rm = rb * _nummat(_rpy(*robot.mount_rpy))
-    om = ob + rb * _nummat(np.reshape(robot.mount_xyz, (3, 1)))
-    r_prev, o_prev = rm, om
-    joint_axes, joint_points = [], []
-    for i, link in enumerate(robot.links):
-        rj = r_prev * _nummat(_rpy(*link.origin_rpy))
-        oj = o_prev + r_prev * _nummat(np.reshape(link.origin_xyz, (3, 1)))
-        axis_w = rj * _nummat(np.reshape(link.axis, (3, 1)))
-        ri = rj * _axis_rotation(link.axis, q[3 + i])
-        joint_axes.append(axis_w)
-        joint_points.append(oj)
-        sm.frames.append((ri, oj))
-        r_prev, o_prev = ri, oj
-    r_n, o_n = sm.frames[-1]
-    sm.ee = o_n + r_n * _nummat(np.reshape(robot.ee_xyz, (3, 1)))
-    sm.points = se.DenseMatrix(n + 2, 3, [*ob, *[c for pt in joint_points for c in pt], *sm.ee])
+    # ------------------------------------------------------------ kinematics
+    # derivative rules of frame symbols: deriv[sym] = {k: d sym / d q_k}
+    deriv: dict = {}
 
-    def jacobians(point: se.DenseMatrix, upto: int) -> tuple[se.DenseMatrix, se.DenseMatrix]:
-        """Linear and angular Jacobians (3 x nq) of ``point`` on the body after joint ``upto``."""
-        jv = se.zeros(3, nq)
-        jw = se.zeros(3, nq)
+    def define_frame(i: int, rot_expr: se.DenseMatrix, org_expr: se.DenseMatrix,
+                     moved_by: list[tuple[int, se.DenseMatrix, se.DenseMatrix | None]]):
+        rs = _mat(3, 3, lambda a, b: se.Symbol(f"R{i}_{a}{b}"))
+        os_ = se.DenseMatrix([se.Symbol(f"o{i}_{a}") for a in range(3)])
+        for a in range(3):
+            for b in range(3):
+                sm.defs.append((rs[a, b], rot_expr[a, b]))
+        for a in range(3):
+            sm.defs.append((os_[a], org_expr[a]))
+        for k, w, pivot in moved_by:
+            dr = _skew(w) * rs if w is not None else se.zeros(3, 3)
+            if pivot is None:       # translation coordinate: w is the direction
+                do = w
+                dr = se.zeros(3, 3)
+            else:
+                do = _cross(w, os_ - pivot)
+            for a in range(3):
+                for b in range(3):
+                    if dr[a, b] != 0:
+                        deriv.setdefault(rs[a, b], {})[k] = dr[a, b]
+                deriv.setdefault(os_[a], {})
+                if do[a] != 0:
+                    deriv[os_[a]][k] = do[a]
+        sm.frames.append((rs, os_))
+        return rs, os_
+
+    th = q[2]
+    rb_expr = se.DenseMatrix([[se.cos(th), -se.sin(th), 0], [se.sin(th), se.cos(th), 0], [0, 0, 1]])
+    rb, ob = define_frame(0, rb_expr, se.DenseMatrix([q[0], q[1], 0]),
+                          [(0, se.DenseMatrix([1, 0, 0]), None), (1, se.DenseMatrix([0, 1, 0]), None)])
+    # rotation about theta_b: the base frame's own origin is the pivot
+    for a in range(3):
+        for b in range(3):
+            d = (_skew(ez) * rb)[a, b]
+            if d != 0:
+                deriv.setdefault(rb[a, b], {})[2] = d
+    base_moves = [(2, ez, ob)]
+    r_par = rb * _nummat(rpy_matrix(*robot.mount_rpy))
+    o_par = ob + rb * _numvec(robot.mount_xyz)
+    axes, pivots = [], []
+    for i, link in enumerate(robot.links):
+        rj = r_par * _nummat(rpy_matrix(*link.origin_rpy))
+        oj = o_par + r_par * _numvec(link.origin_xyz)
+        rot = rj * _axis_rotation(link.axis, q[3 + i])
+        moved = base_moves + [(3 + j, axes[j], pivots[j]) for j in range(i)]
+        ri, oi = define_frame(i + 1, rot, oj, [(0, se.DenseMatrix([1, 0, 0]), None),
+                                                (1, se.DenseMatrix([0, 1, 0]), None)] + moved)
+        w = ri * _numvec(link.axis)          # world axis (invariant under its own rotation)
+        for a in range(3):
+            for b in range(3):
+                d = (_skew(w) * ri)[a, b]
+                if d != 0:
+                    deriv.setdefault(ri[a, b], {})[3 + i] = d
+        axes.append(w)
+        pivots.append(oi)
+        r_par, o_par = ri, oi
+    r_n, o_n = sm.frames[-1]
+    sm.ee = o_n + r_n * _numvec(robot.ee_xyz)
+    pts = [ob] + pivots + [sm.ee]
+    sm.points = _mat(n + 2, 3, lambda a, b: pts[a][b])
+
+    def ddq(expr, k: int):
+        """Total derivative of ``expr`` with respect to q_k through the frame symbols."""
+        out = se.diff(expr, q[k])
+        for s in expr.free_symbols:
+            rule = deriv.get(s)
+            if rule and k in rule:
+                out += se.diff(expr, s) * rule[k]
+        return out
+
+    def jacobians(point, upto: int):
+        jv, jw = se.zeros(3, nq), se.zeros(3, nq)
         jv[0, 0] = 1
         jv[1, 1] = 1
-        col = _cross(ez, point - ob)
-        for r in range(3):
-            jv[r, 2] = col[r]
-            jw[r, 2] = ez[r]
-        for j in range(upto):
-            col = _cross(joint_axes[j], point - joint_points[j])
-            for r in range(3):
-                jv[r, 3 + j] = col[r]
-                jw[r, 3 + j] = joint_axes[j][r]
+        cols = [(2, ez, ob)] + [(3 + j, axes[j], pivots[j]) for j in range(upto)]
+        for k, w, piv in cols:
+            v = _cross(w, point - piv)
+            for a in range(3):
+                jv[a, k] = v[a]
+                jw[a, k] = w[a]
         return jv, jw
 
     sm.J_ee = jacobians(sm.ee, n)[0]
+    sm.J_ee_dot = _mat(3, nq, lambda a, b: sum((ddq(sm.J_ee[a, b], k) * qd[k] for k in range(nq)),
+                                               se.Integer(0)))
 
-    # ------------------------------------------------------------ dynamics
+    # -------------------------------------------------------------- dynamics
     g = _num(robot.gravity)
     M = se.zeros(nq, nq)
     V = se.Integer(0)
-    # base: planar body, parameters m_b, (mx_b, my_b), Izz_b about the axle midpoint
     jv, jw = jacobians(ob, 0)
     hb = rb * se.DenseMatrix([p[1], p[2], 0])
-    M += p[0] * jv.T * jv - jv.T * _skew(hb) * jw + jw.T * _skew(hb) * jv
+    M += p[0] * (jv.T * jv) - jv.T * _skew(hb) * jw + jw.T * _skew(hb) * jv
     M += jw.T * se.DenseMatrix([[0, 0, 0], [0, 0, 0], [0, 0, p[3]]]) * jw
     for i in range(n):
         k = 5 + 10 * i
-        m_i = p[k]
         ri, oi = sm.frames[i + 1]
         jv, jw = jacobians(oi, i + 1)
         h = ri * se.DenseMatrix([p[k + 1], p[k + 2], p[k + 3]])
@@ -243,88 +319,47 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
                              [p[k + 6], p[k + 8], p[k + 9]]])
         jwb = ri.T * jw
         S = _skew(h)
-        M += m_i * jv.T * jv - jv.T * S * jw + jw.T * S * jv + jwb.T * jo * jwb
-        V += g * (m_i * oi[2] + h[2])
+        M += p[k] * (jv.T * jv) - jv.T * S * jw + jw.T * S * jv + jwb.T * jo * jwb
+        V += g * (p[k] * oi[2] + h[2])
+    M = _mat(nq, nq, lambda a, b: se.expand(M[min(a, b), max(a, b)]))
     sm.M = M
-    sm.G = se.DenseMatrix([se.diff(V, qi) for qi in q])
+    sm.G = se.DenseMatrix([ddq(V, k) for k in range(nq)])
+    sm.dM = {k: _mat(nq, nq, lambda a, b, k=k: ddq(M[a, b], k) if a <= b else se.Integer(0))
+             for k in range(nq)}
+    for dm in sm.dM.values():
+        for a in range(nq):
+            for b in range(a):
+                dm[a, b] = dm[b, a]
 
-    # Christoffel symbols of the first kind; x and y never appear in M
-    active = [k for k in range(nq) if any(M[a, b].has(q[k]) for a in range(nq) for b in range(nq))]
-    dM = {k: M.diff(q[k]) for k in active}
-    C = se.zeros(nq, nq)
-    for i in range(nq):
-        for j in range(nq):
-            acc = se.Integer(0)
-            for k in range(nq):
-                term = se.Integer(0)
-                if k in dM:
-                    term += dM[k][i, j]
-                if j in dM:
-                    term += dM[j][i, k]
-                if i in dM:
-                    term -= dM[i][j, k]
-                if term != 0:
-                    acc += term * qd[k]
-            C[i, j] = acc / 2
-    sm.C = C
+    def christoffel(i: int, j: int):
+        acc = se.Integer(0)
+        for k in range(nq):
+            term = sm.dM[k][i, j] + sm.dM[j][i, k] - sm.dM[i][j, k]
+            if term != 0:
+                acc += term * qd[k]
+        return acc / 2
 
-    # ------------------------------------------------- constraint and reduction
+    sm.C = _mat(nq, nq, christoffel)
+
+    # --------------------------------------------- constraint and reduction
     R, D = _num(robot.base.wheel_radius), _num(robot.base.half_track)
     c, s = se.cos(th), se.sin(th)
     sm.A = se.zeros(1, nq)
-    sm.A[0, 0] = s
-    sm.A[0, 1] = -c
+    sm.A[0, 0], sm.A[0, 1] = s, -c
     hb_vw = se.DenseMatrix([[c, 0], [s, 0], [0, 1]])
     if velocities == "wheels":
         to_vw = se.DenseMatrix([[R / 2, R / 2], [R / (2 * D), -R / (2 * D)]])
-        hw = se.DenseMatrix([[1, 0], [0, 1]])
+        hw = se.eye(2)
     else:
         to_vw = se.eye(2)
         hw = se.DenseMatrix([[1 / R, D / R], [1 / R, -D / R]])
-    H = se.zeros(nq, n + 2)
-    base_block = hb_vw * to_vw
-    for r in range(3):
-        for col in range(2):
-            H[r, col] = base_block[r, col]
-    for i in range(n):
-        H[3 + i, 2 + i] = 1
-    sm.H = H
-    Hw = se.zeros(2, n + 2)
-    for r in range(2):
-        for col in range(2):
-            Hw[r, col] = hw[r, col]
-    sm.Hw = Hw
-    # input map B(q): generalized forces of wheel torques [tau_R, tau_L] and joint torques,
-    # such that H^T B = blockdiag(Hw_base^T, I): power tau_w . wheel_rates + tau_a . q_a_dot
-    Bq = se.zeros(nq, n + 2)
+    blk = hb_vw * to_vw
+    sm.H = _mat(nq, ne, lambda a, b: blk[a, b] if a < 3 and b < 2 else
+                (se.Integer(1) if a >= 3 and b == a - 1 else se.Integer(0)))
+    sm.Hw = _mat(2, ne, lambda a, b: hw[a, b] if b < 2 else se.Integer(0))
     bb = se.DenseMatrix([[c / R, c / R], [s / R, s / R], [D / R, -D / R]])
-    for r in range(3):
-        for col in range(2):
-            Bq[r, col] = bb[r, col]
-    for i in range(n):
-        Bq[3 + i, 2 + i] = 1
-    sm.B = Bq
-
-    qd_of_eta = H * se.DenseMatrix(eta)
-    sub = {qd[k]: qd_of_eta[k] for k in range(nq)}
-    sm.H_dot = se.DenseMatrix(nq, n + 2, [sum((se.diff(H[a, b], q[k]) * qd_of_eta[k]
-                                               for k in range(nq)), se.Integer(0))
-                                          for a in range(nq) for b in range(n + 2)])
-    Iw = p[4]
-    Ht = H.T
-    sm.Mbar = Ht * M * H + Iw * (Hw.T * Hw)
-    C_eta = C.subs(sub)
-    sm.Cbar = Ht * (M * sm.H_dot + C_eta * H)
-    sm.Gbar = Ht * sm.G
-
-    # task Jacobian of the end effector and its time derivative
-    sm.J_task = sm.J_ee * H
-    dJ = se.DenseMatrix(3, nq, [sum((se.diff(sm.J_ee[a, b], q[k]) * qd_of_eta[k] for k in range(nq)),
-                                    se.Integer(0)) for a in range(3) for b in range(nq)])
-    sm.J_task_dot = dJ * H + sm.J_ee * sm.H_dot
-
-    # Slotine-Li regressor: columns are d/dp of Mbar eta_r_dot + Cbar eta_r + Gbar
-    tau = sm.Mbar * se.DenseMatrix(eta_r_dot) + sm.Cbar * se.DenseMatrix(eta_r) + sm.Gbar
-    sm.Y = se.DenseMatrix(n + 2, len(p), [se.diff(tau[a], p[b]) for a in range(n + 2)
-                                          for b in range(len(p))])
+    sm.B = _mat(nq, ne, lambda a, b: bb[a, b] if a < 3 and b < 2 else
+                (se.Integer(1) if a >= 3 and b == a - 1 else se.Integer(0)))
+    qd_eta = sm.H * se.DenseMatrix(sm.eta)
+    sm.H_dot = _mat(nq, ne, lambda a, b: se.diff(sm.H[a, b], th) * qd_eta[2])
     return sm

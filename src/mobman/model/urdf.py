@@ -1,0 +1,233 @@
+"""URDF export of a :class:`~mobman.robot.RobotSpec` (for Pinocchio, RViz, meshcat).
+
+The URDF describes exactly the robot of the :mod:`mobman.robot` frames:
+
+- a root link ``world``;
+- the base as a planar chain ``world -> base_x (prismatic, x) -> base_y (prismatic, y) ->
+  base_yaw (revolute, z) -> base_link``. The intermediate links ``base_x_link`` and
+  ``base_y_link`` are massless with zero inertia. ``base_link`` has its origin at the axle
+  midpoint, which the model places at height 0 in the world (the world z = 0 plane is
+  the axle plane, not the floor), and carries the base mass at ``base.com`` with inertia
+  diag(yaw_inertia, yaw_inertia, yaw_inertia) about the CoM: the base only turns about
+  the vertical, so only izz = yaw_inertia enters the dynamics; ixx = iyy = yaw_inertia
+  are an arbitrary choice that keeps the tensor physically valid;
+- optionally (``wheels=True`` and ``base.wheel_inertia > 0``) the wheel joints
+  ``wheel_right`` at (0, -D, 0) and ``wheel_left`` at (0, +D, 0) of the base frame, axis
+  (0, 1, 0), so that a positive rate rolls the base forward. The wheel links are
+  massless (the wheels' mass and yaw inertia belong to the base) and have the inertia
+  diag(0, Iw, 0): only the spin inertia, which is invariant under the spin, so the wheels
+  add exactly 1/2 Iw phi_dot^2 to the kinetic energy and nothing else. This tensor is
+  not physically consistent (it violates the triangle inequality); Pinocchio accepts it,
+  but a physics engine such as Gazebo may not;
+- a fixed joint ``mount`` from ``base_link`` to the link ``mount`` at ``mount_xyz`` /
+  ``mount_rpy``, then for each arm link i (1-based) a joint ``joint{i}`` with the link's
+  origin and axis whose child link is named after the link and carries its mass, CoM and
+  full inertia tensor about the CoM in the link frame; then a fixed joint
+  ``end_effector_joint`` to a massless link ``end_effector`` at ``ee_xyz``.
+
+All joints are of type ``revolute`` / ``prismatic`` with huge limits (+-1e10), never
+``continuous``: Pinocchio maps a ``continuous`` joint to a 2-dimensional unbounded
+revolute joint (nq = 2, nv = 1), a ``revolute`` one to a 1-dof joint (nq = nv = 1).
+
+Joint order in Pinocchio. Pinocchio numbers joints depth first, visiting the child joints
+of a link in alphabetical order of the joint name (not in file order). Here that gives
+``base_x, base_y, base_yaw, joint1 .. joint_n, wheel_left, wheel_right``: the arm comes
+first, but the left wheel precedes the right one. Look joints up by name
+(``model.getJointId(name)``, ``model.idx_vs[...]``) rather than relying on positions.
+
+Gravity is not part of URDF: set it on the loaded model, e.g. in Pinocchio
+``model.gravity.linear = np.array([0.0, 0.0, -robot.gravity])`` (Pinocchio's default is
+-9.81 along z).
+
+Numbers are printed with ``repr`` of Python floats, so a parser that rounds correctly
+reads back exactly the numbers of the description.
+"""
+
+from __future__ import annotations
+
+import math
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from mobman.robot import RobotSpec, rpy_from_matrix
+
+__all__ = ["robot_to_urdf"]
+
+_LIMIT = 1e10
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+def _f(x: float) -> str:
+    return repr(float(x) + 0.0)  # + 0.0 turns -0.0 into 0.0
+
+
+def _v(v) -> str:
+    return " ".join(_f(x) for x in v)
+
+
+def _origin(xyz=_ZERO3, rpy=_ZERO3) -> str:
+    return f'<origin xyz="{_v(xyz)}" rpy="{_v(rpy)}"/>'
+
+
+def _inertial(mass: float, com, inertia) -> list[str]:
+    i = np.asarray(inertia, dtype=float)
+    return [
+        "    <inertial>",
+        f"      {_origin(com)}",
+        f'      <mass value="{_f(mass)}"/>',
+        f'      <inertia ixx="{_f(i[0, 0])}" ixy="{_f(i[0, 1])}" ixz="{_f(i[0, 2])}" '
+        f'iyy="{_f(i[1, 1])}" iyz="{_f(i[1, 2])}" izz="{_f(i[2, 2])}"/>',
+        "    </inertial>",
+    ]
+
+
+def _visual(geometry: str, material: str, xyz=_ZERO3, rpy=_ZERO3) -> list[str]:
+    return [
+        "    <visual>",
+        f"      {_origin(xyz, rpy)}",
+        f"      <geometry>{geometry}</geometry>",
+        f'      <material name="{material}"/>',
+        "    </visual>",
+    ]
+
+
+def _segment(start: np.ndarray, end: np.ndarray, radius: float, material: str) -> list[str]:
+    """A cylinder visual from ``start`` to ``end`` (empty when they coincide)."""
+    d = end - start
+    length = float(np.linalg.norm(d))
+    if length < 1e-9:
+        return []
+    z = d / length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = helper - (helper @ z) * z
+    x /= np.linalg.norm(x)
+    rot = np.column_stack([x, np.cross(z, x), z])
+    geometry = f'<cylinder radius="{_f(radius)}" length="{_f(length)}"/>'
+    return _visual(geometry, material, 0.5 * (start + end), rpy_from_matrix(rot))
+
+
+def _link(name: str, body: list[str]) -> list[str]:
+    if not body:
+        return [f"  <link name={quoteattr(name)}/>"]
+    return [f"  <link name={quoteattr(name)}>", *body, "  </link>"]
+
+
+def _joint(name: str, kind: str, parent: str, child: str, xyz=_ZERO3, rpy=_ZERO3,
+           axis=None) -> list[str]:
+    out = [f"  <joint name={quoteattr(name)} type={quoteattr(kind)}>",
+           f"    <parent link={quoteattr(parent)}/>",
+           f"    <child link={quoteattr(child)}/>",
+           f"    {_origin(xyz, rpy)}"]
+    if axis is not None:
+        out.append(f'    <axis xyz="{_v(axis)}"/>')
+    if kind != "fixed":
+        out.append(f'    <limit lower="{_f(-_LIMIT)}" upper="{_f(_LIMIT)}" '
+                   f'effort="{_f(_LIMIT)}" velocity="{_f(_LIMIT)}"/>')
+    out.append("  </joint>")
+    return out
+
+
+def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
+    """Return a URDF document describing ``robot``.
+
+    The frames, names and conventions are described in the module docstring
+    (:mod:`mobman.model.urdf`): a planar base chain ``base_x``, ``base_y``, ``base_yaw``
+    (1-dof prismatic/revolute joints, so Pinocchio has nq == nv), the arm joints
+    ``joint1`` .. ``joint{n}``, the fixed ``mount`` and ``end_effector`` frames, and
+    optionally the wheel joints ``wheel_right`` / ``wheel_left``. Simple visual geometry
+    (a box for the base, cylinders for the wheels and links, spheres at the link CoMs)
+    is included for RViz and meshcat; there is no collision geometry.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+        The robot description.
+    wheels : bool, optional
+        Add the two wheel joints carrying the wheel spin inertia (default True). They are
+        left out, whatever this flag, when ``robot.base.wheel_inertia`` is 0.
+
+    Returns
+    -------
+    str
+        The URDF XML text.
+
+    Raises
+    ------
+    ValueError
+        If a link name collides with one of the generated link or joint names.
+
+    Notes
+    -----
+    URDF has no gravity: set it on the loaded model (Pinocchio:
+    ``model.gravity.linear = np.array([0, 0, -robot.gravity])``). In Pinocchio the joint
+    order is ``base_x, base_y, base_yaw, joint1 .. joint{n}, wheel_left, wheel_right``.
+    """
+    base = robot.base
+    n = robot.n_links
+    with_wheels = bool(wheels) and base.wheel_inertia > 0
+    joint_names = ["base_x", "base_y", "base_yaw", "mount", "end_effector_joint",
+                   *(f"joint{i + 1}" for i in range(n))]
+    link_names = ["world", "base_x_link", "base_y_link", "base_link", "mount", "end_effector"]
+    if with_wheels:
+        joint_names += ["wheel_right", "wheel_left"]
+        link_names += ["wheel_right_link", "wheel_left_link"]
+    reserved = set(joint_names) | set(link_names)
+    clashes = sorted({link.name for link in robot.links} & reserved)
+    if clashes:
+        raise ValueError(f"robot_to_urdf: link name(s) {', '.join(map(repr, clashes))} clash with "
+                         f"generated URDF names (reserved: {', '.join(sorted(reserved))})")
+
+    R, D = base.wheel_radius, base.half_track
+    radius = 0.05 * D
+    zero_inertial = _inertial(0.0, _ZERO3, np.zeros((3, 3)))
+    lines = ['<?xml version="1.0"?>',
+             f"<robot name={quoteattr(robot.name)}>",
+             "  <!-- generated by mobman.model.urdf.robot_to_urdf; gravity is not part of URDF:",
+             f"       set it on the loaded model to {_f(robot.gravity)} m/s^2 along -z -->",
+             '  <material name="mobman_base"><color rgba="0.55 0.6 0.7 1"/></material>',
+             '  <material name="mobman_wheel"><color rgba="0.15 0.15 0.15 1"/></material>',
+             '  <material name="mobman_link"><color rgba="0.9 0.55 0.15 1"/></material>',
+             '  <material name="mobman_com"><color rgba="0.2 0.4 0.9 1"/></material>']
+
+    # ------------------------------------------------------------------ base
+    lines += _link("world", [])
+    lines += _joint("base_x", "prismatic", "world", "base_x_link", axis=(1.0, 0.0, 0.0))
+    lines += _link("base_x_link", zero_inertial)
+    lines += _joint("base_y", "prismatic", "base_x_link", "base_y_link", axis=(0.0, 1.0, 0.0))
+    lines += _link("base_y_link", zero_inertial)
+    lines += _joint("base_yaw", "revolute", "base_y_link", "base_link", axis=(0.0, 0.0, 1.0))
+    ib = base.yaw_inertia
+    body = _inertial(base.mass, base.com, np.diag([ib, ib, ib]))
+    body += _visual(f'<box size="{_v((1.6 * D, 1.6 * D, 0.5 * R))}"/>', "mobman_base")
+    lines += _link("base_link", body)
+
+    # ------------------------------------------------------------------- arm
+    lines += _joint("mount", "fixed", "base_link", "mount", robot.mount_xyz, robot.mount_rpy)
+    lines += _link("mount", [])
+    parent = "mount"
+    for i, link in enumerate(robot.links):
+        lines += _joint(f"joint{i + 1}", "revolute", parent, link.name, link.origin_xyz,
+                        link.origin_rpy, link.axis)
+        end = (robot.links[i + 1].origin_xyz if i + 1 < n else robot.ee_xyz)
+        body = _inertial(link.mass, link.com, link.inertia)
+        body += _segment(np.zeros(3), np.asarray(end, dtype=float), radius, "mobman_link")
+        body += _visual(f'<sphere radius="{_f(1.5 * radius)}"/>', "mobman_com", link.com)
+        lines += _link(link.name, body)
+        parent = link.name
+    lines += _joint("end_effector_joint", "fixed", parent, "end_effector", robot.ee_xyz)
+    lines += _link("end_effector", [])
+
+    # ---------------------------------------------------------------- wheels
+    if with_wheels:
+        iw = base.wheel_inertia
+        for side, y in (("right", -D), ("left", D)):
+            lines += _joint(f"wheel_{side}", "revolute", "base_link", f"wheel_{side}_link",
+                            (0.0, y, 0.0), axis=(0.0, 1.0, 0.0))
+            body = _inertial(0.0, _ZERO3, np.diag([0.0, iw, 0.0]))
+            body += _visual(f'<cylinder radius="{_f(R)}" length="{_f(0.2 * R)}"/>',
+                            "mobman_wheel", rpy=(0.5 * math.pi, 0.0, 0.0))
+            lines += _link(f"wheel_{side}_link", body)
+
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"

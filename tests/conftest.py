@@ -1,0 +1,37 @@
+"""Shared test fixtures."""
+
+from __future__ import annotations
+
+import pytest
+
+from mobman.robot import DiffDriveBase, Link, RobotSpec
+
+
+def three_link_robot() -> RobotSpec:
+    """A deliberately irregular 3-link mobile manipulator.
+
+    Mount offset with a non-zero rotation, joint axes z, y and x, non-zero joint origin
+    rotations, off-axis CoMs, non-diagonal inertia tensors, the base CoM away from the
+    axle midpoint and a non-zero wheel spin inertia. Importable as a plain function
+    (``from conftest import three_link_robot``) and available as the pytest fixture
+    ``three_link_robot``.
+    """
+    base = DiffDriveBase(wheel_radius=0.15, half_track=0.25, mass=20.0, yaw_inertia=1.5,
+                         com=(-0.1, 0.05, 0.2), wheel_inertia=0.02)
+    link1 = Link(name="shoulder", mass=4.0, com=(0.02, -0.01, 0.15),
+                 inertia=((0.05, 0.004, -0.003), (0.004, 0.06, 0.002), (-0.003, 0.002, 0.03)),
+                 origin_xyz=(0.0, 0.0, 0.05), origin_rpy=(0.05, 0.1, -0.15), axis=(0.0, 0.0, 1.0))
+    link2 = Link(name="upper_arm", mass=2.5, com=(0.2, 0.03, -0.02),
+                 inertia=((0.02, -0.003, 0.001), (-0.003, 0.025, 0.004), (0.001, 0.004, 0.012)),
+                 origin_xyz=(0.05, 0.02, 0.3), origin_rpy=(0.2, 0.0, 0.1), axis=(0.0, 1.0, 0.0))
+    link3 = Link(name="forearm", mass=1.2, com=(0.15, -0.02, 0.01),
+                 inertia=((0.008, 0.001, 0.0015), (0.001, 0.006, -0.0007), (0.0015, -0.0007, 0.009)),
+                 origin_xyz=(0.4, 0.0, -0.03), origin_rpy=(0.0, 0.3, -0.2), axis=(1.0, 0.0, 0.0))
+    return RobotSpec(name="three_link", base=base, links=(link1, link2, link3),
+                     mount_xyz=(0.3, 0.1, 0.4), mount_rpy=(0.1, -0.2, 0.3),
+                     ee_xyz=(0.3, 0.02, -0.05), gravity=9.81)
+
+
+@pytest.fixture(name="three_link_robot")
+def _three_link_robot_fixture() -> RobotSpec:
+    return three_link_robot()
