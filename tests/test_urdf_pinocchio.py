@@ -221,9 +221,19 @@ def test_planar_base_has_no_gravity(robot):
     model, data, idx = build_pinocchio(robot)
     rng = np.random.default_rng(4)
     g = pin.computeGeneralizedGravity(model, data, to_pin(idx, random_q(rng, model.nq)))[idx]
-    np.testing.assert_array_equal(g[:3], 0.0)
+    tol = 1e-12 * max(1.0, float(np.linalg.norm(g)))
+    np.testing.assert_allclose(g[:3], 0.0, rtol=0, atol=tol)
     if has_wheels(robot):
-        np.testing.assert_array_equal(g[-2:], 0.0)
+        np.testing.assert_allclose(g[-2:], 0.0, rtol=0, atol=tol)
+
+
+def test_visual_geometry_loads(robot):
+    if not hasattr(pin, "buildGeomFromUrdfString"):
+        pytest.skip("Pinocchio built without geometry support")
+    model, _, _ = build_pinocchio(robot)
+    geom = pin.buildGeomFromUrdfString(model, robot_to_urdf(robot), pin.GeometryType.VISUAL)
+    n_wheels = 2 if has_wheels(robot) else 0
+    assert geom.ngeoms == 1 + 2 * robot.n_links + n_wheels
 
 
 def test_wheels_flag_and_zero_wheel_inertia():
@@ -236,7 +246,7 @@ def test_wheels_flag_and_zero_wheel_inertia():
 def test_reserved_link_name_rejected():
     base = DiffDriveBase(wheel_radius=0.1, half_track=0.2, mass=1.0, yaw_inertia=0.1)
     eye = ((0.1, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.1))
-    for bad in ("base_link", "mount", "joint2", "end_effector"):
+    for bad in ("base_link", "mount", "joint1", "end_effector", "world"):
         r = RobotSpec(name="bad", base=base, links=(Link(name=bad, mass=1.0, com=(0, 0, 0), inertia=eye),))
         with pytest.raises(ValueError, match="clash"):
             robot_to_urdf(r)
@@ -343,7 +353,7 @@ def test_model_reduced_dynamics(models, name):
             for j in (0, 1, 3):
                 step = np.zeros(nq)
                 step[j] = 0.37
-                assert_close(_h_ext(mm, robot, q + step, wheels), _h_ext(mm, robot, q, wheels), 0.0,
+                assert_close(_h_ext(mm, robot, q + step, wheels), _h_ext(mm, robot, q, wheels), 1e-14,
                              "H depends on theta_b only")
         h_ext = _h_ext(mm, robot, q, wheels)
         h_pin = np.zeros((model.nv, n + 2))

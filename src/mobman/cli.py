@@ -1,0 +1,114 @@
+"""Command-line interface: ``mobman model show``, ``mobman export urdf``, ``mobman run``, ``mobman list``.
+
+Errors are one line on stderr and a non-zero exit (2 for bad arguments), never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+__all__ = ["main"]
+
+
+class CLIError(Exception):
+    """An error reported to the user as one line."""
+
+
+def _robot(arg: str):
+    from mobman import robots
+    from mobman.robot import RobotSpec
+
+    if arg in robots.PRESETS:
+        return robots.get(arg)
+    path = Path(arg)
+    if path.suffix == ".toml" or path.exists():
+        if not path.exists():
+            raise CLIError(f"robot: file not found: {arg}")
+        return RobotSpec.load(path)
+    raise CLIError(f"robot: expected a preset ({', '.join(robots.PRESETS)}) or a TOML file, got {arg!r}")
+
+
+def _cmd_model_show(args: argparse.Namespace) -> int:
+    from mobman.model.show import describe
+
+    print(describe(_robot(args.robot), velocities=args.velocities, simplify=not args.no_simplify))
+    return 0
+
+
+def _cmd_export_urdf(args: argparse.Namespace) -> int:
+    from mobman._io import atomic_write_text
+    from mobman.model.urdf import robot_to_urdf
+
+    text = robot_to_urdf(_robot(args.robot))
+    if args.output == "-":
+        sys.stdout.write(text)
+    else:
+        atomic_write_text(Path(args.output), text)
+        print(f"wrote {args.output}")
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(2, f"mobman: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``mobman`` command."""
+    from mobman import __version__
+
+    parser = _Parser(prog="mobman", description="Model, simulate and control nonholonomic mobile manipulators.")
+    parser.add_argument("--version", action="version", version=f"mobman {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    model = sub.add_parser("model", help="inspect a robot's model")
+    msub = model.add_subparsers(dest="model_command", required=True, parser_class=_Parser)
+    show = msub.add_parser("show", help="print the symbolic M, G, H and the parameter vector")
+    show.add_argument("robot", help="preset name or robot TOML file")
+    show.add_argument("--velocities", choices=("wheels", "vw"), default="wheels")
+    show.add_argument("--no-simplify", action="store_true", help="skip trigonometric simplification")
+    show.set_defaults(func=_cmd_model_show)
+
+    export = sub.add_parser("export", help="export a robot")
+    esub = export.add_subparsers(dest="export_command", required=True, parser_class=_Parser)
+    urdf = esub.add_parser("urdf", help="write the robot as URDF (base as planar x, y, yaw joints)")
+    urdf.add_argument("robot", help="preset name or robot TOML file")
+    urdf.add_argument("-o", "--output", required=True, help="output file, or - for stdout")
+    urdf.set_defaults(func=_cmd_export_urdf)
+
+    try:
+        from mobman.cli_run import add_run_commands
+    except ImportError:  # pragma: no cover - during development
+        pass
+    else:
+        add_run_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mobman`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except CLIError as exc:
+        print(f"mobman: error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"mobman: error: {msg}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("mobman: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
