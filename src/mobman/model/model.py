@@ -114,6 +114,7 @@ class Model:
         self.key = _geometry_key(robot, velocities)
         self._sym: SymbolicModel | None = None
         self._fn: dict[str, Any] = {}
+        self._sets: dict[str, ParameterSet] = {}
         self.timings: dict[str, float] = {}
         R, D = robot.base.wheel_radius, robot.base.half_track
         hw = np.zeros((2, self.n_eta))
@@ -181,12 +182,31 @@ class Model:
             return self._p.copy()
         return self.parameter_set(parameter_set).from_standard(self._p)
 
+    def with_parameters(self, p: Any) -> "Model":
+        """A model of the same geometry with other standard parameters (shares generated code).
+
+        Parameters
+        ----------
+        p : array_like
+            Standard parameters, :attr:`param_names` order.
+        """
+        import copy
+
+        new = copy.copy(self)
+        new._p = self._vec(p, "p", self.n_p).copy()
+        new._p.setflags(write=False)
+        new._sets = {}
+        new.__dict__.pop("_minimal", None)
+        return new
+
     def parameter_set(self, name: str) -> ParameterSet:
         """The :class:`~mobman.model.params.ParameterSet` called ``name`` for this model."""
         if name == "minimal":
             return self._minimal
         if name in PARAMETER_SETS:
-            return named_set(self, name)
+            if name not in self._sets:
+                self._sets[name] = named_set(self, name)
+            return self._sets[name]
         raise ValueError(f"parameter_set: expected one of standard, minimal, "
                          f"{', '.join(PARAMETER_SETS)}, got {name!r}")
 

@@ -1,0 +1,46 @@
+"""``mobman run`` and ``mobman list``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+__all__ = ["add_run_commands"]
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from mobman.scenarios import list_scenarios
+
+    for name, summary in list_scenarios().items():
+        print(f"{name:10s} {summary}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from mobman.runner import run_scenario
+    from mobman.scenarios import load_scenario
+
+    scn = load_scenario(args.scenario)
+    formats = ("png", "pdf") if args.pdf else ("png",)
+    out = args.out or f"out/{scn.name}"
+    result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats)
+    ee = metrics.get("ee_error") or {}
+    summary = {"status": result.status, "message": result.message, "ee_error_final": ee.get("final"),
+               "wall_time_s": round(result.wall_time, 3), "nfev": result.nfev, "out": out}
+    if not args.quiet:
+        print(json.dumps(summary))
+    return 0 if result.success else 3
+
+
+def add_run_commands(sub) -> None:
+    """Register ``run`` and ``list`` on the CLI's sub-parsers."""
+    run = sub.add_parser("run", help="run a scenario (built-in name or TOML path)")
+    run.add_argument("scenario", help="scenario name (see `mobman list`) or path to a scenario TOML file")
+    run.add_argument("--out", help="output folder (default out/NAME)")
+    run.add_argument("--controller", choices=("seed", "improved"), default="seed",
+                     help="seed: the thesis's controller as specified (default)")
+    run.add_argument("--pdf", action="store_true", help="also write PDF figures")
+    run.add_argument("--quiet", action="store_true", help="print nothing on success")
+    run.set_defaults(func=_cmd_run)
+    lst = sub.add_parser("list", help="list the built-in scenarios")
+    lst.set_defaults(func=_cmd_list)

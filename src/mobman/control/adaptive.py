@@ -1,0 +1,115 @@
+"""Adaptive torque control (thesis Eq. 3.34) and its known-parameter counterpart (Eq. 3.31).
+
+tau_bar = Y(q, q_dot, eta_c, eta_c_dot) p_hat - K1 eta_e,  p_hat_dot = -Gamma^-1 Y^T eta_e,
+eta_e = eta - eta_c. Gamma is symmetric positive definite: with
+V3 = 1/2 eta_e^T Mbar eta_e + 1/2 e_p^T Gamma e_p (e_p = p_hat - p) this gives
+V3_dot = -eta_e^T K1 eta_e (the thesis's tables print Gamma = -10 I and Eq. 3.37 an
+inequality; ERRATA C1, C2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mobman.control.base import ControlOutput, as_gain_matrix
+from mobman.control.kinematic import BacksteppingKinematic
+from mobman.model import Model
+from mobman.reference import RefSample
+
+__all__ = ["AdaptiveController", "KnownParameterController"]
+
+_EMPTY = np.zeros(0)
+
+
+class AdaptiveController:
+    """Backstepping kinematic level plus adaptive torque level.
+
+    Parameters
+    ----------
+    model : Model
+        The controller's own model: only its geometry and regressor are used, never
+        its parameter values.
+    kinematic : BacksteppingKinematic
+    K1 : float or array
+        Velocity-error gain (n_eta, n_eta), positive definite.
+    Gamma : float or array
+        Adaptation gain matrix, positive definite, of the parameter set's size.
+    parameter_set : str
+        "standard", "minimal", "thesis6" or "thesis8".
+    p_hat0 : array_like or None
+        Initial estimates; None means zero (parameters completely unknown).
+    adapt : bool
+        False freezes p_hat (p_hat_dot = 0).
+    """
+
+    def __init__(self, model: Model, kinematic: BacksteppingKinematic, *, K1=80.0, Gamma=10.0,
+                 parameter_set: str = "minimal", p_hat0=None, adapt: bool = True) -> None:
+        self.model = model
+        self.kinematic = kinematic
+        self.parameter_set = parameter_set
+        n_p = model.n_p if parameter_set == "standard" else model.parameter_set(parameter_set).size
+        self.n_state = n_p
+        self.K1 = as_gain_matrix(K1, model.n_eta, "controller.K1")
+        self.Gamma = as_gain_matrix(Gamma, n_p, "controller.Gamma")
+        self._Gamma_inv = np.linalg.inv(self.Gamma)
+        if p_hat0 is None:
+            p0 = np.zeros(n_p)
+        else:
+            p0 = np.asarray(p_hat0, dtype=float)
+            if p0.shape != (n_p,) or not np.all(np.isfinite(p0)):
+                raise ValueError(f"controller.p_hat0: expected {n_p} finite numbers, got {p0.tolist()}")
+        self._p0 = p0
+        self.adapt = bool(adapt)
+
+    def initial_state(self) -> np.ndarray:
+        """p_hat(0)."""
+        return self._p0.copy()
+
+    def parameter_names(self) -> list[str]:
+        """Names of the estimated parameters."""
+        if self.parameter_set == "standard":
+            return list(self.model.param_names)
+        return list(self.model.parameter_set(self.parameter_set).names)
+
+    def describe(self) -> dict:
+        """Gains and options, JSON-ready."""
+        return {"kind": "backstepping_adaptive", **self.kinematic.describe(), "K1": self.K1.tolist(),
+                "Gamma": self.Gamma.tolist(), "parameter_set": self.parameter_set,
+                "p_hat0": self._p0.tolist(), "adapt": self.adapt,
+                "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD"}
+
+    def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
+        eta_c, eta_c_dot = self.kinematic.command(q, eta, ref)
+        Y = self.model.regressor(q, eta, eta_c, eta_c_dot, self.parameter_set)
+        e = eta - eta_c
+        tau_bar = Y @ z - self.K1 @ e
+        z_dot = -self._Gamma_inv @ (Y.T @ e) if self.adapt else np.zeros_like(z)
+        return ControlOutput(tau_bar, z_dot, eta_c, eta_c_dot, _EMPTY, _EMPTY)
+
+
+class KnownParameterController:
+    """Known-parameter law (Eq. 3.31): tau_bar = Mbar eta_c_dot + Cbar eta_c + Gbar - K1 eta_e.
+
+    Uses the controller model's own parameter values (exact or mismatched).
+    """
+
+    n_state = 0
+
+    def __init__(self, model: Model, kinematic: BacksteppingKinematic, *, K1=80.0) -> None:
+        self.model = model
+        self.kinematic = kinematic
+        self.K1 = as_gain_matrix(K1, model.n_eta, "controller.K1")
+
+    def initial_state(self) -> np.ndarray:
+        """No internal state."""
+        return np.zeros(0)
+
+    def describe(self) -> dict:
+        """Gains and options, JSON-ready."""
+        return {"kind": "backstepping_known", **self.kinematic.describe(), "K1": self.K1.tolist()}
+
+    def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
+        eta_c, eta_c_dot = self.kinematic.command(q, eta, ref)
+        mbar, cbar, gbar = self.model.reduced_dynamics(q, eta)
+        tau_bar = mbar @ eta_c_dot + cbar @ eta_c + gbar - self.K1 @ (eta - eta_c)
+        return ControlOutput(tau_bar, np.zeros(0), eta_c, eta_c_dot, _EMPTY, _EMPTY)

@@ -1,0 +1,236 @@
+"""Scalar performance metrics of a closed-loop run (tracking errors, torques, cost).
+
+All quantities are computed from a :class:`~mobman.sim.result.SimResult` and returned as
+a JSON-ready dict (plain Python floats, ints, strings, lists and ``None``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mobman._io import atomic_write_text
+from mobman.sim.result import SimResult
+
+__all__ = ["compute_metrics", "write_metrics", "settling_time", "error_norm", "error_summary",
+           "MAX_AFTER_TIMES"]
+
+#: Times T [s] for which ``max_after[T]`` = max of the error over t >= T is reported.
+MAX_AFTER_TIMES: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0, 20.0, 40.0)
+
+# Relative slack when comparing grid times with T, so that a grid point that is T up to
+# rounding (e.g. 1.9999999999999998) still counts as t >= T.
+_T_SLACK = 1e-9
+
+
+def _float_or_none(x: Any) -> float | None:
+    """``float(x)``, or ``None`` if ``x`` is not finite."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _key(T: float) -> str:
+    """JSON key of a time: ``"2"`` for 2.0, ``"2.5"`` for 2.5."""
+    return str(int(T)) if float(T).is_integer() else repr(float(T))
+
+
+def error_norm(actual: np.ndarray, desired: np.ndarray) -> np.ndarray | None:
+    """Row-wise Euclidean norm of ``actual - desired`` over the referenced components.
+
+    Parameters
+    ----------
+    actual, desired : (N, k) array_like
+        Actual and desired signals; NaN in ``desired`` marks a component without a
+        reference.
+
+    Returns
+    -------
+    (N,) ndarray or None
+        ``sqrt(sum of finite (actual - desired)_j**2)`` per row, NaN for rows without any
+        finite component; ``None`` if no component has a reference at any time (or
+        ``k == 0``).
+    """
+    a = np.asarray(actual, dtype=float)
+    d = np.asarray(desired, dtype=float)
+    if a.ndim == 1:
+        a = a[:, None]
+    if d.ndim == 1:
+        d = d[:, None]
+    if a.shape != d.shape:
+        raise ValueError(f"actual and desired: shapes differ, {a.shape} vs {d.shape}")
+    if a.shape[1] == 0 or not np.isfinite(d).any():
+        return None
+    diff = a - d
+    finite = np.isfinite(diff)
+    sq = np.where(finite, diff, 0.0) ** 2
+    err = np.sqrt(sq.sum(axis=1))
+    err[~finite.any(axis=1)] = np.nan
+    return err
+
+
+def _trapezoid(y: np.ndarray, x: np.ndarray) -> float:
+    """Trapezoidal integral (independent of the NumPy 1/2 ``trapz``/``trapezoid`` rename)."""
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)))
+
+
+def error_summary(t: np.ndarray, err: np.ndarray | None,
+                  times: tuple[float, ...] = MAX_AFTER_TIMES) -> dict[str, Any] | None:
+    """Final, RMS and late-time maximum of an error signal.
+
+    Parameters
+    ----------
+    t : (N,) array_like
+        Sample times.
+    err : (N,) array_like or None
+        Non-negative error, NaN where undefined (such samples are ignored).
+    times : tuple of float
+        The T of ``max_after``; a T is reported only if T <= t[-1].
+
+    Returns
+    -------
+    dict or None
+        ``{"final", "rms", "max_after": {str(T): max over t >= T}}``; ``None`` if ``err``
+        is ``None`` or nowhere finite. ``final`` is the error at the last sample where it
+        is defined; ``rms = sqrt(int err^2 dt / duration)`` (trapezoidal rule over the
+        defined samples; the value itself for a single sample).
+    """
+    if err is None:
+        return None
+    t = np.asarray(t, dtype=float)
+    err = np.asarray(err, dtype=float)
+    ok = np.isfinite(err) & np.isfinite(t)
+    if not ok.any():
+        return None
+    tt, ee = t[ok], err[ok]
+    if tt.size >= 2 and tt[-1] > tt[0]:
+        rms = math.sqrt(_trapezoid(ee ** 2, tt) / (tt[-1] - tt[0]))
+    else:
+        rms = float(np.sqrt(np.mean(ee ** 2)))
+    t_final = float(t[np.isfinite(t)][-1])
+    max_after: dict[str, float | None] = {}
+    for T in times:
+        if T > t_final * (1.0 + _T_SLACK) + _T_SLACK:
+            continue
+        sel = tt >= T - _T_SLACK * max(1.0, abs(T))
+        max_after[_key(T)] = _float_or_none(ee[sel].max()) if sel.any() else None
+    return {"final": _float_or_none(ee[-1]), "rms": _float_or_none(rms), "max_after": max_after}
+
+
+def settling_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
+    """First time after which ``err`` stays below ``tol``.
+
+    Parameters
+    ----------
+    t : (N,) array_like
+        Sample times (increasing).
+    err : (N,) array_like
+        Error signal; NaN counts as not below ``tol``.
+    tol : float
+        Threshold (strict: ``err < tol``).
+
+    Returns
+    -------
+    float or None
+        ``t[k]`` for the smallest k with ``err[j] < tol`` for all j >= k; ``None`` if the
+        last sample is not below ``tol`` (or there are no samples).
+    """
+    t = np.asarray(t, dtype=float)
+    err = np.asarray(err, dtype=float)
+    if t.shape != err.shape or t.ndim != 1:
+        raise ValueError(f"t and err: expected equal 1-D shapes, got {t.shape} and {err.shape}")
+    below = err < tol  # False for NaN
+    if below.size == 0 or not below[-1]:
+        return None
+    bad = np.flatnonzero(~below)
+    k = 0 if bad.size == 0 else int(bad[-1]) + 1
+    return float(t[k])
+
+
+def _torque_metrics(tau: np.ndarray) -> dict[str, Any]:
+    tau = np.asarray(tau, dtype=float)
+    if tau.ndim == 1:
+        tau = tau[:, None]
+    if tau.size == 0:
+        return {"peak": None, "peak_per_actuator": [None] * tau.shape[1], "total_variation": 0.0}
+    absf = np.where(np.isfinite(tau), np.abs(tau), np.nan)
+    per = [(_float_or_none(np.nanmax(col)) if np.isfinite(col).any() else None) for col in absf.T]
+    finite_peaks = [p for p in per if p is not None]
+    tv = float(np.nansum(np.abs(np.diff(tau, axis=0)))) if tau.shape[0] >= 2 else 0.0
+    return {"peak": max(finite_peaks) if finite_peaks else None,
+            "peak_per_actuator": per,
+            "total_variation": _float_or_none(tv)}
+
+
+def _is_model_based(result: SimResult) -> bool:
+    """True for a run of the model-based (joint-space) controller: zeta used, no eta_c."""
+    return np.asarray(result.zeta).shape[1] > 0 and not np.any(np.asarray(result.eta_c))
+
+
+def compute_metrics(result: SimResult) -> dict[str, Any]:
+    """Performance metrics of one run.
+
+    Parameters
+    ----------
+    result : SimResult
+        The run.
+
+    Returns
+    -------
+    dict
+        JSON-ready dict with keys
+
+        - ``"ee_error"``: summary (see :func:`error_summary`) of ``|ee - ee_d|`` [m] over
+          the components that have a reference; ``None`` if none has.
+        - ``"base_velocity_error"``: same for ``|base_vel - base_vel_d|`` [m/s].
+        - ``"eta_error"``: same for ``|eta - eta_c|``; ``None`` for a model-based run
+          (``eta_c`` all zero and ``zeta`` of width > 0).
+        - ``"zeta_error"``: same for ``|zeta - zeta_d|``; ``None`` if ``zeta`` has width 0.
+        - ``"torque"``: ``{"peak": max |tau|, "peak_per_actuator": [...],
+          "total_variation": sum_k sum_j |tau[k+1, j] - tau[k, j]|}`` [N m].
+        - ``"wall_time"``, ``"nfev"``, ``"status"``, ``"message"``, ``"t_final"`` (last
+          time reached), ``"n_samples"``.
+
+        Non-finite numbers are reported as ``None``.
+    """
+    t = np.asarray(result.t, dtype=float)
+    model_based = _is_model_based(result)
+    zeta = np.asarray(result.zeta, dtype=float)
+    zeta_width = zeta.shape[1] if zeta.ndim == 2 else 0
+    metrics: dict[str, Any] = {
+        "ee_error": error_summary(t, error_norm(result.ee, result.ee_d)),
+        "base_velocity_error": error_summary(t, error_norm(result.base_vel, result.base_vel_d)),
+        "eta_error": None if model_based else error_summary(t, error_norm(result.eta, result.eta_c)),
+        "zeta_error": error_summary(t, error_norm(zeta, result.zeta_d)) if zeta_width > 0 else None,
+        "torque": _torque_metrics(result.tau),
+        "wall_time": float(result.wall_time),
+        "nfev": int(result.nfev),
+        "status": str(result.status),
+        "message": str(result.message),
+        "t_final": _float_or_none(t[-1]) if t.size else None,
+        "n_samples": int(t.size),
+    }
+    return metrics
+
+
+def write_metrics(result: SimResult, path: str | Path) -> dict[str, Any]:
+    """Compute the metrics of ``result`` and write them as JSON to ``path`` atomically.
+
+    Parameters
+    ----------
+    result : SimResult
+        The run.
+    path : str or Path
+        Output file (parent folders are created).
+
+    Returns
+    -------
+    dict
+        The metrics written (see :func:`compute_metrics`).
+    """
+    metrics = compute_metrics(result)
+    atomic_write_text(Path(path), json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    return metrics

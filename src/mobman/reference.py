@@ -1,0 +1,134 @@
+"""Desired trajectories, written as expressions of time t and differentiated exactly.
+
+A reference may prescribe the base velocity (x_dot, y_dot), any of the end-effector
+coordinates x, y, z, and/or the joint-space coordinates zeta of the model-based
+controller. Expressions are sympy strings in ``t`` (``pi``, ``sin``, ``cos``, ``exp``,
+``sqrt`` and friends), e.g. ``"0.1*t - 0.05*cos(t) + 1.05"``; their first and second time
+derivatives are derived symbolically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import sympy
+
+__all__ = ["Reference", "RefSample"]
+
+_T = sympy.Symbol("t", real=True)
+_KEYS = ("x_dot", "y_dot", "ee_x", "ee_y", "ee_z", "zeta")
+
+
+def _compile(expr: str, field_name: str):
+    if not isinstance(expr, str) or not expr.strip():
+        raise ValueError(f"reference.{field_name}: expected an expression in t, got {expr!r}")
+    try:
+        e = sympy.sympify(expr, locals={"t": _T})
+    except (sympy.SympifyError, SyntaxError, TypeError) as exc:
+        raise ValueError(f"reference.{field_name}: cannot parse {expr!r}: {exc}") from None
+    extra = e.free_symbols - {_T}
+    if extra:
+        raise ValueError(f"reference.{field_name}: unknown symbol(s) {sorted(map(str, extra))} in {expr!r} "
+                         "(only t is allowed)")
+    ders = [e, sympy.diff(e, _T), sympy.diff(e, _T, 2)]
+    return sympy.lambdify(_T, ders, modules="math")
+
+
+@dataclass(frozen=True)
+class RefSample:
+    """The reference at one time: values, first and second derivatives (NaN where absent)."""
+
+    base_vel: np.ndarray      # (2,)
+    base_acc: np.ndarray      # (2,)
+    ee: np.ndarray            # (3,)
+    ee_vel: np.ndarray
+    ee_acc: np.ndarray
+    zeta: np.ndarray          # (k,)
+    zeta_vel: np.ndarray
+    zeta_acc: np.ndarray
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reference:
+    """A desired trajectory.
+
+    Parameters
+    ----------
+    x_dot, y_dot : str, optional
+        Desired base velocity of the axle midpoint (both or neither).
+    ee_x, ee_y, ee_z : str, optional
+        Desired end-effector coordinates.
+    zeta : tuple of str, optional
+        Desired joint-space coordinates [y, theta_b, theta_1..theta_n] of the
+        model-based controller.
+    """
+
+    x_dot: str | None = None
+    y_dot: str | None = None
+    ee_x: str | None = None
+    ee_y: str | None = None
+    ee_z: str | None = None
+    zeta: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if (self.x_dot is None) != (self.y_dot is None):
+            raise ValueError("reference: x_dot and y_dot must be given together")
+        if self.zeta is not None:
+            object.__setattr__(self, "zeta", tuple(self.zeta))
+        fns: dict[str, Any] = {}
+        for key in ("x_dot", "y_dot", "ee_x", "ee_y", "ee_z"):
+            val = getattr(self, key)
+            if val is not None:
+                fns[key] = _compile(str(val) if not isinstance(val, str) else val, key)
+        zf = [_compile(str(z) if not isinstance(z, str) else z, f"zeta[{i}]")
+              for i, z in enumerate(self.zeta or ())]
+        if not fns and not zf:
+            raise ValueError("reference: expected at least one of x_dot/y_dot, ee_x, ee_y, ee_z, zeta")
+        object.__setattr__(self, "_fns", fns)
+        object.__setattr__(self, "_zf", zf)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "Reference":
+        """Build from a TOML table, rejecting unknown keys."""
+        unknown = sorted(set(data) - set(_KEYS))
+        if unknown:
+            raise ValueError(f"reference.{unknown[0]}: unknown key (allowed: {', '.join(_KEYS)})")
+        kw = {k: (str(v) if k != "zeta" else tuple(str(z) for z in v)) for k, v in data.items()}
+        return cls(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML table of this reference."""
+        out: dict[str, Any] = {k: getattr(self, k) for k in _KEYS[:5] if getattr(self, k) is not None}
+        if self.zeta is not None:
+            out["zeta"] = list(self.zeta)
+        return out
+
+    @property
+    def has_base_velocity(self) -> bool:
+        """True if (x_dot, y_dot) is prescribed."""
+        return self.x_dot is not None
+
+    @property
+    def ee_rows(self) -> tuple[int, ...]:
+        """Indices (0, 1, 2 for x, y, z) of the prescribed end-effector coordinates."""
+        return tuple(i for i, k in enumerate(("ee_x", "ee_y", "ee_z")) if getattr(self, k) is not None)
+
+    def __call__(self, t: float) -> RefSample:
+        """Evaluate the reference and its derivatives at time ``t``."""
+        t = float(t)
+        nan3 = np.full((3, 3), np.nan)
+        for i, key in enumerate(("ee_x", "ee_y", "ee_z")):
+            f = self._fns.get(key)  # type: ignore[attr-defined]
+            if f is not None:
+                nan3[:, i] = f(t)
+        base = np.full((2, 2), np.nan)
+        if self.has_base_velocity:
+            xv = self._fns["x_dot"](t)  # type: ignore[attr-defined]
+            yv = self._fns["y_dot"](t)  # type: ignore[attr-defined]
+            base[0] = [xv[0], yv[0]]
+            base[1] = [xv[1], yv[1]]
+        z = np.array([f(t) for f in self._zf], dtype=float).reshape(-1, 3)  # type: ignore[attr-defined]
+        return RefSample(base_vel=base[0], base_acc=base[1], ee=nan3[0], ee_vel=nan3[1], ee_acc=nan3[2],
+                         zeta=z[:, 0].copy(), zeta_vel=z[:, 1].copy(), zeta_acc=z[:, 2].copy())

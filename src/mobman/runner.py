@@ -1,0 +1,80 @@
+"""Run a scenario and write everything it produces into a folder."""
+
+from __future__ import annotations
+
+import json
+import logging
+import platform
+import time
+from pathlib import Path
+
+from mobman._io import atomic_write_text
+from mobman.scenarios import Scenario
+from mobman.sim import SimResult, simulate
+
+__all__ = ["run_scenario", "CONTROLLER_CHOICES"]
+
+log = logging.getLogger(__name__)
+CONTROLLER_CHOICES = ("seed", "improved")
+
+
+def _versions() -> dict[str, str]:
+    import matplotlib
+    import numpy
+    import scipy
+    import symengine
+    import sympy
+
+    from mobman import __version__
+
+    return {"mobman": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
+            "scipy": scipy.__version__, "sympy": sympy.__version__, "symengine": symengine.__version__,
+            "matplotlib": matplotlib.__version__}
+
+
+def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, controller: str = "seed",
+                 formats: tuple[str, ...] = ("png",), figures: bool = True) -> tuple[SimResult, dict]:
+    """Simulate ``scenario``; if ``out_dir`` is given write result, metrics and figures there.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out_dir : path, optional
+    controller : {"seed", "improved"}
+        "seed" runs the scenario's controller as the thesis specifies it.
+    formats : tuple of str
+        Figure formats ("png", "pdf").
+    figures : bool
+        Write figures.
+
+    Returns
+    -------
+    result : SimResult
+    metrics : dict
+    """
+    from mobman.metrics import compute_metrics
+
+    if controller not in CONTROLLER_CHOICES:
+        raise ValueError(f"controller: expected one of {', '.join(CONTROLLER_CHOICES)}, got {controller!r}")
+    if controller == "improved":
+        raise ValueError("controller: 'improved' is not available in this version yet (planned: task-priority "
+                         "redundancy resolution and robust adaptation); use 'seed'")
+    t0 = time.perf_counter()
+    plant, ctrl, reference, kwargs = scenario.build()
+    build_time = time.perf_counter() - t0
+    meta = {"scenario": scenario.name, "scenario_data": scenario.data, "robot": plant.robot.to_dict(),
+            "velocities": plant.velocities, "controller_choice": controller, "versions": _versions(),
+            "model_build_s": build_time}
+    result = simulate(plant, ctrl, reference, metadata=meta, **kwargs)
+    metrics = compute_metrics(result)
+    metrics["model_build_s"] = build_time
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        result.save(out)
+        atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        if figures:
+            from mobman.viz.plots import plot_result
+
+            plot_result(result, out, formats=formats)
+    return result, metrics

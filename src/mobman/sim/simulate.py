@@ -1,0 +1,226 @@
+"""simulate(): plant with true parameters + controller with its own model + reference.
+
+The closed-loop state is x = [q, eta, z] (z: controller state such as p_hat). The plant
+integrates Mbar(q) eta_dot = tau_bar - Cbar eta - Gbar with its own parameters; the
+controller is called with (t, q, eta, z, reference(t)) only. Output is on a uniform
+grid. A run that produces a non-finite or out-of-bounds state stops with status
+"diverged", the time and the quantity, and keeps what it had computed.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any, Callable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from mobman.control.base import Controller
+from mobman.model import Model
+from mobman.reference import Reference
+from mobman.sim.result import SimResult
+
+__all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged"]
+
+log = logging.getLogger(__name__)
+
+INTEGRATORS = {
+    "RK45": "scipy solve_ivp RK45 (Dormand-Prince 5(4), MATLAB's ode45)",
+    "DOP853": "scipy solve_ivp DOP853 (Dormand-Prince 8(5,3))",
+    "LSODA": "scipy solve_ivp LSODA (Adams/BDF switching)",
+    "RK4": "classical fixed-step Runge-Kutta 4, step = dt / substeps",
+}
+
+
+class Diverged(Exception):
+    """Raised inside the right-hand side when the state leaves sane bounds."""
+
+    def __init__(self, t: float, what: str) -> None:
+        super().__init__(f"diverged at t = {t:.6g} s: {what}")
+        self.t = t
+        self.what = what
+
+
+def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, *,
+                    plant_params: np.ndarray | None = None, bound: float = 1e6,
+                    counter: list[int] | None = None) -> Callable[[float, np.ndarray], np.ndarray]:
+    """The closed-loop right-hand side f(t, x) with x = [q, eta, z]."""
+    nq, ne = plant.nq, plant.n_eta
+    p = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
+    names = ["q", "eta", "z"]
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        if counter is not None:
+            counter[0] += 1
+        if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > bound:
+            bad = int(np.argmax(~np.isfinite(x) | (np.abs(x) > bound)))
+            part = 0 if bad < nq else (1 if bad < nq + ne else 2)
+            off = (0, nq, nq + ne)[part]
+            raise Diverged(t, f"{names[part]}[{bad - off}] = {x[bad]:.6g}")
+        q, eta, z = x[:nq], x[nq:nq + ne], x[nq + ne:]
+        out = controller(t, q, eta, z, reference(t))
+        mbar, cbar, gbar = plant.reduced_dynamics(q, eta, p)
+        eta_dot = np.linalg.solve(mbar, out.tau_bar - cbar @ eta - gbar)
+        return np.concatenate([plant.constraint_basis(q) @ eta, eta_dot, out.z_dot])
+
+    return rhs
+
+
+def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int) -> tuple[np.ndarray, int, str]:
+    xs = np.empty((grid.size, x0.size))
+    xs[0] = x0
+    x = x0.copy()
+    for k in range(grid.size - 1):
+        h = (grid[k + 1] - grid[k]) / substeps
+        t = grid[k]
+        try:
+            for _ in range(substeps):
+                k1 = rhs(t, x)
+                k2 = rhs(t + h / 2, x + h / 2 * k1)
+                k3 = rhs(t + h / 2, x + h / 2 * k2)
+                k4 = rhs(t + h, x + h * k3)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                t += h
+        except Diverged as exc:
+            return xs[:k + 1], k + 1, str(exc)
+        xs[k + 1] = x
+    return xs, grid.size, ""
+
+
+def _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk: float) -> tuple[np.ndarray, int, str]:
+    out = [x0[None, :]]
+    x = x0
+    k = 0
+    n = grid.size
+    while k < n - 1:
+        # integrate over a chunk of the grid so that a divergence keeps earlier chunks
+        k_end = k + 1
+        while k_end < n - 1 and grid[k_end + 1] - grid[k] <= chunk + 1e-12:
+            k_end += 1
+        seg = grid[k:k_end + 1]
+        try:
+            sol = solve_ivp(rhs, (seg[0], seg[-1]), x, method=method, t_eval=seg, rtol=rtol, atol=atol,
+                            max_step=max_step)
+        except Diverged as exc:
+            return np.vstack(out), sum(len(o) for o in out), str(exc)
+        if sol.status != 0 or sol.y.shape[1] != seg.size:
+            ys = sol.y.T[1:]
+            out.append(ys)
+            return np.vstack(out), sum(len(o) for o in out), f"integrator failed: {sol.message}"
+        out.append(sol.y.T[1:])
+        x = sol.y[:, -1]
+        k = k_end
+    return np.vstack(out), n, ""
+
+
+def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: Any, eta0: Any = None,
+             t_final: float, dt: float = 0.01, method: str = "RK45", rtol: float = 1e-6,
+             atol: float = 1e-9, max_step: float = np.inf, substeps: int = 1,
+             plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None) -> SimResult:
+    """Simulate the closed loop.
+
+    Parameters
+    ----------
+    plant : Model
+        The plant's model; its parameter vector (or ``plant_params``) is the truth.
+    controller : Controller
+        Sees only (t, q, eta, its state z, reference sample).
+    reference : Reference
+    q0, eta0 : array_like
+        Initial coordinates (nq,) and reduced velocities (n_eta,; default zero).
+    t_final, dt : float
+        Final time and output grid spacing (s).
+    method : {"RK45", "DOP853", "LSODA", "RK4"}
+    rtol, atol, max_step : float
+        solve_ivp tolerances and maximum step (adaptive methods).
+    substeps : int
+        RK4 steps per output interval.
+    plant_params : array_like, optional
+        Standard parameters of the plant (default: the plant model's robot).
+    bound : float
+        A state entry beyond this magnitude counts as divergence.
+    metadata : dict, optional
+        Extra metadata stored in the result.
+
+    Returns
+    -------
+    SimResult
+    """
+    if method not in INTEGRATORS:
+        raise ValueError(f"method: expected one of {', '.join(INTEGRATORS)}, got {method!r}")
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final: expected a positive number, got {t_final}")
+    if not (np.isfinite(dt) and 0 < dt <= t_final):
+        raise ValueError(f"dt: expected a number in (0, t_final], got {dt}")
+    if int(substeps) < 1:
+        raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
+    nq, ne = plant.nq, plant.n_eta
+    q0 = plant._vec(q0, "q0", nq)
+    eta0 = np.zeros(ne) if eta0 is None else plant._vec(eta0, "eta0", ne)
+    p_plant = plant.parameter_vector() if plant_params is None else plant._vec(plant_params, "plant_params", plant.n_p)
+    z0 = np.asarray(controller.initial_state(), float)
+    x0 = np.concatenate([q0, eta0, z0])
+    n_steps = int(round(t_final / dt))
+    grid = np.linspace(0.0, n_steps * dt, n_steps + 1)
+    counter = [0]
+    rhs = closed_loop_rhs(plant, controller, reference, plant_params=p_plant, bound=bound, counter=counter)
+    t0 = time.perf_counter()
+    if method == "RK4":
+        xs, n_ok, msg = _rk4(rhs, x0, grid, int(substeps))
+    else:
+        xs, n_ok, msg = _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk=max(1.0, dt))
+    wall = time.perf_counter() - t0
+    status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
+    if msg:
+        log.warning("simulation stopped: %s", msg)
+    res = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], p_plant)
+    res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
+    res.nfev, res.wall_time = counter[0], wall
+    res.metadata = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt,
+                                   "substeps": int(substeps), "max_step": None if np.isinf(max_step) else max_step},
+                    "controller": controller.describe(), "t_final": t_final, **(metadata or {})}
+    if hasattr(controller, "parameter_names"):
+        res.metadata["parameter_names"] = controller.parameter_names()
+    return res
+
+
+def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.ndarray, xs: np.ndarray,
+              p_plant: np.ndarray) -> SimResult:
+    nq, ne = plant.nq, plant.n_eta
+    N = t.size
+    q, eta, z = xs[:, :nq], xs[:, nq:nq + ne], xs[:, nq + ne:]
+    eta_c = np.zeros((N, ne))
+    eta_c_dot = np.zeros((N, ne))
+    tau_bar = np.zeros((N, ne))
+    tau = np.zeros((N, ne))
+    ee = np.zeros((N, 3))
+    ee_d = np.full((N, 3), np.nan)
+    bv = np.zeros((N, 2))
+    bv_d = np.full((N, 2), np.nan)
+    zeta, zeta_d = [], []
+    for k in range(N):
+        ref = reference(t[k])
+        try:
+            out = controller(t[k], q[k], eta[k], z[k], ref)
+        except (ValueError, np.linalg.LinAlgError):  # e.g. a singular map at the last state
+            out = None
+        if out is not None:
+            eta_c[k], eta_c_dot[k], tau_bar[k] = out.eta_c, out.eta_c_dot, out.tau_bar
+            zeta.append(out.zeta)
+            zeta_d.append(out.zeta_d)
+        hb = plant.input_matrix(q[k])
+        h = plant.constraint_basis(q[k])
+        tau[k] = np.linalg.solve(h.T @ hb, tau_bar[k])
+        ee[k] = plant.ee_position(q[k])
+        ee_d[k] = ref.ee
+        bv[k] = h[:2] @ eta[k]
+        bv_d[k] = ref.base_vel
+    width = max((zz.size for zz in zeta), default=0)
+    zeta_arr = np.full((N, width), np.nan)
+    zeta_d_arr = np.full((N, width), np.nan)
+    for k, (zz, zd) in enumerate(zip(zeta, zeta_d)):
+        if zz.size == width:
+            zeta_arr[k], zeta_d_arr[k] = zz, zd
+    return SimResult(t=t, q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
+                     ee=ee, ee_d=ee_d, base_vel=bv, base_vel_d=bv_d, zeta=zeta_arr, zeta_d=zeta_d_arr)
