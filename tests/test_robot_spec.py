@@ -135,8 +135,6 @@ def test_from_dict_reports_all_problems_at_once():
     assert "links[1]" not in msg, msg       # the good link is not blamed
 
 
-@pytest.mark.xfail(strict=True, reason="src bug: RobotSpec.from_dict raises on link errors before the "
-                   "top-level fields (gravity, ee_xyz, ...) are validated, so those are not reported")
 def test_from_dict_reports_link_and_top_level_errors_together():
     d = _good_dict()
     d["links"][0]["mass"] = -1.0
@@ -148,8 +146,6 @@ def test_from_dict_reports_link_and_top_level_errors_together():
     assert "gravity" in msg, msg
 
 
-@pytest.mark.xfail(strict=True, reason="src bug: RobotSpec.from_dict skips validating the base "
-                   "(`if not errors: build(...)`) once any earlier error, e.g. an unknown top-level key, exists")
 def test_from_dict_reports_unknown_key_and_base_error_together():
     d = _good_dict()
     d["colour"] = "red"

@@ -332,8 +332,9 @@ class RobotSpec:
         top = check_keys(data, cls, "")
         base_obj = None
         if "base" in top:
+            n_err = len(errors)
             kw = check_keys(top["base"], DiffDriveBase, "base.")
-            if not errors:
+            if len(errors) == n_err:
                 base_obj = build(DiffDriveBase, kw, "base.")
         raw_links = top.get("links", [])
         if not isinstance(raw_links, list):
@@ -345,8 +346,16 @@ class RobotSpec:
             kw = check_keys(raw, Link, f"links[{i}].")
             if len(errors) == n_err:
                 links.append(build(Link, kw, f"links[{i}]."))
-        _raise(errors, "robot description")
         rest = {k: v for k, v in top.items() if k not in ("base", "links")}
+        if errors:  # collect the top-level fields' problems too, then report all at once
+            for k in ("mount_xyz", "mount_rpy", "ee_xyz"):
+                if k in rest:
+                    _vec3(rest[k], k, errors)
+            if "gravity" in rest:
+                _scalar(rest["gravity"], "gravity", errors, nonnegative=True)
+            if "name" in rest and (not isinstance(rest["name"], str) or not rest["name"]):
+                errors.append(f"name: expected a non-empty string, got {rest['name']!r}")
+        _raise(errors, "robot description")
         return cls(base=base_obj, links=tuple(links), **rest)  # type: ignore[arg-type]
 
     def to_toml(self) -> str:
@@ -380,7 +389,11 @@ class RobotSpec:
         return replace(self, **changes)
 
     def digest(self) -> str:
-        """A stable hash of the description (used to key the model cache)."""
+        """A stable hash of the whole description (inertias included).
+
+        The model cache is keyed by geometry only (see :class:`mobman.Model`), so robots that
+        differ in inertial parameters share generated code.
+        """
         blob = json.dumps(self.to_dict(), sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
