@@ -14,6 +14,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+import mobman
+
 from conftest import three_link_robot
 from mobman.model.urdf import robot_to_urdf
 from mobman.robot import DiffDriveBase, Link, RobotSpec
@@ -369,3 +371,15 @@ def test_model_reduced_dynamics(models, name):
         assert_close(mbar, h_pin.T @ m_pin @ h_pin, what=f"{name} Mbar")
         assert_close(cbar, h_pin.T @ (c_pin @ h_pin + m_pin @ hdot_pin), what=f"{name} Cbar")
         assert_close(gbar, h_pin.T @ g_pin, what=f"{name} Gbar")
+
+
+def test_model_to_urdf_is_the_exported_robot():
+    Model = getattr(mobman, "Model", None)
+    if Model is None:
+        pytest.skip("mobman.Model not available yet")
+    robot = mobman.robots.thesis_5dof()
+    model = Model(robot)
+    text = model.to_urdf()
+    assert text == robot_to_urdf(robot)
+    pm = pin.buildModelFromXML(text)
+    assert pm.nq == model.nq

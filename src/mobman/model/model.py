@@ -385,6 +385,23 @@ class Model:
             return y
         return self.parameter_set(parameter_set).regressor(y)
 
+    def to_urdf(self, *, wheels: bool = True) -> str:
+        """The robot as URDF: the base as a planar x, y, yaw chain, then the arm.
+
+        Parameters
+        ----------
+        wheels : bool
+            Add the two wheel joints when the wheels have spin inertia.
+
+        Returns
+        -------
+        str
+            URDF XML; gravity is not part of URDF (set it in the loading tool).
+        """
+        from mobman.model.urdf import robot_to_urdf
+
+        return robot_to_urdf(self.robot, wheels=wheels)
+
     def __repr__(self) -> str:
         return (f"Model({self.robot.name!r}, velocities={self.velocities!r}, nq={self.nq}, "
                 f"n_eta={self.n_eta}, n_p={self.n_p})")
