@@ -138,7 +138,10 @@ COMMAND_CASES = [
     ("wheels", ("x_dot", "y_dot", "x", "y", "z"), "dls", 1.01, 2.6),
     ("wheels", ("x_dot", "y_dot", "x", "y", "z"), "dls", 0.3, [1.0, 2.0, 3.0]),
     ("vw", ("x_dot", "y_dot", "x", "y"), "dls", 0.05, 1.2),
-    ("vw", ("x_dot", "y_dot", "x", "y"), "exact", 0.0, 1.2),
+    # (x_dot, y_dot) = v (cos theta_b, sin theta_b) has rank 1, so these tasks are
+    # rank-deficient with constant rank: the pinv derivative still holds
+    ("vw", ("x_dot", "y_dot", "x", "y"), "pinv", 0.0, 1.2),
+    ("wheels", ("x_dot", "y_dot", "x", "y", "z"), "pinv", 0.0, 2.6),
     ("wheels", ("x", "y", "z"), "pinv", 0.0, 2.0),
     ("vw", ("x", "y", "z"), "pinv", 0.0, [0.5, 1.0, 1.5]),
 ]
