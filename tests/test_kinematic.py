@@ -169,19 +169,35 @@ def test_command_derivative_along_trajectory(velocities, rows, inverse, damping,
     assert_rel(eta_c_dot, (plus - minus) / (2 * h), FD_RTOL, "eta_c_dot")
 
 
-def test_command_tracks_task_for_exact_inverse():
-    """With a square task and exact inverse, Delta eta_c = nu: base rows reproduce the
-    desired base velocity, EE rows the corrected EE velocity."""
-    model = get_model("vw")
-    kin = BacksteppingKinematic(model, rows=("x_dot", "y_dot", "x", "y"), inverse="exact", gain=1.2)
+def test_command_realizes_task_for_full_row_rank_pinv():
+    """EE-only task with the pseudo-inverse (3x4, full row rank): Delta eta_c = nu, i.e.
+    the commanded EE velocity is p_dot_d + K (p_d - p); eta_c is the minimum-norm one."""
+    model = get_model("wheels")
+    gain = np.array([0.5, 1.0, 1.5])
+    kin = BacksteppingKinematic(model, rows=("x", "y", "z"), inverse="pinv", gain=gain)
     ref = Reference(**REFERENCE)
     q = np.array([0.2, 0.9, 0.3, 0.5, 0.4])
     s = ref(1.3)
     eta_c, _ = kin.command(q, np.zeros(4), s)
-    assert_rel(model.base_velocity(q, eta_c), s.base_vel, 1e-12, "base velocity")
-    p = model.ee_position(q)
-    want = s.ee_vel[:2] + 1.2 * (s.ee[:2] - p[:2])
-    assert_rel((model.task_jacobian(q) @ eta_c)[:2], want, 1e-12, "EE velocity")
+    J = model.task_jacobian(q)
+    want = s.ee_vel + gain * (s.ee - model.ee_position(q))
+    assert_rel(J @ eta_c, want, 1e-12, "EE velocity")
+    # minimum norm: orthogonal to the null space of J
+    null = np.linalg.svd(J)[2][-1]
+    assert abs(null @ eta_c) < 1e-12 * max(1.0, np.linalg.norm(eta_c))
+
+
+def test_base_rows_command_base_velocity_feedforward():
+    """Base rows carry the desired base velocity itself (no position feedback): for a
+    reference velocity along the heading and DLS with tiny damping, the commanded base
+    velocity is the desired one."""
+    model = get_model("vw")
+    theta = 0.6
+    ref = Reference(x_dot=f"0.3*cos({theta})", y_dot=f"0.3*sin({theta})", ee_x="1", ee_y="1")
+    kin = BacksteppingKinematic(model, rows=("x_dot", "y_dot"), inverse="dls", damping=1e-4)
+    q = np.array([5.0, -3.0, theta, 0.5, 0.4])
+    eta_c, _ = kin.command(q, np.zeros(4), ref(0.0))
+    assert_rel(model.base_velocity(q, eta_c), [0.3 * np.cos(theta), 0.3 * np.sin(theta)], 1e-7, "base velocity")
 
 
 # ------------------------------------------------------------ bad arguments

@@ -19,7 +19,8 @@ else:  # pragma: no cover
 __all__ = ["Scenario", "load_scenario", "list_scenarios", "CONTROLLER_KINDS"]
 
 CONTROLLER_KINDS = ("backstepping_adaptive", "backstepping_known", "computed_torque")
-_SECTIONS = {"name", "summary", "robot", "model", "reference", "initial", "controller", "sim", "plant"}
+_SECTIONS = {"name", "summary", "robot", "model", "reference", "initial", "controller", "sim",
+             "disturbance", "noise", "actuators", "improved"}
 _CTRL_KEYS = {
     "backstepping_adaptive": {"kind", "rows", "inverse", "damping", "K", "K1", "Gamma", "parameter_set", "p_hat0"},
     "backstepping_known": {"kind", "rows", "inverse", "damping", "K", "K1", "mismatch"},
@@ -94,7 +95,10 @@ class Scenario:
         plant = Model(robot, velocities=vel)
         c = dict(self.data["controller"])
         kind = c.pop("kind")
-        mismatch = float(c.pop("mismatch", 0.0))
+        mismatch = np.asarray(c.pop("mismatch", 0.0), dtype=float)
+        if mismatch.ndim and mismatch.shape != (plant.n_p,):
+            raise ValueError(f"controller.mismatch: expected a number or {plant.n_p} numbers "
+                             f"(standard parameters {', '.join(plant.param_names)}), got {mismatch.size}")
         ctrl_model = plant.with_parameters(plant.parameter_vector() * (1.0 + mismatch))
         if kind in ("backstepping_adaptive", "backstepping_known"):
             kin = BacksteppingKinematic(ctrl_model, rows=c.pop("rows", ("x_dot", "y_dot", "x", "y", "z")),
@@ -116,8 +120,11 @@ class Scenario:
         reference = Reference.from_dict(self.data["reference"])
         init = self.data["initial"]
         sim = dict(self.data.get("sim", {}))
+        from mobman.sim.effects import Effects
+
+        effects = Effects.from_dict(self.data, plant.n_eta)
         kwargs = dict(q0=np.asarray(init["q"], float), eta0=np.asarray(init.get("eta", np.zeros(plant.n_eta)), float),
-                      **sim)
+                      effects=effects if effects.active else None, **sim)
         return plant, controller, reference, kwargs
 
 

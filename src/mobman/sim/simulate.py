@@ -19,6 +19,7 @@ from scipy.integrate import solve_ivp
 from mobman.control.base import Controller
 from mobman.model import Model
 from mobman.reference import Reference
+from mobman.sim.effects import Effects
 from mobman.sim.result import SimResult
 
 __all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged"]
@@ -44,8 +45,13 @@ class Diverged(Exception):
 
 def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, *,
                     plant_params: np.ndarray | None = None, bound: float = 1e6,
-                    counter: list[int] | None = None) -> Callable[[float, np.ndarray], np.ndarray]:
-    """The closed-loop right-hand side f(t, x) with x = [q, eta, z]."""
+                    counter: list[int] | None = None, effects: Effects | None = None
+                    ) -> Callable[[float, np.ndarray], np.ndarray]:
+    """The closed-loop right-hand side f(t, x) with x = [q, eta, z].
+
+    With ``effects``, the controller sees noisy measurements, its actuator torques are
+    saturated, and disturbance torques are added before they reach the plant.
+    """
     nq, ne = plant.nq, plant.n_eta
     p = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
     names = ["q", "eta", "z"]
@@ -59,15 +65,22 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
             off = (0, nq, nq + ne)[part]
             raise Diverged(t, f"{names[part]}[{bad - off}] = {x[bad]:.6g}")
         q, eta, z = x[:nq], x[nq:nq + ne], x[nq + ne:]
-        out = controller(t, q, eta, z, reference(t))
+        if effects is None:
+            out = controller(t, q, eta, z, reference(t))
+            tau_bar = out.tau_bar
+        else:
+            qm, em = effects.measure(t, q, eta)
+            out = controller(t, qm, em, z, reference(t))
+            hbt = plant.constraint_basis(q).T @ plant.input_matrix(q)
+            tau_bar = hbt @ effects.actuate(t, np.linalg.solve(hbt, out.tau_bar))[1]
         mbar, cbar, gbar = plant.reduced_dynamics(q, eta, p)
-        eta_dot = np.linalg.solve(mbar, out.tau_bar - cbar @ eta - gbar)
+        eta_dot = np.linalg.solve(mbar, tau_bar - cbar @ eta - gbar)
         return np.concatenate([plant.constraint_basis(q) @ eta, eta_dot, out.z_dot])
 
     return rhs
 
 
-def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int) -> tuple[np.ndarray, int, str]:
+def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress=None) -> tuple[np.ndarray, int, str]:
     xs = np.empty((grid.size, x0.size))
     xs[0] = x0
     x = x0.copy()
@@ -85,10 +98,12 @@ def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int) -> tuple[np.ndarr
         except Diverged as exc:
             return xs[:k + 1], k + 1, str(exc)
         xs[k + 1] = x
+        if progress is not None and k % 50 == 0:
+            progress(grid[k + 1])
     return xs, grid.size, ""
 
 
-def _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk: float) -> tuple[np.ndarray, int, str]:
+def _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk: float, progress=None) -> tuple[np.ndarray, int, str]:
     out = [x0[None, :]]
     x = x0
     k = 0
@@ -111,13 +126,16 @@ def _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk: float) -> tuple[n
         out.append(sol.y.T[1:])
         x = sol.y[:, -1]
         k = k_end
+        if progress is not None:
+            progress(grid[k])
     return np.vstack(out), n, ""
 
 
 def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: Any, eta0: Any = None,
              t_final: float, dt: float = 0.01, method: str = "RK45", rtol: float = 1e-6,
              atol: float = 1e-9, max_step: float = np.inf, substeps: int = 1,
-             plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None) -> SimResult:
+             plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None,
+             effects: Effects | None = None, progress: Callable[[float], None] | None = None) -> SimResult:
     """Simulate the closed loop.
 
     Parameters
@@ -142,6 +160,10 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
         A state entry beyond this magnitude counts as divergence.
     metadata : dict, optional
         Extra metadata stored in the result.
+    effects : Effects, optional
+        Disturbance torques, sensor noise and actuator saturation.
+    progress : callable, optional
+        Called with the simulated time as the run advances (for progress bars).
 
     Returns
     -------
@@ -164,29 +186,34 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     n_steps = int(round(t_final / dt))
     grid = np.linspace(0.0, n_steps * dt, n_steps + 1)
     counter = [0]
-    rhs = closed_loop_rhs(plant, controller, reference, plant_params=p_plant, bound=bound, counter=counter)
+    if effects is not None and not effects.active:
+        effects = None
+    rhs = closed_loop_rhs(plant, controller, reference, plant_params=p_plant, bound=bound, counter=counter,
+                          effects=effects)
     t0 = time.perf_counter()
     if method == "RK4":
-        xs, n_ok, msg = _rk4(rhs, x0, grid, int(substeps))
+        xs, n_ok, msg = _rk4(rhs, x0, grid, int(substeps), progress)
     else:
-        xs, n_ok, msg = _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk=max(1.0, dt))
+        xs, n_ok, msg = _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk=max(1.0, dt),
+                               progress=progress)
     wall = time.perf_counter() - t0
     status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
     if msg:
         log.warning("simulation stopped: %s", msg)
-    res = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], p_plant)
+    res = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], effects)
     res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
     res.nfev, res.wall_time = counter[0], wall
     res.metadata = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt,
                                    "substeps": int(substeps), "max_step": None if np.isinf(max_step) else max_step},
-                    "controller": controller.describe(), "t_final": t_final, **(metadata or {})}
+                    "controller": controller.describe(), "t_final": t_final,
+                    "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
     if hasattr(controller, "parameter_names"):
         res.metadata["parameter_names"] = controller.parameter_names()
     return res
 
 
 def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.ndarray, xs: np.ndarray,
-              p_plant: np.ndarray) -> SimResult:
+              effects: Effects | None) -> SimResult:
     nq, ne = plant.nq, plant.n_eta
     N = t.size
     q, eta, z = xs[:, :nq], xs[:, nq:nq + ne], xs[:, nq + ne:]
@@ -201,8 +228,9 @@ def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.
     zeta, zeta_d = [], []
     for k in range(N):
         ref = reference(t[k])
+        qm, em = (q[k], eta[k]) if effects is None else effects.measure(t[k], q[k], eta[k])
         try:
-            out = controller(t[k], q[k], eta[k], z[k], ref)
+            out = controller(t[k], qm, em, z[k], ref)
         except (ValueError, np.linalg.LinAlgError):  # e.g. a singular map at the last state
             out = None
         if out is not None:
@@ -212,6 +240,9 @@ def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.
         hb = plant.input_matrix(q[k])
         h = plant.constraint_basis(q[k])
         tau[k] = np.linalg.solve(h.T @ hb, tau_bar[k])
+        if effects is not None:
+            tau[k] = effects.actuate(t[k], tau[k])[0]
+            tau_bar[k] = h.T @ hb @ tau[k]
         ee[k] = plant.ee_position(q[k])
         ee_d[k] = ref.ee
         bv[k] = h[:2] @ eta[k]
