@@ -33,7 +33,8 @@ def _versions() -> dict[str, str]:
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, controller: str = "seed",
-                 formats: tuple[str, ...] = ("png",), figures: bool = True) -> tuple[SimResult, dict]:
+                 formats: tuple[str, ...] = ("png",), figures: bool = True,
+                 progress=None) -> tuple[SimResult, dict]:
     """Simulate ``scenario``; if ``out_dir`` is given write result, metrics and figures there.
 
     Parameters
@@ -46,6 +47,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
         Figure formats ("png", "pdf").
     figures : bool
         Write figures.
+    progress : callable, optional
+        Passed to :func:`~mobman.sim.simulate` (called with the simulated time).
 
     Returns
     -------
@@ -65,7 +68,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
     meta = {"scenario": scenario.name, "scenario_data": scenario.data, "robot": plant.robot.to_dict(),
             "velocities": plant.velocities, "controller_choice": controller, "versions": _versions(),
             "model_build_s": build_time}
-    result = simulate(plant, ctrl, reference, metadata=meta, **kwargs)
+    result = simulate(plant, ctrl, reference, metadata=meta, progress=progress, **kwargs)
     metrics = compute_metrics(result)
     metrics["model_build_s"] = build_time
     if out_dir is not None:
