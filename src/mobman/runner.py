@@ -42,7 +42,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
     scenario : Scenario
     out_dir : path, optional
     controller : {"seed", "improved"}
-        "seed" runs the scenario's controller as the thesis specifies it.
+        "seed" runs the scenario's controller as the thesis specifies it; "improved" the
+        task-priority, robust adaptive controller of the scenario's [improved] table.
     formats : tuple of str
         Figure formats ("png", "pdf").
     figures : bool
@@ -59,18 +60,19 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
 
     if controller not in CONTROLLER_CHOICES:
         raise ValueError(f"controller: expected one of {', '.join(CONTROLLER_CHOICES)}, got {controller!r}")
-    if controller == "improved":
-        raise ValueError("controller: 'improved' is not available in this version yet (planned: task-priority "
-                         "redundancy resolution and robust adaptation); use 'seed'")
+    from mobman.feasibility import check_reference
+
     t0 = time.perf_counter()
-    plant, ctrl, reference, kwargs = scenario.build()
+    plant, ctrl, reference, kwargs = scenario.build(controller)
     build_time = time.perf_counter() - t0
+    feas = check_reference(plant, reference, kwargs["q0"], kwargs.get("t_final", 0.0))
     meta = {"scenario": scenario.name, "scenario_data": scenario.data, "robot": plant.robot.to_dict(),
             "velocities": plant.velocities, "controller_choice": controller, "versions": _versions(),
             "model_build_s": build_time}
     result = simulate(plant, ctrl, reference, metadata=meta, progress=progress, **kwargs)
     metrics = compute_metrics(result)
     metrics["model_build_s"] = build_time
+    metrics["reference_check"] = feas
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

@@ -40,10 +40,23 @@ class AdaptiveController:
         Initial estimates; None means zero (parameters completely unknown).
     adapt : bool
         False freezes p_hat (p_hat_dot = 0).
+    sigma : float
+        sigma-modification: p_hat_dot += -sigma Gamma^-1 (p_hat - p_hat0) (0: off).
+    e_modification : bool
+        Scale the leakage by |eta_e| (Narendra-Annaswamy e-modification) instead.
+    dead_zone : float
+        No adaptation while |eta_e| <= dead_zone; smooth ramp over [dz, 2 dz].
+    bounds : (2, n_p) array_like, optional
+        Box [lo, hi] onto which p_hat is projected (requires a diagonal Gamma).
+
+    Notes
+    -----
+    Without the robust options (defaults) this is exactly Eq. 3.34.
     """
 
-    def __init__(self, model: Model, kinematic: BacksteppingKinematic, *, K1=80.0, Gamma=10.0,
-                 parameter_set: str = "minimal", p_hat0=None, adapt: bool = True) -> None:
+    def __init__(self, model: Model, kinematic, *, K1=80.0, Gamma=10.0,
+                 parameter_set: str = "minimal", p_hat0=None, adapt: bool = True, sigma: float = 0.0,
+                 e_modification: bool = False, dead_zone: float = 0.0, bounds=None) -> None:
         self.model = model
         self.kinematic = kinematic
         self.parameter_set = parameter_set
@@ -60,6 +73,20 @@ class AdaptiveController:
                 raise ValueError(f"controller.p_hat0: expected {n_p} finite numbers, got {p0.tolist()}")
         self._p0 = p0
         self.adapt = bool(adapt)
+        for name, val in (("sigma", sigma), ("dead_zone", dead_zone)):
+            if not np.isfinite(val) or val < 0:
+                raise ValueError(f"controller.{name}: expected a non-negative number, got {val}")
+        self.sigma, self.e_modification, self.dead_zone = float(sigma), bool(e_modification), float(dead_zone)
+        self.bounds = None
+        if bounds is not None:
+            b = np.asarray(bounds, dtype=float)
+            if b.shape != (2, n_p) or np.any(b[0] > b[1]) or np.any(np.isnan(b)):
+                raise ValueError(f"controller.bounds: expected [lo, hi] of {n_p} numbers each with lo <= hi")
+            if np.any(np.abs(self.Gamma - np.diag(np.diag(self.Gamma))) > 0):
+                raise ValueError("controller.bounds: projection onto a box needs a diagonal Gamma")
+            if np.any(p0 < b[0]) or np.any(p0 > b[1]):
+                raise ValueError("controller.p_hat0: must lie inside controller.bounds")
+            self.bounds = b
 
     def initial_state(self) -> np.ndarray:
         """p_hat(0)."""
@@ -75,15 +102,29 @@ class AdaptiveController:
         """Gains and options, JSON-ready."""
         return {"kind": "backstepping_adaptive", **self.kinematic.describe(), "K1": self.K1.tolist(),
                 "Gamma": self.Gamma.tolist(), "parameter_set": self.parameter_set,
-                "p_hat0": self._p0.tolist(), "adapt": self.adapt,
+                "p_hat0": self._p0.tolist(), "adapt": self.adapt, "sigma": self.sigma,
+                "e_modification": self.e_modification, "dead_zone": self.dead_zone,
+                "bounds": None if self.bounds is None else self.bounds.tolist(),
                 "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD"}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
-        eta_c, eta_c_dot = self.kinematic.command(q, eta, ref)
+        eta_c, eta_c_dot = self.kinematic.command(q, eta, ref, t)
         Y = self.model.regressor(q, eta, eta_c, eta_c_dot, self.parameter_set)
         e = eta - eta_c
         tau_bar = Y @ z - self.K1 @ e
-        z_dot = -self._Gamma_inv @ (Y.T @ e) if self.adapt else np.zeros_like(z)
+        if not self.adapt:
+            return ControlOutput(tau_bar, np.zeros_like(z), eta_c, eta_c_dot, _EMPTY, _EMPTY)
+        update = -(Y.T @ e)
+        if self.dead_zone > 0:
+            ne = float(np.linalg.norm(e))
+            update *= min(1.0, max(0.0, ne / self.dead_zone - 1.0))
+        if self.sigma > 0:
+            leak = self.sigma * (z - self._p0)
+            update -= leak * float(np.linalg.norm(e)) if self.e_modification else leak
+        z_dot = self._Gamma_inv @ update
+        if self.bounds is not None:
+            lo, hi = self.bounds
+            z_dot = np.where(((z >= hi) & (z_dot > 0)) | ((z <= lo) & (z_dot < 0)), 0.0, z_dot)
         return ControlOutput(tau_bar, z_dot, eta_c, eta_c_dot, _EMPTY, _EMPTY)
 
 
@@ -109,7 +150,7 @@ class KnownParameterController:
         return {"kind": "backstepping_known", **self.kinematic.describe(), "K1": self.K1.tolist()}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
-        eta_c, eta_c_dot = self.kinematic.command(q, eta, ref)
+        eta_c, eta_c_dot = self.kinematic.command(q, eta, ref, t)
         mbar, cbar, gbar = self.model.reduced_dynamics(q, eta)
         tau_bar = mbar @ eta_c_dot + cbar @ eta_c + gbar - self.K1 @ (eta - eta_c)
         return ControlOutput(tau_bar, np.zeros(0), eta_c, eta_c_dot, _EMPTY, _EMPTY)

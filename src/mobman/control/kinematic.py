@@ -120,8 +120,9 @@ class BacksteppingKinematic:
             dblocks.append(m.task_jacobian_dot(q, eta)[self.ee_rows])
         return np.vstack(blocks), np.vstack(dblocks)
 
-    def command(self, q: np.ndarray, eta: np.ndarray, ref: RefSample) -> tuple[np.ndarray, np.ndarray]:
-        """Commanded velocity eta_c and its exact time derivative eta_c_dot."""
+    def command(self, q: np.ndarray, eta: np.ndarray, ref: RefSample, t: float | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Commanded velocity eta_c and its exact time derivative eta_c_dot (``t`` unused)."""
         J, J_dot = self.task(q, eta)
         nu, nu_dot = [], []
         if self.base_rows:

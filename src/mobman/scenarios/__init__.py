@@ -27,6 +27,9 @@ _CTRL_KEYS = {
     "computed_torque": {"kind", "Kp", "Kzeta", "Ki", "mismatch"},
 }
 _SIM_KEYS = {"t_final", "dt", "method", "rtol", "atol", "max_step", "substeps"}
+_IMPROVED_KEYS = {"ee_rows", "K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max",
+                  "objective", "k_objective", "joint_limits", "fd_step", "K1", "Gamma", "parameter_set",
+                  "p_hat0", "sigma", "e_modification", "dead_zone", "bounds", "sim"}
 
 
 def _builtin_dir():
@@ -83,8 +86,20 @@ class Scenario:
             return RobotSpec.load(Path(self.source).parent / r["file"])
         return RobotSpec.from_dict(r["spec"])
 
-    def build(self):
-        """Plant model, controller, reference and simulate() keyword arguments."""
+    def build(self, controller: str = "seed"):
+        """Plant model, controller, reference and simulate() keyword arguments.
+
+        Parameters
+        ----------
+        controller : {"seed", "improved"}
+            "seed": the [controller] table, as the thesis specifies it; "improved": the
+            task-priority kinematic level with the (robust) adaptive torque level of the
+            [improved] table.
+        """
+        if controller not in ("seed", "improved"):
+            raise ValueError(f"controller: expected 'seed' or 'improved', got {controller!r}")
+        if controller == "improved":
+            return self._build_improved()
         from mobman.control import AdaptiveController, BacksteppingKinematic, ComputedTorqueController
         from mobman.control import KnownParameterController
         from mobman.model import Model
@@ -105,11 +120,7 @@ class Scenario:
                                         inverse=c.pop("inverse", "dls"), damping=float(c.pop("damping", 0.0)),
                                         gain=c.pop("K", 1.0))
             if kind == "backstepping_adaptive":
-                p0 = c.pop("p_hat0", None)
-                if isinstance(p0, str):
-                    if p0 != "zero":
-                        raise ValueError(f"controller.p_hat0: expected 'zero' or a list of numbers, got {p0!r}")
-                    p0 = None
+                p0 = _p_hat0(c.pop("p_hat0", None))
                 controller = AdaptiveController(ctrl_model, kin, K1=c.pop("K1", 80.0), Gamma=c.pop("Gamma", 10.0),
                                                 parameter_set=c.pop("parameter_set", "minimal"), p_hat0=p0)
             else:
@@ -128,6 +139,46 @@ class Scenario:
         return plant, controller, reference, kwargs
 
 
+def _p_hat0(value):
+    if isinstance(value, str):
+        if value != "zero":
+            raise ValueError(f"controller.p_hat0: expected 'zero' or a list of numbers, got {value!r}")
+        return None
+    return value
+
+
+def _build_improved(self):
+    from mobman.control import AdaptiveController
+    from mobman.control.priority import TaskPriorityKinematic
+    from mobman.model import Model
+    from mobman.reference import Reference
+    from mobman.sim.effects import Effects
+
+    imp = dict(self.data.get("improved") or {})
+    if not imp:
+        raise ValueError(f"scenario {self.name!r}: no [improved] table; --controller improved needs one")
+    robot = self.robot()
+    plant = Model(robot, velocities=self.data.get("model", {}).get("velocities", "wheels"))
+    reference = Reference.from_dict(self.data["reference"])
+    kin_keys = ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max", "objective",
+                "k_objective", "joint_limits", "fd_step")
+    kin_kw = {k: imp[k] for k in kin_keys if k in imp}
+    rows = imp.get("ee_rows") or [r for r in ("x", "y", "z") if f"ee_{r}" in self.data["reference"]]
+    kin = TaskPriorityKinematic(plant, reference, ee_rows=rows, **kin_kw)
+    ad_keys = ("K1", "Gamma", "parameter_set", "sigma", "e_modification", "dead_zone", "bounds")
+    ad_kw = {k: imp[k] for k in ad_keys if k in imp}
+    controller = AdaptiveController(plant, kin, p_hat0=_p_hat0(imp.get("p_hat0", "zero")), **ad_kw)
+    init = self.data["initial"]
+    sim = {**dict(self.data.get("sim", {})), **dict(imp.get("sim", {}))}
+    effects = Effects.from_dict(self.data, plant.n_eta)
+    kwargs = dict(q0=np.asarray(init["q"], float), eta0=np.asarray(init.get("eta", np.zeros(plant.n_eta)), float),
+                  effects=effects if effects.active else None, **sim)
+    return plant, controller, reference, kwargs
+
+
+Scenario._build_improved = _build_improved  # type: ignore[attr-defined]
+
+
 def _validated(data: dict, source: str) -> Scenario:
     errors = []
     unknown = sorted(set(data) - _SECTIONS)
@@ -144,6 +195,8 @@ def _validated(data: dict, source: str) -> Scenario:
                    for k in sorted(set(ctrl) - _CTRL_KEYS[kind])]
     errors += [f"sim.{k}: unknown key (allowed: {', '.join(sorted(_SIM_KEYS))})"
                for k in sorted(set(data.get("sim", {})) - _SIM_KEYS)]
+    errors += [f"improved.{k}: unknown key (allowed: {', '.join(sorted(_IMPROVED_KEYS))})"
+               for k in sorted(set(data.get("improved") or {}) - _IMPROVED_KEYS)]
     rob = data.get("robot", {})
     if isinstance(rob, dict) and not ({"preset", "file", "spec"} & set(rob)):
         errors.append("robot: expected one of preset, file or spec")
