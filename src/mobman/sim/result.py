@@ -113,6 +113,71 @@ class SimResult:
         nfev, wall = meta.pop("nfev"), meta.pop("wall_time")
         return cls(**arrays, status=status, message=message, nfev=nfev, wall_time=wall, metadata=meta)
 
+    # ------------------------------------------------------------------ exports
+    def to_pandas(self):
+        """All arrays as a :class:`pandas.DataFrame` (see :mod:`mobman.export` for column names)."""
+        from mobman.export import to_pandas
+
+        return to_pandas(self)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the arrays as CSV (see :func:`mobman.export.to_csv`)."""
+        from mobman.export import to_csv
+
+        return to_csv(self, path)
+
+    def to_mat(self, path: str | Path) -> Path:
+        """Write a MATLAB .mat file (see :func:`mobman.export.to_mat`)."""
+        from mobman.export import to_mat
+
+        return to_mat(self, path)
+
+    @classmethod
+    def from_mat(cls, path: str | Path) -> "SimResult":
+        """Read a .mat file written by :meth:`to_mat`."""
+        from mobman.export import read_mat
+
+        return read_mat(path)
+
+    @classmethod
+    def from_csv(cls, path: str | Path, metadata: dict | None = None) -> "SimResult":
+        """Read a CSV file written by :meth:`to_csv` (metadata is not in the CSV)."""
+        from mobman.export import read_csv
+
+        return read_csv(path, metadata=metadata)
+
+    # ----------------------------------------------------------------- equality
+    def differences(self, other: "SimResult", *, arrays_only: bool = False) -> list[str]:
+        """What differs from ``other``, one line each (empty if equal).
+
+        Arrays must have equal shapes and equal values (NaN equal to NaN). Unless
+        ``arrays_only``, status, message, nfev, wall_time and metadata must be equal too,
+        metadata compared as JSON (tuples and lists alike).
+        """
+        out = []
+        for k in _ARRAYS:
+            a, b = np.asarray(getattr(self, k)), np.asarray(getattr(other, k))
+            if a.shape != b.shape:
+                out.append(f"{k}: shape {a.shape} vs {b.shape}")
+            elif not np.array_equal(a, b, equal_nan=True):
+                bad = np.flatnonzero(~((a == b) | (np.isnan(a) & np.isnan(b))).ravel())
+                out.append(f"{k}: {bad.size} of {a.size} values differ (first at flat index {bad[0]})")
+        if arrays_only:
+            return out
+        for k in ("status", "message", "nfev", "wall_time"):
+            if getattr(self, k) != getattr(other, k):
+                out.append(f"{k}: {getattr(self, k)!r} vs {getattr(other, k)!r}")
+        ma, mb = (json.loads(json.dumps(m, default=_jsonable, sort_keys=True))
+                  for m in (self.metadata, other.metadata))
+        if ma != mb:
+            keys = sorted(k for k in set(ma) | set(mb) if ma.get(k) != mb.get(k))
+            out.append(f"metadata: differs in {', '.join(keys)}")
+        return out
+
+    def equals(self, other: "SimResult", *, arrays_only: bool = False) -> bool:
+        """True if :meth:`differences` finds nothing."""
+        return not self.differences(other, arrays_only=arrays_only)
+
 
 def _jsonable(x: Any) -> Any:
     if isinstance(x, np.ndarray):
