@@ -87,6 +87,12 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     else:
         add_run_commands(sub)
+    try:
+        from mobman.cli_view import add_view_commands
+    except ImportError:  # pragma: no cover - during development
+        pass
+    else:
+        add_view_commands(sub)
     return parser
 
 

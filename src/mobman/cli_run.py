@@ -17,16 +17,27 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from mobman.cli import CLIError
+    from mobman.progress import progress_bar
     from mobman.runner import run_scenario
     from mobman.scenarios import load_scenario
 
-    scn = load_scenario(args.scenario)
+    try:
+        scn = load_scenario(args.scenario)
+    except ValueError as exc:  # unknown name, missing file, invalid content: a bad argument
+        raise CLIError(str(exc).strip().splitlines()[0]) from None
     formats = ("png", "pdf") if args.pdf else ("png",)
     out = args.out or f"out/{scn.name}"
-    result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats)
+    t_final = float(scn.data.get("sim", {}).get("t_final", 1.0))
+    with progress_bar(t_final, f"run {scn.name}", unit="s", quiet=args.quiet) as bar:
+        result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats, progress=bar.to)
     ee = metrics.get("ee_error") or {}
     summary = {"status": result.status, "message": result.message, "ee_error_final": ee.get("final"),
                "wall_time_s": round(result.wall_time, 3), "nfev": result.nfev, "out": out}
+    if args.report:
+        from mobman.viz.report import write_report
+
+        summary["report"] = str(write_report(out, quiet=args.quiet))
     if not args.quiet:
         print(json.dumps(summary))
     return 0 if result.success else 3
@@ -34,13 +45,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def add_run_commands(sub) -> None:
     """Register ``run`` and ``list`` on the CLI's sub-parsers."""
-    run = sub.add_parser("run", help="run a scenario (built-in name or TOML path)")
+    run = sub.add_parser("run", help="run a scenario (built-in name or TOML path)",
+                         description="Run a scenario and write result.npz, metadata.json, metrics.json and the "
+                                     "figures into its folder. Exit code 3 if the run diverged or failed.")
     run.add_argument("scenario", help="scenario name (see `mobman list`) or path to a scenario TOML file")
     run.add_argument("--out", help="output folder (default out/NAME)")
     run.add_argument("--controller", choices=("seed", "improved"), default="seed",
                      help="seed: the thesis's controller as specified (default)")
     run.add_argument("--pdf", action="store_true", help="also write PDF figures")
-    run.add_argument("--quiet", action="store_true", help="print nothing on success")
+    run.add_argument("--report", action="store_true", help="also write the HTML report (report.html)")
+    run.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")
     run.set_defaults(func=_cmd_run)
     lst = sub.add_parser("list", help="list the built-in scenarios")
     lst.set_defaults(func=_cmd_list)

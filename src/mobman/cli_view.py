@@ -1,0 +1,234 @@
+"""``mobman report``, ``mobman animate``, ``mobman compare`` and ``mobman export csv|mat|parquet``.
+
+Bad arguments (a folder without a run, an unknown scenario, a malformed override) are one
+line on stderr and exit code 2, like argparse's own errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+__all__ = ["add_view_commands"]
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _dpi(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer in [20, 400], got {text!r}") from None
+    if not 20 <= v <= 400:
+        raise argparse.ArgumentTypeError(f"expected an integer in [20, 400], got {text!r}")
+    return v
+
+
+def _assignment(text: str):
+    from mobman.compare import parse_assignment
+
+    try:
+        return parse_assignment(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _run_dir(arg: str) -> Path:
+    from mobman.cli import CLIError
+
+    path = Path(arg)
+    if not path.is_dir():
+        raise CLIError(f"run folder not found: {arg}")
+    if not (path / "result.npz").is_file() or not (path / "metadata.json").is_file():
+        raise CLIError(f"{arg}: not a run folder (no result.npz and metadata.json; write one with `mobman run`)")
+    return path
+
+
+# ---------------------------------------------------------------------------- report
+def _cmd_report(args: argparse.Namespace) -> int:
+    from mobman.viz.report import write_report
+
+    folder = _run_dir(args.dir)
+    path = write_report(folder, output=args.output, animation=not args.no_animation, fps=args.fps,
+                        quiet=args.quiet)
+    if not args.quiet:
+        print(f"wrote {path}")
+    return 0
+
+
+# ---------------------------------------------------------------------------- animate
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from mobman.sim import SimResult
+    from mobman.viz.animate import animate
+
+    from mobman.viz.animate import FORMATS
+
+    folder = _run_dir(args.dir)
+    suffix = Path(args.output).suffix.lstrip(".").lower() if args.output else ""
+    fmt = args.format or (suffix if suffix in FORMATS else "gif")
+    if args.output and suffix != fmt:
+        from mobman.cli import CLIError
+
+        raise CLIError(f"--output {args.output}: expected a .{fmt} file for format {fmt}")
+    out = Path(args.output) if args.output else folder / f"animation.{fmt}"
+    result = SimResult.load(folder)
+    animate(result, out, fmt=fmt, fps=args.fps, speed=args.speed, dpi=args.dpi,
+            max_frames=args.max_frames, quiet=args.quiet)
+    if not args.quiet:
+        print(f"wrote {out}")
+    return 0
+
+
+# ---------------------------------------------------------------------------- compare
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from mobman.cli import CLIError
+    from mobman.compare import M4_PREAMBLE, ItemSpec, compare, m4_items, parse_item, resolve
+    from mobman.progress import progress_bar
+    from mobman.scenarios import load_scenario
+
+    if not args.items and not args.m4:
+        raise CLIError("compare: give at least one run folder or scenario, or --m4")
+    specs: list[ItemSpec] = []
+    try:
+        for text in args.items:
+            spec = parse_item(text)
+            is_run = Path(spec.target).is_dir()
+            if is_run and not (Path(spec.target) / "result.npz").is_file():
+                raise ValueError(f"item {text!r}: a folder without result.npz (not a run folder)")
+            if is_run and spec.overrides:
+                raise ValueError(f"item {text!r}: overrides apply to scenarios, not to saved runs")
+            if not is_run:
+                scn = load_scenario(spec.target)  # fail early on unknown names and bad overrides
+                scn.with_overrides({**dict(args.set_all or []), **spec.overrides})
+            specs.append(spec)
+            if args.set and not is_run:
+                variant = ItemSpec(spec.target, {**spec.overrides, **dict(args.set)})
+                scn.with_overrides({**dict(args.set_all or []), **variant.overrides})
+                specs.append(variant)
+        if args.m4:
+            specs += m4_items(args.m4_base)
+    except ValueError as exc:
+        raise CLIError(str(exc).strip().splitlines()[0]) from None
+    if args.set and all(Path(s.target).is_dir() for s in specs):
+        raise CLIError("--set: applies to scenarios; every item here is a saved run")
+    labels: dict[str, int] = {}
+    for s in specs:  # unique labels
+        name = s.name()
+        labels[name] = labels.get(name, 0) + 1
+        if labels[name] > 1:
+            s.label = f"{name} #{labels[name]}"
+    out = Path(args.out or ("out/m4" if args.m4 and not args.items else "out/compare"))
+    common = dict(args.set_all or [])
+    n = len(specs)
+    items = []
+    for i, spec in enumerate(specs, 1):
+        def bar(label: str, t_final: float, i=i):
+            return progress_bar(t_final, f"[{i}/{n}] {label}", unit="s", quiet=args.quiet)
+        items.append(resolve(spec, out / "runs", common=common, progress=bar))
+    title = "ERRATA M4: computed torque against adaptive control on the chapter-5 robot" if args.m4 \
+        else "Comparison"
+    paths = compare(items, out, formats=("png", "pdf") if args.pdf else ("png",), title=title,
+                    preamble=M4_PREAMBLE if args.m4 else "")
+    if not args.quiet:
+        print(paths["markdown"].read_text().split("\n\nSources:")[0].split("\n\n")[-1])
+        print(f"wrote {paths['markdown']}, {paths['csv']} and {len(paths['figures'])} figures")
+    return 0 if all(it.result.success for it in items) else 3
+
+
+# ---------------------------------------------------------------------------- export
+def _cmd_export_data(args: argparse.Namespace) -> int:
+    from mobman.export import FORMATS, export
+    from mobman.sim import SimResult
+
+    folder = _run_dir(args.dir)
+    out = Path(args.output) if args.output else folder / f"result{FORMATS[args.export_command]}"
+    export(SimResult.load(folder), args.export_command, out)
+    if not args.quiet:
+        print(f"wrote {out}")
+    return 0
+
+
+def _export_subparsers(sub):
+    """The sub-parsers of the existing ``export`` command (None if there is none)."""
+    export = sub.choices.get("export")
+    if export is None:
+        return None
+    for action in export._actions:  # argparse keeps sub-parser actions only here
+        if isinstance(action, argparse._SubParsersAction):
+            return action
+    return None
+
+
+def add_view_commands(sub) -> None:
+    """Register ``report``, ``animate``, ``compare`` and ``export csv|mat|parquet`` on the CLI's sub-parsers."""
+    rep = sub.add_parser("report", help="write a self-contained HTML report of a run folder",
+                         description="Write DIR/report.html: scenario, thesis claims beside this run's values "
+                                     "(seed cases), metrics, every figure and an animation, all embedded; "
+                                     "it opens in any browser with no server and no network.")
+    rep.add_argument("dir", help="run folder written by `mobman run`")
+    rep.add_argument("-o", "--output", help="report file (default DIR/report.html)")
+    rep.add_argument("--no-animation", action="store_true", help="leave the animation out (faster)")
+    rep.add_argument("--fps", type=_positive, default=10.0, help="frame rate of the embedded animation (default 10)")
+    rep.add_argument("--quiet", action="store_true", help="print nothing, no progress bar")
+    rep.set_defaults(func=_cmd_report)
+
+    ani = sub.add_parser("animate", help="animate a run folder (GIF or MP4)",
+                         description="Top view (base footprint with heading and wheels, arm projection, "
+                                     "end-effector path against the reference) and a 3D view.")
+    ani.add_argument("dir", help="run folder written by `mobman run`")
+    ani.add_argument("--format", choices=("gif", "mp4"), default=None,
+                     help="gif (Pillow) or mp4 (imageio-ffmpeg); default: from --output, else gif")
+    ani.add_argument("--fps", type=_positive, default=20.0, help="frames per second of video (default 20)")
+    ani.add_argument("--speed", type=_positive, default=1.0,
+                     help="simulated seconds per second of video (default 1: real time)")
+    ani.add_argument("--dpi", type=_dpi, default=80, help="resolution; 80 gives 800 x 400 pixels (default)")
+    ani.add_argument("--max-frames", type=lambda s: int(_positive(s)), default=None,
+                     help="cap on the number of frames (plays faster)")
+    ani.add_argument("-o", "--output", help="output file (default DIR/animation.FORMAT)")
+    ani.add_argument("--quiet", action="store_true", help="print nothing, no progress bar")
+    ani.set_defaults(func=_cmd_animate)
+
+    cmp_ = sub.add_parser(
+        "compare", help="overlay runs or scenarios and tabulate their metrics",
+        description="Compare run folders and scenarios. A scenario item may carry its own overrides: "
+                    "case1@controller.K1=250@sim.t_final=5. --set KEY=VALUE adds, for each scenario item, a "
+                    "variant with those overrides (so `compare case1 --set controller.K1=250` compares the "
+                    "two); --set-all KEY=VALUE applies to every scenario run. Writes comparison.md, "
+                    "comparison.csv, comparison.json and overlay figures into --out.")
+    cmp_.add_argument("items", nargs="*", metavar="RUN_OR_SCENARIO",
+                      help="run folder, scenario name or TOML file, optionally with @KEY=VALUE overrides")
+    cmp_.add_argument("--set", action="append", type=_assignment, metavar="KEY=VALUE",
+                      help="overrides of a variant run of each scenario item (repeatable)")
+    cmp_.add_argument("--set-all", action="append", type=_assignment, metavar="KEY=VALUE",
+                      help="overrides applied to every scenario run, e.g. sim.t_final=2 (repeatable)")
+    cmp_.add_argument("--m4", action="store_true",
+                      help="add the ERRATA M4 comparison: computed-torque and adaptive torque levels on the "
+                           "chapter-5 robot and case 1's reference, exact and 30%% mismatched parameters")
+    cmp_.add_argument("--m4-base", default="case1", help="seed case whose robot and reference --m4 uses (case1)")
+    cmp_.add_argument("--out", help="output folder (default out/compare, or out/m4 with --m4 alone)")
+    cmp_.add_argument("--pdf", action="store_true", help="also write PDF figures")
+    cmp_.add_argument("--quiet", action="store_true", help="print nothing, no progress bars")
+    cmp_.set_defaults(func=_cmd_compare)
+
+    esub = _export_subparsers(sub)
+    if esub is not None:
+        from mobman.export import FORMATS
+
+        helps = {"csv": "write a run's arrays as CSV (one row per sample)",
+                 "mat": "write a run as a MATLAB .mat file (scipy.io.savemat)",
+                 "parquet": "write a run's arrays as Parquet (needs pyarrow)"}
+        for fmt in FORMATS:
+            p = esub.add_parser(fmt, help=helps[fmt])
+            p.add_argument("dir", help="run folder written by `mobman run`")
+            p.add_argument("-o", "--output", help=f"output file (default DIR/result{FORMATS[fmt]})")
+            p.add_argument("--quiet", action="store_true", help="print nothing")
+            p.set_defaults(func=_cmd_export_data)
