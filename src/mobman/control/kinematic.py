@@ -44,7 +44,11 @@ def inverse_and_derivative(J: np.ndarray, J_dot: np.ndarray, method: str, dampin
     if method == "exact":
         if m != n:
             raise ValueError(f"inverse: 'exact' needs a square task Jacobian, got {m}x{n}")
-        inv = np.linalg.inv(J)
+        try:
+            inv = np.linalg.inv(J)
+        except np.linalg.LinAlgError:
+            raise ValueError("inverse: 'exact' inverse of a singular task Jacobian (rank "
+                             f"{np.linalg.matrix_rank(J)} < {m}); use 'dls' or 'pinv'") from None
         return inv, -inv @ J_dot @ inv
     if method == "dls":
         S = J @ J.T + damping ** 2 * np.eye(m)

@@ -14,7 +14,6 @@ import time
 from typing import Any, Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from mobman.control.base import Controller
 from mobman.model import Model
@@ -54,16 +53,12 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
     """
     nq, ne = plant.nq, plant.n_eta
     p = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
-    names = ["q", "eta", "z"]
+    check = state_check(nq, ne, bound)
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         if counter is not None:
             counter[0] += 1
-        if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > bound:
-            bad = int(np.argmax(~np.isfinite(x) | (np.abs(x) > bound)))
-            part = 0 if bad < nq else (1 if bad < nq + ne else 2)
-            off = (0, nq, nq + ne)[part]
-            raise Diverged(t, f"{names[part]}[{bad - off}] = {x[bad]:.6g}")
+        check(t, x)
         q, eta, z = x[:nq], x[nq:nq + ne], x[nq + ne:]
         if effects is None:
             out = controller(t, q, eta, z, reference(t))
@@ -80,7 +75,24 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
     return rhs
 
 
-def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress=None) -> tuple[np.ndarray, int, str]:
+def state_check(nq: int, ne: int, bound: float) -> Callable[[float, np.ndarray], None]:
+    """A function raising :class:`Diverged`, naming the quantity, for a non-finite or
+    out-of-bounds closed-loop state x = [q, eta, z]."""
+    names = ("q", "eta", "z")
+
+    def check(t: float, x: np.ndarray) -> None:
+        if np.all(np.isfinite(x)) and (x.size == 0 or float(np.max(np.abs(x))) <= bound):
+            return
+        bad = int(np.argmax(~np.isfinite(x) | (np.abs(x) > bound)))
+        part = 0 if bad < nq else (1 if bad < nq + ne else 2)
+        off = (0, nq, nq + ne)[part]
+        raise Diverged(t, f"{names[part]}[{bad - off}] = {x[bad]:.6g}")
+
+    return check
+
+
+def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress, check
+         ) -> tuple[np.ndarray, int, str]:
     xs = np.empty((grid.size, x0.size))
     xs[0] = x0
     x = x0.copy()
@@ -95,6 +107,7 @@ def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress=None) ->
                 k4 = rhs(t + h, x + h * k3)
                 x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 t += h
+                check(t, x)
         except Diverged as exc:
             return xs[:k + 1], k + 1, str(exc)
         xs[k + 1] = x
@@ -103,32 +116,45 @@ def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress=None) ->
     return xs, grid.size, ""
 
 
-def _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk: float, progress=None) -> tuple[np.ndarray, int, str]:
-    out = [x0[None, :]]
-    x = x0
-    k = 0
-    n = grid.size
-    while k < n - 1:
-        # integrate over a chunk of the grid so that a divergence keeps earlier chunks
-        k_end = k + 1
-        while k_end < n - 1 and grid[k_end + 1] - grid[k] <= chunk + 1e-12:
-            k_end += 1
-        seg = grid[k:k_end + 1]
+def _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check
+           ) -> tuple[np.ndarray, int, str]:
+    """Step scipy's solver by hand, filling the grid from its dense output as it goes, so
+    that a divergence keeps every grid sample reached before it."""
+    from scipy.integrate import DOP853, LSODA, RK45  # noqa: I001
+
+    solver_cls = {"RK45": RK45, "DOP853": DOP853, "LSODA": LSODA}[method]
+    xs = np.empty((grid.size, x0.size))
+    xs[0] = x0
+    dt = float(grid[1] - grid[0]) if grid.size > 1 else 1.0
+    k = 1
+    solver = solver_cls(rhs, grid[0], x0, grid[-1], rtol=rtol, atol=atol, max_step=max_step)
+    cap = max_step
+    while k < grid.size:
+        t_old, y_old = solver.t, solver.y.copy()
         try:
-            sol = solve_ivp(rhs, (seg[0], seg[-1]), x, method=method, t_eval=seg, rtol=rtol, atol=atol,
-                            max_step=max_step)
+            msg = solver.step()
+            if solver.status == "failed":
+                return xs[:k], k, f"integrator failed at t = {solver.t:.6g} s: {msg}"
+            t_new = solver.t
+            if grid[k] <= t_new:
+                dense = solver.dense_output()
+                while k < grid.size and grid[k] <= t_new + 1e-12 * max(1.0, abs(t_new)):
+                    x = dense(grid[k])
+                    check(float(grid[k]), x)
+                    xs[k] = x
+                    k += 1
+                if progress is not None:
+                    progress(float(t_new))
         except Diverged as exc:
-            return np.vstack(out), sum(len(o) for o in out), str(exc)
-        if sol.status != 0 or sol.y.shape[1] != seg.size:
-            ys = sol.y.T[1:]
-            out.append(ys)
-            return np.vstack(out), sum(len(o) for o in out), f"integrator failed: {sol.message}"
-        out.append(sol.y.T[1:])
-        x = sol.y[:, -1]
-        k = k_end
-        if progress is not None:
-            progress(grid[k])
-    return np.vstack(out), n, ""
+            # a trial step hit the divergence: retry from the last accepted state with
+            # shorter steps until the divergence is located within one output interval
+            span = exc.t - t_old
+            if span > dt and np.isfinite(span):
+                cap = min(cap, max(span / 4, dt / 4))
+                solver = solver_cls(rhs, t_old, y_old, grid[-1], rtol=rtol, atol=atol, max_step=cap)
+                continue
+            return xs[:k], k, str(exc)
+    return xs, grid.size, ""
 
 
 def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: Any, eta0: Any = None,
@@ -191,11 +217,11 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     rhs = closed_loop_rhs(plant, controller, reference, plant_params=p_plant, bound=bound, counter=counter,
                           effects=effects)
     t0 = time.perf_counter()
+    check = state_check(nq, ne, bound)
     if method == "RK4":
-        xs, n_ok, msg = _rk4(rhs, x0, grid, int(substeps), progress)
+        xs, n_ok, msg = _rk4(rhs, x0, grid, int(substeps), progress, check)
     else:
-        xs, n_ok, msg = _scipy(rhs, x0, grid, method, rtol, atol, max_step, chunk=max(1.0, dt),
-                               progress=progress)
+        xs, n_ok, msg = _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check)
     wall = time.perf_counter() - t0
     status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
     if msg:
