@@ -36,6 +36,9 @@ def test_parse_assignment_and_item():
     assert spec.target == "case1" and spec.overrides == {"controller.K1": 250, "sim.t_final": 0.5}
     assert spec.name() == "case1 [controller.K1=250, sim.t_final=0.5]"
     assert parse_item("case1").overrides == {}
+    imp = parse_item("case1@improved@sim.t_final=1")
+    assert imp.controller == "improved" and imp.overrides == {"sim.t_final": 1}
+    assert imp.name() == "case1 (improved) [sim.t_final=1]"
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +121,8 @@ def test_cli_compare_m4_short(tmp_path, capsys):
     (["compare", "{run}@controller.K1=3"], "overrides apply to scenarios"),
     (["compare", "{run}", "--set", "controller.K1=3"], "--set"),
     (["compare", "case1", "--m4-base", "mbc", "--m4"], "adaptive"),
+    (["compare", "mbc@improved"], "no [improved] table"),
+    (["compare", "{run}@improved"], "overrides apply to scenarios"),
 ])
 def test_cli_compare_bad_arguments_return_2(argv, needle, saved_run, tmp_path, capsys):
     (tmp_path / "empty").mkdir()

@@ -104,14 +104,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             is_run = Path(spec.target).is_dir()
             if is_run and not (Path(spec.target) / "result.npz").is_file():
                 raise ValueError(f"item {text!r}: a folder without result.npz (not a run folder)")
-            if is_run and spec.overrides:
+            if is_run and (spec.overrides or spec.controller != "seed"):
                 raise ValueError(f"item {text!r}: overrides apply to scenarios, not to saved runs")
             if not is_run:
                 scn = load_scenario(spec.target)  # fail early on unknown names and bad overrides
                 scn.with_overrides({**dict(args.set_all or []), **spec.overrides})
+                if spec.controller == "improved" and not scn.data.get("improved"):
+                    raise ValueError(f"item {text!r}: scenario {scn.name!r} has no [improved] table")
             specs.append(spec)
             if args.set and not is_run:
-                variant = ItemSpec(spec.target, {**spec.overrides, **dict(args.set)})
+                variant = ItemSpec(spec.target, {**spec.overrides, **dict(args.set)}, controller=spec.controller)
                 scn.with_overrides({**dict(args.set_all or []), **variant.overrides})
                 specs.append(variant)
         if args.m4:
@@ -200,7 +202,8 @@ def add_view_commands(sub) -> None:
     cmp_ = sub.add_parser(
         "compare", help="overlay runs or scenarios and tabulate their metrics",
         description="Compare run folders and scenarios. A scenario item may carry its own overrides: "
-                    "case1@controller.K1=250@sim.t_final=5. --set KEY=VALUE adds, for each scenario item, a "
+                    "case1@controller.K1=250@sim.t_final=5, and @improved runs the scenario's improved "
+                    "controller ([improved] table). --set KEY=VALUE adds, for each scenario item, a "
                     "variant with those overrides (so `compare case1 --set controller.K1=250` compares the "
                     "two); --set-all KEY=VALUE applies to every scenario run. Writes comparison.md, "
                     "comparison.csv, comparison.json and overlay figures into --out.")

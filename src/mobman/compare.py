@@ -24,6 +24,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from mobman._io import atomic_write_bytes, atomic_write_text
+from mobman.runner import CONTROLLER_CHOICES
 from mobman.sim.result import SimResult
 
 if sys.version_info >= (3, 11):
@@ -47,6 +48,7 @@ class ItemSpec:
     label: str | None = None
     scenario: Any = None            # a ready Scenario (used instead of target when given)
     note: str = ""
+    controller: str = "seed"        # "seed" or "improved" (run_scenario's controller choice)
 
     def name(self) -> str:
         """The label, or one made of the target and the overrides."""
@@ -54,6 +56,8 @@ class ItemSpec:
             return self.label
         base = Path(self.target).name if Path(self.target).is_dir() else Path(self.target).stem \
             if self.target.endswith(".toml") else self.target
+        if self.controller != "seed":
+            base += f" ({self.controller})"
         if not self.overrides:
             return base
         return base + " [" + ", ".join(f"{k}={_short(v)}" for k, v in self.overrides.items()) + "]"
@@ -104,13 +108,25 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 
 def parse_item(text: str) -> ItemSpec:
-    """``"case1@controller.K1=250@sim.t_final=5"`` -> ItemSpec (a plain name or folder has no ``@``)."""
+    """``"case1@controller.K1=250@sim.t_final=5"`` -> ItemSpec (a plain name or folder has no ``@``).
+
+    ``@improved`` (or ``@seed``) picks the controller of the scenario's [improved] table
+    (or its [controller] table, the default), as ``mobman run --controller`` does.
+    """
     if not text or text.startswith("@"):
         raise ValueError(f"item {text!r}: expected a run folder or a scenario, optionally followed by @KEY=VALUE")
     if Path(text).exists():
         return ItemSpec(text)
     target, *assignments = text.split("@")
-    return ItemSpec(target, dict(parse_assignment(a) for a in assignments))
+    controller = "seed"
+    overrides = {}
+    for a in assignments:
+        if a in CONTROLLER_CHOICES:
+            controller = a
+        else:
+            key, value = parse_assignment(a)
+            overrides[key] = value
+    return ItemSpec(target, overrides, controller=controller)
 
 
 # ------------------------------------------------------------------------ running
@@ -132,7 +148,7 @@ def resolve(spec: ItemSpec, runs_dir: Path | None, *, common: dict[str, Any] | N
     if spec.scenario is None and path.is_dir():
         if not (path / "result.npz").is_file():
             raise ValueError(f"item {spec.target!r}: a folder without result.npz (not a run folder)")
-        if spec.overrides:
+        if spec.overrides or spec.controller != "seed":
             raise ValueError(f"item {spec.target!r}: overrides apply to scenarios, not to saved runs")
         result = SimResult.load(path)
         mfile = path / "metrics.json"
@@ -149,11 +165,12 @@ def resolve(spec: ItemSpec, runs_dir: Path | None, *, common: dict[str, Any] | N
     t_final = float(scn.data.get("sim", {}).get("t_final", 1.0))
     cb = progress(label, t_final) if progress is not None else None
     try:
-        result, metrics = run_scenario(scn, folder, figures=False, progress=getattr(cb, "to", cb))
+        result, metrics = run_scenario(scn, folder, controller=spec.controller, figures=False,
+                                       progress=getattr(cb, "to", cb))
     finally:
         if hasattr(cb, "close"):
             cb.close()
-    src = f"scenario {scn.name}" + (f" with {', '.join(f'{k}={_short(v)}' for k, v in overrides.items())}"
+    src = f"scenario {scn.name}" + (" with the improved controller" if spec.controller == "improved" else "") + (f" with {', '.join(f'{k}={_short(v)}' for k, v in overrides.items())}"
                                     if overrides else "")
     return Item(label, result, metrics, src, folder, spec.note)
 
@@ -168,14 +185,9 @@ def _get(d: dict | None, *keys: str) -> Any:
     return d
 
 
-def _param_note(item: Item) -> str:
-    return item.note
-
-
 COLUMNS: list[tuple[str, Callable[[Item], Any]]] = [
     ("run", lambda it: it.label),
     ("controller", lambda it: _get(it.result.metadata, "controller", "kind")),
-    ("parameters", _param_note),
     ("status", lambda it: it.result.status),
     ("EE err max after 2 s [m]", lambda it: _get(it.metrics, "ee_error", "max_after", "2")),
     ("EE err max after 5 s [m]", lambda it: _get(it.metrics, "ee_error", "max_after", "5")),
@@ -189,6 +201,10 @@ COLUMNS: list[tuple[str, Callable[[Item], Any]]] = [
     ("torque TV [N m]", lambda it: _get(it.metrics, "torque", "total_variation")),
     ("wall time [s]", lambda it: it.result.wall_time),
 ]
+
+
+#: Columns left out of the Markdown table (they stay in the CSV): wall times depend on the machine and load.
+MARKDOWN_SKIP = ("wall time [s]",)
 
 
 def metrics_rows(items: Sequence[Item]) -> tuple[list[str], list[list[Any]]]:
@@ -349,14 +365,16 @@ def compare(items: Sequence[Item], out_dir: str | Path, *, formats: Sequence[str
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     header, rows = metrics_rows(items)
+    keep = [j for j, h in enumerate(header) if h not in MARKDOWN_SKIP]
     md = [f"# {title}\n"]
     if preamble:
         md.append(preamble.strip() + "\n")
-    md.append(rows_to_markdown(header, rows))
+    md.append(rows_to_markdown([header[j] for j in keep], [[r[j] for j in keep] for r in rows]))
     md.append("\nSources:\n")
     md += [f"- {it.label}: {it.source}" + (f" ({it.note})" if it.note else "") for it in items]
-    md.append("\nErrors are Euclidean norms; `max after T` is the largest error over t >= T; "
-              "TV is the total variation of the torques.\n")
+    md.append("\nErrors are Euclidean norms; `max after T` is the largest error over t >= T; eta errors are in "
+              "rad/s (wheel and joint rates); TV is the total variation of the torques; wall times are in "
+              "comparison.csv.\n")
     paths = {"markdown": out / "comparison.md", "csv": out / "comparison.csv", "json": out / "comparison.json"}
     atomic_write_text(paths["markdown"], "\n".join(md))
     atomic_write_text(paths["csv"], rows_to_csv(header, rows))
