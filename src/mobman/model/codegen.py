@@ -24,7 +24,7 @@ from mobman._io import atomic_write_text
 
 __all__ = ["Output", "generate_function", "cache_dir", "load_module", "GENERATOR_VERSION"]
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 
 def cache_dir() -> Path:

@@ -218,13 +218,17 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
 
     def define_frame(i: int, rot_expr: se.DenseMatrix, org_expr: se.DenseMatrix,
                      moved_by: list[tuple[int, se.DenseMatrix, se.DenseMatrix | None]]):
-        rs = _mat(3, 3, lambda a, b: se.Symbol(f"R{i}_{a}{b}"))
-        os_ = se.DenseMatrix([se.Symbol(f"o{i}_{a}") for a in range(3)])
+        # entries that are constant (e.g. the base's vertical axis) stay numbers
+        const = lambda e: isinstance(e, se.Number)  # noqa: E731
+        rs = _mat(3, 3, lambda a, b: rot_expr[a, b] if const(rot_expr[a, b]) else se.Symbol(f"R{i}_{a}{b}"))
+        os_ = se.DenseMatrix([org_expr[a] if const(org_expr[a]) else se.Symbol(f"o{i}_{a}") for a in range(3)])
         for a in range(3):
             for b in range(3):
-                sm.defs.append((rs[a, b], rot_expr[a, b]))
+                if not const(rot_expr[a, b]):
+                    sm.defs.append((rs[a, b], rot_expr[a, b]))
         for a in range(3):
-            sm.defs.append((os_[a], org_expr[a]))
+            if not const(org_expr[a]):
+                sm.defs.append((os_[a], org_expr[a]))
         for k, w, pivot in moved_by:
             dr = _skew(w) * rs if w is not None else se.zeros(3, 3)
             if pivot is None:       # translation coordinate: w is the direction
@@ -234,11 +238,10 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
                 do = _cross(w, os_ - pivot)
             for a in range(3):
                 for b in range(3):
-                    if dr[a, b] != 0:
+                    if dr[a, b] != 0 and isinstance(rs[a, b], se.Symbol):
                         deriv.setdefault(rs[a, b], {})[k] = dr[a, b]
-                deriv.setdefault(os_[a], {})
-                if do[a] != 0:
-                    deriv[os_[a]][k] = do[a]
+                if do[a] != 0 and isinstance(os_[a], se.Symbol):
+                    deriv.setdefault(os_[a], {})[k] = do[a]
         sm.frames.append((rs, os_))
         return rs, os_
 
@@ -250,7 +253,7 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
     for a in range(3):
         for b in range(3):
             d = (_skew(ez) * rb)[a, b]
-            if d != 0:
+            if d != 0 and isinstance(rb[a, b], se.Symbol):
                 deriv.setdefault(rb[a, b], {})[2] = d
     base_moves = [(2, ez, ob)]
     r_par = rb * _nummat(rpy_matrix(*robot.mount_rpy))
@@ -267,7 +270,7 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
         for a in range(3):
             for b in range(3):
                 d = (_skew(w) * ri)[a, b]
-                if d != 0:
+                if d != 0 and isinstance(ri[a, b], se.Symbol):
                     deriv.setdefault(ri[a, b], {})[3 + i] = d
         axes.append(w)
         pivots.append(oi)
