@@ -58,8 +58,12 @@ def test_fd_stencil_matches_closed_form_derivative_of_seed_law(model, ref):
         t = rng.uniform(0, 10)
         qd = model.constraint_basis(q) @ eta
         exact = kin.command(q, eta, ref(t))[1]
-        fd = _fd_stencil(lambda s: kin.command(q + s * qd, eta, ref(t + s))[0], 1e-3)
-        assert np.linalg.norm(fd - exact) <= 1e-9 * max(1.0, np.linalg.norm(exact))
+        f = lambda s: kin.command(q + s * qd, eta, ref(t + s))[0]  # noqa: E731
+        fd4 = _fd_stencil(f, 1e-3)
+        fd2 = (f(1e-5) - f(-1e-5)) / 2e-5
+        scale = max(1.0, np.linalg.norm(exact))
+        assert np.linalg.norm(fd4 - exact) <= 1e-9 * scale
+        assert np.linalg.norm(fd2 - exact) <= 1e-8 * scale
 
 
 def test_priority_eta_c_dot_is_the_time_derivative(model, ref):

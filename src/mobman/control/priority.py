@@ -21,9 +21,10 @@ turning the base does not swing the end effector. An optional tertiary objective
 (manipulability or joint-limit distance, gradient projection) uses what freedom is left.
 
 eta_c_dot: eta_c is a smooth function f(q, t) of the configuration and time, so
-eta_c_dot = d/ds f(q + s H(q) eta, t + s) at s = 0, evaluated by a fourth-order central
-difference with step ``fd_step`` (truncation error O(h^4), about 1e-12 relative for the
-default h = 1e-3; tests compare it with the closed-form derivative of the seed law).
+eta_c_dot = d/ds f(q + s H(q) eta, t + s) at s = 0, evaluated by a central difference:
+second order with h = 1e-5 by default (truncation and round-off both about 1e-10 relative),
+or fourth order with h = 1e-3 (about 1e-12). Tests apply the same differences to the seed
+law, whose derivative is in closed form, and find agreement to 1e-9 relative.
 """
 
 from __future__ import annotations
@@ -93,14 +94,19 @@ class TaskPriorityKinematic:
     objective : {"none", "manipulability", "joint_limits"}
         Tertiary objective; ``k_objective`` its gain, ``joint_limits`` ((lo, hi) per arm
         joint) for "joint_limits".
-    fd_step : float
-        Step of the fourth-order difference giving eta_c_dot.
+    fd_step : float, optional
+        Step of the central difference giving eta_c_dot (default 1e-5 for order 2,
+        1e-3 for order 4).
+    fd_order : {2, 4}
+        Order of that difference (2: two extra evaluations, error about 1e-10
+        relative; 4: four, about 1e-12).
     """
 
     def __init__(self, model: Model, reference: Reference, *, ee_rows=("x", "y", "z"), K: float = 2.0,
                  K_theta: float = 2.0, w_speed: float = 0.0, w_heading: float = 1.0, w_yaw: float = 1.0,
                  epsilon: float = 0.05, lambda_max: float = 0.05, objective: str = "none",
-                 k_objective: float = 0.0, joint_limits=None, fd_step: float = 1e-3) -> None:
+                 k_objective: float = 0.0, joint_limits=None, fd_step: float | None = None,
+                 fd_order: int = 2) -> None:
         rows = tuple(ee_rows)
         if not rows or any(r not in ("x", "y", "z") for r in rows) or len(set(rows)) != len(rows):
             raise ValueError(f"ee_rows: expected distinct entries of ('x', 'y', 'z'), got {list(rows)}")
@@ -111,7 +117,7 @@ class TaskPriorityKinematic:
             raise ValueError(f"objective: expected 'none', 'manipulability' or 'joint_limits', got {objective!r}")
         for name, val in (("K", K), ("K_theta", K_theta), ("w_speed", w_speed), ("w_heading", w_heading),
                           ("w_yaw", w_yaw), ("epsilon", epsilon), ("lambda_max", lambda_max),
-                          ("k_objective", k_objective), ("fd_step", fd_step)):
+                          ("k_objective", k_objective)):
             if not np.isfinite(val) or val < 0:
                 raise ValueError(f"{name}: expected a non-negative number, got {val}")
         self.model = model
@@ -122,7 +128,13 @@ class TaskPriorityKinematic:
         self.w = np.array([w_speed, w_heading, w_yaw], dtype=float)
         self.epsilon, self.lambda_max = float(epsilon), float(lambda_max)
         self.objective, self.k_objective = objective, float(k_objective)
-        self.fd_step = float(fd_step)
+        if fd_order not in (2, 4):
+            raise ValueError(f"fd_order: expected 2 or 4, got {fd_order!r}")
+        if fd_step is None:
+            fd_step = 1e-5 if fd_order == 2 else 1e-3
+        if not np.isfinite(fd_step) or fd_step <= 0:
+            raise ValueError(f"fd_step: expected a positive number, got {fd_step}")
+        self.fd_step, self.fd_order = float(fd_step), int(fd_order)
         if objective == "joint_limits":
             lim = np.asarray(joint_limits, dtype=float)
             if lim.shape != (model.nq - 3, 2) or np.any(lim[:, 1] <= lim[:, 0]):
@@ -144,7 +156,8 @@ class TaskPriorityKinematic:
         """Options, JSON-ready."""
         return {"kinematic": "task_priority", "ee_rows": list(self.rows), "K": self.K, "K_theta": self.K_theta,
                 "w_speed_heading_yaw": self.w.tolist(), "epsilon": self.epsilon, "lambda_max": self.lambda_max,
-                "objective": self.objective, "k_objective": self.k_objective, "fd_step": self.fd_step}
+                "objective": self.objective, "k_objective": self.k_objective, "fd_step": self.fd_step,
+                "fd_order": self.fd_order}
 
     # ------------------------------------------------------------------
     def _objective_grad(self, q: np.ndarray) -> np.ndarray:
@@ -210,10 +223,11 @@ class TaskPriorityKinematic:
         return eta
 
     def command(self, q: np.ndarray, eta: np.ndarray, ref: RefSample, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """eta_c and eta_c_dot (fourth-order difference along (H eta, 1))."""
+        """eta_c and eta_c_dot (central difference along (H eta, 1))."""
         eta_c = self.velocity(q, t, ref)
         qd = self.model.constraint_basis(q) @ eta
         h = self.fd_step
         f = lambda s: self.velocity(q + s * qd, t + s)  # noqa: E731
-        eta_c_dot = (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)
-        return eta_c, eta_c_dot
+        if self.fd_order == 2:
+            return eta_c, (f(h) - f(-h)) / (2 * h)
+        return eta_c, (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)

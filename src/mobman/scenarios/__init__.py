@@ -28,8 +28,8 @@ _CTRL_KEYS = {
 }
 _SIM_KEYS = {"t_final", "dt", "method", "rtol", "atol", "max_step", "substeps"}
 _IMPROVED_KEYS = {"ee_rows", "K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max",
-                  "objective", "k_objective", "joint_limits", "fd_step", "K1", "Gamma", "parameter_set",
-                  "p_hat0", "sigma", "e_modification", "dead_zone", "bounds", "sim"}
+                  "objective", "k_objective", "joint_limits", "fd_step", "fd_order", "K1", "Gamma", "parameter_set",
+                  "p_hat0", "sigma", "e_modification", "dead_zone", "bounds", "sim", "torque", "nominal"}
 
 
 def _builtin_dir():
@@ -142,7 +142,8 @@ class Scenario:
 def _p_hat0(value):
     if isinstance(value, str):
         if value != "zero":
-            raise ValueError(f"controller.p_hat0: expected 'zero' or a list of numbers, got {value!r}")
+            raise ValueError(f"controller.p_hat0: expected 'zero', 'nominal' (improved only) or a list of "
+                             f"numbers, got {value!r}")
         return None
     return value
 
@@ -161,13 +162,36 @@ def _build_improved(self):
     plant = Model(robot, velocities=self.data.get("model", {}).get("velocities", "wheels"))
     reference = Reference.from_dict(self.data["reference"])
     kin_keys = ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max", "objective",
-                "k_objective", "joint_limits", "fd_step")
+                "k_objective", "joint_limits", "fd_step", "fd_order")
     kin_kw = {k: imp[k] for k in kin_keys if k in imp}
     rows = imp.get("ee_rows") or [r for r in ("x", "y", "z") if f"ee_{r}" in self.data["reference"]]
     kin = TaskPriorityKinematic(plant, reference, ee_rows=rows, **kin_kw)
-    ad_keys = ("K1", "Gamma", "parameter_set", "sigma", "e_modification", "dead_zone", "bounds")
-    ad_kw = {k: imp[k] for k in ad_keys if k in imp}
-    controller = AdaptiveController(plant, kin, p_hat0=_p_hat0(imp.get("p_hat0", "zero")), **ad_kw)
+    # the controller's own model: the plant's robot, or a nominal robot (preset overrides)
+    ctrl_model = plant
+    if imp.get("nominal") is not None:
+        rob = self.data["robot"]
+        if "preset" not in rob:
+            raise ValueError("improved.nominal: needs robot.preset (nominal = the preset with these overrides)")
+        from mobman import robots
+
+        ctrl_model = Model(robots.get(rob["preset"], **dict(imp["nominal"])), velocities=plant.velocities)
+        kin = TaskPriorityKinematic(ctrl_model, reference, ee_rows=rows, **kin_kw)
+    torque = imp.get("torque", "adaptive")
+    if torque == "known":
+        from mobman.control import KnownParameterController
+
+        controller = KnownParameterController(ctrl_model, kin, K1=imp.get("K1", 80.0))
+    elif torque == "adaptive":
+        ad_keys = ("K1", "Gamma", "parameter_set", "sigma", "e_modification", "dead_zone", "bounds")
+        ad_kw = {k: imp[k] for k in ad_keys if k in imp}
+        p0 = imp.get("p_hat0", "zero")
+        if isinstance(p0, str) and p0 == "nominal":
+            p0 = ctrl_model.parameter_vector(ad_kw.get("parameter_set", "minimal"))
+        else:
+            p0 = _p_hat0(p0)
+        controller = AdaptiveController(ctrl_model, kin, p_hat0=p0, **ad_kw)
+    else:
+        raise ValueError(f"improved.torque: expected 'adaptive' or 'known', got {torque!r}")
     init = self.data["initial"]
     sim = {**dict(self.data.get("sim", {})), **dict(imp.get("sim", {}))}
     effects = Effects.from_dict(self.data, plant.n_eta)
