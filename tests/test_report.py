@@ -69,7 +69,8 @@ def test_report_has_scenario_metrics_and_claims(report):
     for needle in ("Scenario", "Robot", "thesis_5dof", "Reference (expressions of t)", "0.1 + 0.05*sin(t)",
                    "Controller and gains", "damping", "Integrator", "RK45", "Metrics", "end-effector error",
                    "torque peak", "Thesis claims beside this run (case1)", "around 2 seconds",
-                   "n/a (run ends at 1 s, before 2 s)"):
+                   "n/a (run ends at 1 s, before 2 s)", "Reference check: <b>infeasible</b>",
+                   "workspace boundary"):
         assert needle in text, needle
     # a shortened run says that it is not the seed case
     assert re.search(r"differs from the seed case case1 in\s*<code>sim.t_final</code>", text)

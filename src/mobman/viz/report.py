@@ -184,14 +184,16 @@ def _scenario_section(result: SimResult) -> str:
         cols.append("<div><h3>Initial state</h3>" + _table(("", "value"), irows) + "</div>")
     parts.append('<div class="cols">' + "".join(cols) + "</div>")
     cols = []
-    ctrl = data.get("controller") or {}
+    improved = meta.get("controller_choice") == "improved"
+    ctrl = (data.get("improved") if improved else data.get("controller")) or {}
     as_run = meta.get("controller") or {}
     if ctrl or as_run:
         crow = [(k, _compact(v)) for k, v in ctrl.items()]
         shown = set(ctrl)
         crow += [(f"{k} (as run)", _compact(v)) for k, v in as_run.items()
                  if k not in shown and k != "kind" and v not in (None, False, 0.0, [], "")]
-        cols.append("<div><h3>Controller and gains</h3>" + _table(("gain / option", "value"), crow) + "</div>")
+        head = "Controller and gains" + (" (improved: the [improved] table)" if improved else "")
+        cols.append(f"<div><h3>{_e(head)}</h3>" + _table(("gain / option", "value"), crow) + "</div>")
     integ = meta.get("integrator") or {}
     if integ:
         grows = [(k, _compact(v) if v is not None else "-") for k, v in integ.items()]
@@ -306,6 +308,12 @@ def _metrics_section(metrics: dict) -> str:
              ("model build [s]", _num(metrics.get("model_build_s")))]
     parts.append(_table(("quantity", "value"), other))
     parts.append("</div></div>")
+    check = metrics.get("reference_check")
+    if isinstance(check, dict) and check.get("status"):
+        warn = "".join(f"<li>{_e(w)}</li>" for w in check.get("warnings") or [])
+        cls = "" if check["status"] == "feasible" else ' class="note"'
+        parts.append(f"<p{cls}>Reference check: <b>{_e(check['status'])}</b>"
+                     + (f"</p><ul>{warn}</ul>" if warn else "</p>"))
     return "\n".join(parts)
 
 
@@ -347,7 +355,8 @@ def render_report(result: SimResult, metrics: dict, figures: list[tuple[str, byt
     title = title or f"mobman report: {name}"
     status = str(result.status)
     ctrl = meta.get("controller") or {}
-    sub = [f"controller {ctrl.get('kind', '-')}", f"robot {(meta.get('robot') or {}).get('name', '-')}",
+    choice = " (--controller improved)" if meta.get("controller_choice") == "improved" else ""
+    sub = [f"controller {ctrl.get('kind', '-')}{choice}", f"robot {(meta.get('robot') or {}).get('name', '-')}",
            f"{len(result.t)} samples to t = {_num(result.t[-1] if len(result.t) else None)} s"]
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     versions = meta.get("versions") or {}
