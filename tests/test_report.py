@@ -112,24 +112,27 @@ def _screenshot(html: Path, png: Path, height: int) -> None:
 
 @pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not installed (Debian: apt-get install -y chromium)")
 def test_report_renders_in_headless_chromium(report, tmp_path):
+    """Rendered 1280 pixels wide, every figure is decoded and lies in the first 4000 pixels."""
     from PIL import Image
 
     path, _ = report
     shot = tmp_path / "report.png"
-    _screenshot(path, shot, 4000)
+    _screenshot(path, shot, 6000)   # a window taller than the page: the lower part must stay empty of plots
     img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
-    assert img.shape == (4000, 1280, 3)
+    assert img.shape == (6000, 1280, 3)
+    top = img[:4000]
     # matplotlib's C0 blue and C3 red drawn in the embedded figures: the images decoded
-    blue = np.all(np.abs(img - [31, 119, 180]) < 30, axis=2).sum()
-    red = np.all(np.abs(img - [214, 39, 40]) < 30, axis=2).sum()
-    assert blue > 1000 and red > 500, (blue, red)
-    # every figure lies inside those 4000 pixels: in a taller window the last row with
-    # plot-blue pixels (the lowest figure; the scenario tables below have none) is above 4000
-    tall = tmp_path / "tall.png"
-    _screenshot(path, tall, 6000)
-    big = np.asarray(Image.open(tall).convert("RGB")).astype(int)
-    rows = np.flatnonzero(np.all(np.abs(big - [31, 119, 180]) < 30, axis=2).any(axis=1))
-    assert rows.size and rows.max() < 4000, rows.max()
+    blue = np.all(np.abs(top - [31, 119, 180]) < 30, axis=2)
+    red = np.all(np.abs(top - [214, 39, 40]) < 30, axis=2).sum()
+    assert blue.sum() > 1000 and red > 500, (blue.sum(), red)
+    # the last row with plot-blue pixels (the lowest figure; the scenario tables below have
+    # none) is above 4000: a 1280 x 4000 screenshot shows every figure
+    rows = np.flatnonzero(np.all(np.abs(img - [31, 119, 180]) < 30, axis=2).any(axis=1))
+    assert rows.max() < 4000, rows.max()
+    # and the figures are spread over the page, not one broken strip: blue in each 1000-pixel band
+    bands = {int(r) // 1000 for r in rows}
+    assert {1, 2} <= bands, bands
+    Image.fromarray(top.astype(np.uint8)).save(tmp_path / "report-1280x4000.png")
 
 
 # ------------------------------------------------------------------ animation
