@@ -9,7 +9,7 @@ import pytest
 from scipy.io import loadmat
 
 from mobman.cli import main
-from mobman.export import column_names, from_pandas, read_csv, read_mat, to_csv, to_mat, to_pandas
+from mobman.export import column_names, from_pandas, read_csv, read_mat, to_csv, to_mat
 from mobman.runner import run_scenario
 from mobman.scenarios import load_scenario
 from mobman.sim import SimResult
