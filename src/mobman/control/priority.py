@@ -97,6 +97,10 @@ class TaskPriorityKinematic:
     fd_step : float, optional
         Step of the central difference giving eta_c_dot (default 1e-5 for order 2,
         1e-3 for order 4).
+    ramp : float
+        Soft start: eta_c is scaled by the smoothstep s(t) = 3 u^2 - 2 u^3, u = t / ramp,
+        over the first ``ramp`` seconds (0: off), so the command starts from rest
+        instead of jumping.
     fd_order : {2, 4}
         Order of that difference (2: two extra evaluations, error about 1e-10
         relative; 4: four, about 1e-12).
@@ -106,7 +110,7 @@ class TaskPriorityKinematic:
                  K_theta: float = 2.0, w_speed: float = 0.0, w_heading: float = 1.0, w_yaw: float = 1.0,
                  epsilon: float = 0.05, lambda_max: float = 0.05, objective: str = "none",
                  k_objective: float = 0.0, joint_limits=None, fd_step: float | None = None,
-                 fd_order: int = 2) -> None:
+                 fd_order: int = 2, ramp: float = 0.0) -> None:
         rows = tuple(ee_rows)
         if not rows or any(r not in ("x", "y", "z") for r in rows) or len(set(rows)) != len(rows):
             raise ValueError(f"ee_rows: expected distinct entries of ('x', 'y', 'z'), got {list(rows)}")
@@ -117,7 +121,7 @@ class TaskPriorityKinematic:
             raise ValueError(f"objective: expected 'none', 'manipulability' or 'joint_limits', got {objective!r}")
         for name, val in (("K", K), ("K_theta", K_theta), ("w_speed", w_speed), ("w_heading", w_heading),
                           ("w_yaw", w_yaw), ("epsilon", epsilon), ("lambda_max", lambda_max),
-                          ("k_objective", k_objective)):
+                          ("k_objective", k_objective), ("ramp", ramp)):
             if not np.isfinite(val) or val < 0:
                 raise ValueError(f"{name}: expected a non-negative number, got {val}")
         self.model = model
@@ -135,6 +139,7 @@ class TaskPriorityKinematic:
         if not np.isfinite(fd_step) or fd_step <= 0:
             raise ValueError(f"fd_step: expected a positive number, got {fd_step}")
         self.fd_step, self.fd_order = float(fd_step), int(fd_order)
+        self.ramp = float(ramp)
         if objective == "joint_limits":
             lim = np.asarray(joint_limits, dtype=float)
             if lim.shape != (model.nq - 3, 2) or np.any(lim[:, 1] <= lim[:, 0]):
@@ -157,7 +162,7 @@ class TaskPriorityKinematic:
         return {"kinematic": "task_priority", "ee_rows": list(self.rows), "K": self.K, "K_theta": self.K_theta,
                 "w_speed_heading_yaw": self.w.tolist(), "epsilon": self.epsilon, "lambda_max": self.lambda_max,
                 "objective": self.objective, "k_objective": self.k_objective, "fd_step": self.fd_step,
-                "fd_order": self.fd_order}
+                "fd_order": self.fd_order, "ramp": self.ramp}
 
     # ------------------------------------------------------------------
     def _objective_grad(self, q: np.ndarray) -> np.ndarray:
@@ -183,6 +188,12 @@ class TaskPriorityKinematic:
 
     def velocity(self, q: np.ndarray, t: float, ref: RefSample | None = None) -> np.ndarray:
         """eta_c = f(q, t)."""
+        if self.ramp > 0 and t < self.ramp:
+            u = max(t, 0.0) / self.ramp
+            return (u * u * (3.0 - 2.0 * u)) * self._velocity(q, t, ref)
+        return self._velocity(q, t, ref)
+
+    def _velocity(self, q: np.ndarray, t: float, ref: RefSample | None) -> np.ndarray:
         m = self.model
         if ref is None:
             ref = self.reference(t)

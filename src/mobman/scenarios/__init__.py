@@ -28,7 +28,7 @@ _CTRL_KEYS = {
 }
 _SIM_KEYS = {"t_final", "dt", "method", "rtol", "atol", "max_step", "substeps"}
 _IMPROVED_KEYS = {"ee_rows", "K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max",
-                  "objective", "k_objective", "joint_limits", "fd_step", "fd_order", "K1", "Gamma", "parameter_set",
+                  "objective", "k_objective", "joint_limits", "fd_step", "fd_order", "ramp", "K1", "Gamma", "parameter_set",
                   "p_hat0", "sigma", "e_modification", "dead_zone", "bounds", "sim", "torque", "nominal"}
 
 
@@ -162,7 +162,7 @@ def _build_improved(self):
     plant = Model(robot, velocities=self.data.get("model", {}).get("velocities", "wheels"))
     reference = Reference.from_dict(self.data["reference"])
     kin_keys = ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max", "objective",
-                "k_objective", "joint_limits", "fd_step", "fd_order")
+                "k_objective", "joint_limits", "fd_step", "fd_order", "ramp")
     kin_kw = {k: imp[k] for k in kin_keys if k in imp}
     rows = imp.get("ee_rows") or [r for r in ("x", "y", "z") if f"ee_{r}" in self.data["reference"]]
     kin = TaskPriorityKinematic(plant, reference, ee_rows=rows, **kin_kw)
