@@ -88,6 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
     else:
         add_run_commands(sub)
     try:
+        from mobman.cli_bench import add_bench_command
+    except ImportError:  # pragma: no cover - during development
+        pass
+    else:
+        add_bench_command(sub)
+    try:
         from mobman.cli_view import add_view_commands
     except ImportError:  # pragma: no cover - during development
         pass

@@ -1,0 +1,361 @@
+"""The compiled fast path of the closed loop: numba code generated from the symbolic model.
+
+:func:`try_simulate` has the semantics and output of :func:`mobman.sim.simulate` (same
+SimResult fields, metadata, nfev counting right-hand-side calls, divergence handling)
+and returns None where the fast path does not apply: an unknown controller, plant or
+reference type, effects (noise, disturbances, saturation), a method other than RK45 and
+RK4, or arguments simulate() would reject (so that simulate() reports them).
+
+Supported: :class:`~mobman.control.AdaptiveController` and
+:class:`~mobman.control.KnownParameterController` with a
+:class:`~mobman.control.BacksteppingKinematic` (any task rows, inverse exact, pinv or
+dls), and :class:`~mobman.control.ComputedTorqueController`, with any
+:class:`~mobman.reference.Reference`.
+
+The generated code is specialised to the structure (robot geometry, which parameters
+are zero, task rows, inverse, parameter set, reference expressions), not to gains,
+parameter values, initial state or tolerances, and compiled once: numba caches the
+machine code under the mobman cache folder, so later processes start in well under a
+second. :class:`FastLoop` gives direct access to the compiled right-hand side.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["try_simulate", "FastLoop", "get_loop"]
+
+log = logging.getLogger(__name__)
+_sim_log = logging.getLogger("mobman.sim.simulate")
+
+_FAILED: set[str] = set()
+_EPS = np.finfo(float).eps
+
+
+class FastLoop:
+    """The compiled closed loop of one (plant, controller, reference).
+
+    Attributes
+    ----------
+    plan : mobman.fast.loopgen.Plan
+    module : module
+        The generated module: ``control``, ``rhs(t, x, P, W, out)``, ``output`` and
+        ``make_cfuncs``; the integrators are in :mod:`mobman.fast.kernels`.
+    P : ndarray
+        Run-time inputs (parameters, gains, bound) for the objects it was built from.
+    """
+
+    def __init__(self, plan, module, plant, controller, p_plant: np.ndarray, bound: float) -> None:
+        import json
+
+        self.plan = plan
+        self.module = module
+        lay = json.loads(module.LAYOUT_JSON)
+        self._P = lay["P"]
+        self._W = lay["W"]
+        self.nx = plan.nq + plan.ne + plan.nz
+        self.P = self.params(plant, controller, p_plant, bound)
+        self.tovw = np.ascontiguousarray(plant._to_vw, dtype=float).ravel()
+        self.rd = np.array([plant.robot.base.wheel_radius, plant.robot.base.half_track], dtype=float)
+        if not hasattr(module, "_mobman_cfuncs"):
+            module._mobman_cfuncs = module.make_cfuncs()
+        self.rhs_c, self.output_c = module._mobman_cfuncs
+
+    # ---------------------------------------------------------------- arrays
+    def _put(self, arr: np.ndarray, name: str, value) -> None:
+        off, shape = self._P["slots"][name]
+        n = int(np.prod(shape))
+        arr[off:off + n] = np.asarray(value, dtype=float).ravel()
+
+    def params(self, plant, controller, p_plant: np.ndarray, bound: float) -> np.ndarray:
+        """The run-time input array P."""
+        P = np.zeros(self._P["size"])
+        put = self._put
+        put(P, "pp", p_plant)
+        put(P, "bound", bound)
+        put(P, "tovw", plant._to_vw)
+        put(P, "rd", [plant.robot.base.wheel_radius, plant.robot.base.half_track])
+        kind = self.plan.kind
+        if kind in ("adaptive", "known"):
+            kin = controller.kinematic
+            if kin.ee_rows:
+                put(P, "gain", kin.gain)
+            put(P, "damp", kin.damping)
+            put(P, "K1", controller.K1)
+            if kind == "adaptive":
+                put(P, "Gi", controller._Gamma_inv)
+                put(P, "adapt", 1.0 if controller.adapt else 0.0)
+            else:
+                put(P, "pc", controller.model._p)
+        else:
+            put(P, "pc", controller.model._p)
+            put(P, "Kp", controller.Kp)
+            put(P, "Kz", controller.Kzeta)
+            put(P, "Ki", controller.Ki)
+            put(P, "Wc", controller._W)
+        return P
+
+    def work(self) -> np.ndarray:
+        """A fresh work array W."""
+        return np.zeros(self._W["size"])
+
+    def packed(self, P: np.ndarray | None = None) -> np.ndarray:
+        """[P, W, out] in one array for ``module.rhs_packed(t, x, B)`` (the cheapest call from
+        Python); the derivative is ``B[-nx:]`` after the call."""
+        return np.concatenate([self.P if P is None else P, self.work(), np.zeros(self.nx)])
+
+    def rhs(self, t: float, x: np.ndarray, P: np.ndarray | None = None, W: np.ndarray | None = None) -> np.ndarray:
+        """f(t, x), raising what closed_loop_rhs raises (Diverged, ValueError, LinAlgError)."""
+        out = np.empty(self.nx)
+        W = self.work() if W is None else W
+        x = np.ascontiguousarray(x, dtype=float)
+        st = self.module.rhs(float(t), x, self.P if P is None else P, W, out)
+        if st:
+            _raise(self, st, W[0], W[1], W[2], W)
+        return out
+
+    def compile_all(self) -> None:
+        """Force compilation (or loading from the cache) of the kernels the simulations use."""
+        from mobman.fast import kernels as kn
+
+        x = np.zeros(self.nx)
+        W = self.work()
+        grid = np.array([0.0, 1e-3])
+        xs = np.zeros((2, self.nx))
+        info = np.zeros(5)
+        kn.rk4_run(self.rhs_c, grid, 0, 0, 1, 1e6, self.P, W, xs, info)
+        kn.rk45_run(self.rhs_c, grid, 1e-3, np.ones(self.nx), 1e6, self.P, W, xs, info,
+                    np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0]), x.copy(), x.copy(), 0, np.zeros(3))
+        z2 = np.zeros((2, self.plan.ne))
+        z3 = np.zeros((2, 3))
+        zz = np.zeros((2, self.plan.nzeta))
+        kn.assemble(self.output_c, grid, xs, 0, self.plan.nq, self.P, W, np.zeros(self.module.N_OUT), self.tovw,
+                    self.rd, z2, z2.copy(), z2.copy(), z2.copy(), z3, z3.copy(), np.zeros((2, 2)), np.zeros((2, 2)),
+                    zz, zz.copy(), np.zeros(2))
+        kn.bench_rhs(self.rhs_c, 0, 0.0, x, self.P, W, np.empty(self.nx))
+
+
+def _names(plan, idx: int) -> str:
+    nq, ne = plan.nq, plan.ne
+    part = 0 if idx < nq else (1 if idx < nq + ne else 2)
+    off = (0, nq, nq + ne)[part]
+    return f"{('q', 'eta', 'z')[part]}[{idx - off}]"
+
+
+def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray | None = None):
+    from mobman.sim.simulate import Diverged
+
+    if st == 1:
+        raise Diverged(a, f"{_names(loop.plan, int(b))} = {c:.6g}")
+    if st == 2:
+        raise ValueError(f"computed torque: zeta map singular at theta_b = {a:.6g} (sin theta_b = 0)")
+    if st == 3:
+        raise np.linalg.LinAlgError("Singular matrix")
+    if st == 5:
+        raise ValueError(f"reference: the task rows {list(loop.plan.rows)} need a reference for each row")
+    if st == 7:
+        m = loop.plan.m
+        off = loop._W["slots"]["J"][0]
+        rank = np.linalg.matrix_rank(W[off:off + m * m].reshape(m, m)) if W is not None else "?"
+        raise ValueError(f"inverse: 'exact' inverse of a singular task Jacobian (rank {rank} < {m}); use 'dls' or 'pinv'")
+    raise RuntimeError(f"fast path: unexpected status {st}")  # pragma: no cover
+
+
+def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: float = 1e6) -> FastLoop | None:
+    """The compiled loop of (plant, controller, reference), or None if unsupported.
+
+    Generates and compiles on first use (cached on disk across processes).
+    """
+    try:
+        import numba  # noqa: F401
+    except ImportError:  # pragma: no cover
+        return None
+    from mobman.fast import loopgen
+
+    p_plant = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
+    plan = loopgen.make_plan(plant, controller, reference, p_plant)
+    if plan is None or plan.key in _FAILED:
+        return None
+    try:
+        t0 = time.perf_counter()
+        mod = loopgen.load_loop(plan)
+        first = not hasattr(mod, "_mobman_cfuncs")
+        loop = FastLoop(plan, mod, plant, controller, p_plant, bound)
+        if first:
+            loop.compile_all()
+            mod._mobman_compile_s = time.perf_counter() - t0
+    except Exception as exc:  # generation or compilation problem: fall back to the reference path
+        _FAILED.add(plan.key)
+        log.warning("fast path unavailable (%s: %s); using the reference path", type(exc).__name__, exc)
+        return None
+    return loop
+
+
+def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_final: float, dt: float = 0.01,
+                 method: str = "RK45", rtol: float = 1e-6, atol: Any = 1e-9, max_step: float = np.inf,
+                 substeps: int = 1, plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None,
+                 effects=None, progress: Callable[[float], None] | None = None, backend: str = "auto",
+                 require: bool = False):
+    """:func:`mobman.sim.simulate` on the compiled fast path; None where it does not apply.
+
+    Takes the arguments of simulate() (``backend`` is ignored). With ``require`` a
+    ValueError naming the reason replaces None.
+
+    Returns
+    -------
+    SimResult or None
+    """
+    def no(reason: str):
+        if require:
+            raise ValueError(f"fast path: {reason}")
+        log.debug("fast path not used: %s", reason)
+        return None
+
+    if effects is not None and getattr(effects, "active", True):
+        return no("effects (noise, disturbance, saturation) are handled by the reference path only")
+    if method not in ("RK45", "RK4"):
+        return no(f"method {method!r} (fast path: RK45, RK4)")
+    # arguments simulate() rejects: let it report them
+    try:
+        if not (np.isfinite(t_final) and t_final > 0) or not (np.isfinite(dt) and 0 < dt <= t_final):
+            return no("invalid t_final or dt")
+        if int(substeps) < 1:
+            return no("invalid substeps")
+        nq, ne = plant.nq, plant.n_eta
+        q0 = plant._vec(q0, "q0", nq)
+        eta0 = np.zeros(ne) if eta0 is None else plant._vec(eta0, "eta0", ne)
+        p_plant = (plant.parameter_vector() if plant_params is None
+                   else plant._vec(plant_params, "plant_params", plant.n_p))
+        z0 = np.asarray(controller.initial_state(), float)
+        if method == "RK45":
+            rtol_ = float(rtol)
+            atol_ = np.asarray(atol, dtype=float)
+            if not max_step > 0 or np.any(atol_ < 0) or not np.isfinite(rtol_):
+                return no("invalid tolerances or max_step")
+    except (ValueError, TypeError, AttributeError) as exc:
+        return no(f"invalid arguments ({exc})")
+    loop = get_loop(plant, controller, reference, plant_params=p_plant, bound=bound)
+    if loop is None:
+        return no(f"unsupported combination {type(plant).__name__}, {type(controller).__name__}, "
+                  f"{type(reference).__name__}")
+    from mobman.fast import kernels as kn
+
+    plan, f = loop.plan, loop.rhs_c
+    x0 = np.concatenate([q0, eta0, z0])
+    if x0.size != loop.nx:
+        return no("controller state size")
+    n_steps = int(round(t_final / dt))
+    grid = np.linspace(0.0, n_steps * dt, n_steps + 1)
+    n = grid.size
+    xs = np.empty((n, loop.nx))
+    xs[0] = x0
+    info = np.zeros(5)
+    P = loop.P
+    W = loop.work()
+    bound_ = float(bound)
+    t_start = time.perf_counter()
+    if method == "RK4":
+        sub = int(substeps)
+        if progress is None:
+            n_ok = kn.rk4_run(f, grid, 0, n - 1, sub, bound_, P, W, xs, info)
+        else:
+            k = 0
+            n_ok = 1
+            while k < n - 1:
+                kstop = k if k % 50 == 0 else (k // 50 + 1) * 50
+                kend = min(kstop + 1, n - 1)
+                n_ok = kn.rk4_run(f, grid, k, kend, sub, bound_, P, W, xs, info)
+                if info[1] != 0:
+                    break
+                if (kend - 1) % 50 == 0:
+                    progress(grid[kend])
+                k = kend
+    else:
+        if rtol_ < 100 * _EPS:
+            warnings.warn("At least one element of `rtol` is too small. "
+                          f"Setting `rtol = np.maximum(rtol, {100 * _EPS})`.", stacklevel=2)
+            rtol_ = max(rtol_, 100 * _EPS)
+        atol_v = np.ascontiguousarray(np.broadcast_to(atol_, (loop.nx,)), dtype=float)
+        S = np.array([grid[0], 0.0, float(max_step), 1.0, 0.0, 0.0])
+        y = x0.copy()
+        fbuf = np.empty(loop.nx)
+        prog = np.empty(n + 1)
+        if progress is None:
+            kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf, n, prog)
+        else:
+            step = max(1, n // 100)
+            while True:
+                kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf,
+                            min(n, int(S[3]) + step), prog)
+                for i in range(int(S[4])):
+                    progress(float(prog[i]))
+                S[4] = 0.0
+                if info[1] != 0 or int(S[3]) >= n:
+                    break
+        n_ok = int(S[3])
+    wall = time.perf_counter() - t_start
+    st = int(info[1])
+    msg = ""
+    if st == 1:
+        msg = f"diverged at t = {info[2]:.6g} s: {_names(plan, int(info[3]))} = {info[4]:.6g}"
+    elif st == 4:
+        msg = f"integrator failed at t = {info[2]:.6g} s: Required step size is less than spacing between numbers."
+    elif st == 6:
+        _raise(loop, 1, info[2], info[3], info[4], W)
+    elif st:
+        _raise(loop, st, info[2], info[3], info[4], W)
+    status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
+    if msg:
+        _sim_log.warning("simulation stopped: %s", msg)
+    res = _assemble(loop, grid[:n_ok], xs[:n_ok], P, W)
+    res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
+    res.nfev, res.wall_time = int(info[0]), wall
+    res.metadata = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt,
+                                   "substeps": int(substeps), "max_step": None if np.isinf(max_step) else max_step},
+                    "controller": controller.describe(), "t_final": t_final,
+                    "effects": {}, **(metadata or {})}
+    if hasattr(controller, "parameter_names"):
+        res.metadata["parameter_names"] = controller.parameter_names()
+    return res
+
+
+def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: np.ndarray):
+    from mobman.sim.result import SimResult
+
+    plan = loop.plan
+    nq, ne = plan.nq, plan.ne
+    N = t.size
+    q, eta, z = xs[:, :nq], xs[:, nq:nq + ne], xs[:, nq + ne:]
+    eta_c = np.zeros((N, ne))
+    eta_c_dot = np.zeros((N, ne))
+    tau_bar = np.zeros((N, ne))
+    tau = np.zeros((N, ne))
+    ee = np.zeros((N, 3))
+    ee_d = np.empty((N, 3))
+    bv = np.zeros((N, 2))
+    bv_d = np.empty((N, 2))
+    nzeta = plan.nzeta
+    zeta = np.full((N, nzeta), np.nan)
+    zeta_d = np.full((N, nzeta), np.nan)
+    ok = np.zeros(N)
+    xs_c = np.ascontiguousarray(xs)
+    from mobman.fast import kernels as kn
+
+    kn.assemble(loop.output_c, t, xs_c, N, nq, P, W, np.zeros(loop.module.N_OUT), loop.tovw, loop.rd, eta_c,
+                eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d, zeta, zeta_d, ok)
+    if nzeta:
+        good = np.flatnonzero(ok)
+        if good.size == 0:
+            zeta = np.full((N, 0), np.nan)
+            zeta_d = np.full((N, 0), np.nan)
+        elif good.size < N:   # as simulate._assemble: successful rows first
+            zz, zd = zeta[good].copy(), zeta_d[good].copy()
+            zeta[:], zeta_d[:] = np.nan, np.nan
+            zeta[:good.size], zeta_d[:good.size] = zz, zd
+    return SimResult(t=t, q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
+                     ee=ee, ee_d=ee_d, base_vel=bv, base_vel_d=bv_d, zeta=zeta, zeta_d=zeta_d)

@@ -1,0 +1,470 @@
+"""Spec-independent compiled kernels: linear algebra, integrators, result assembly.
+
+The integrators take the closed loop's right-hand side as a first-class function
+``rhs(t, x, P, W, out) -> status`` (a numba cfunc of signature :data:`RHS_SIG`; status 0
+ok, 1 diverged with W[0:3] = t, index, value, 2 computed torque's zeta map singular,
+3 singular matrix, 5 reference missing), so they are compiled once for every loop and
+cached by numba. Semantics follow :mod:`mobman.sim.simulate` step by step: its RK4, and
+its hand-stepped scipy RK45 (scipy's error norm, step-size controller, initial step
+selection and dense output; grid sampling, state checks and restarts as simulate).
+"""
+
+import math
+
+import numpy as np
+from numba import njit, types
+from scipy.integrate._ivp.rk import RK45 as _RK45
+
+__all__ = ["RHS_SIG", "lu_factor", "lu_solve", "check_state", "rk4_run", "rk45_run", "assemble", "bench_rhs"]
+
+_arr = types.float64[::1]
+RHS_SIG = types.int64(types.float64, _arr, _arr, _arr, _arr)
+
+RK_A = np.ascontiguousarray(_RK45.A, dtype=np.float64)
+RK_B = np.ascontiguousarray(_RK45.B, dtype=np.float64)
+RK_C = np.ascontiguousarray(_RK45.C, dtype=np.float64)
+RK_E = np.ascontiguousarray(_RK45.E, dtype=np.float64)
+RK_P = np.ascontiguousarray(_RK45.P, dtype=np.float64)
+
+# ---------------------------------------------------------------- linear algebra
+@njit(cache=True)
+def lu_factor(A, piv, n, tol):
+    """In-place LU with partial pivoting of A[:n, :n]; 1 if a pivot is <= tol in magnitude
+    (tol = 0: exactly zero, LAPACK's getrf criterion)."""
+    for k in range(n):
+        p = k
+        amax = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > amax:
+                amax = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if abs(A[p, k]) <= tol:
+            return 1
+        if p != k:
+            for j in range(n):
+                tmp = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = tmp
+        for i in range(k + 1, n):
+            A[i, k] = A[i, k] / A[k, k]
+            f = A[i, k]
+            for j in range(k + 1, n):
+                A[i, j] -= f * A[k, j]
+    return 0
+
+
+@njit(cache=True)
+def lu_solve(A, piv, n, b):
+    """Solve with the factors of lu_factor, in place on b."""
+    for k in range(n):
+        p = int(piv[k])
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+    for i in range(n):
+        acc = b[i]
+        for j in range(i):
+            acc -= A[i, j] * b[j]
+        b[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= A[i, j] * b[j]
+        b[i] = acc / A[i, i]
+
+
+# ---------------------------------------------------------------- state check (simulate.state_check)
+@njit(cache=True)
+def check_state(t, x, bound, W):
+    """False (and W[0:3] = t, index, value of the first bad entry) for a non-finite or
+    out-of-bounds state."""
+    for i in range(x.size):
+        v = x[i]
+        if not math.isfinite(v) or abs(v) > bound:
+            W[0] = t
+            W[1] = i
+            W[2] = v
+            return False
+    return True
+
+
+@njit(cache=True)
+def _stop(st, W, info, n_ok):
+    info[1] = st
+    info[2] = W[0]
+    info[3] = W[1]
+    info[4] = W[2]
+    return n_ok
+
+
+# ---------------------------------------------------------------- RK4 (simulate._rk4)
+@njit(cache=True)
+def rk4_run(rhs, grid, k0, k1, substeps, bound, P, W, xs, info):
+    """Intervals k0 <= k < k1 of the grid; xs[k0] is the state at grid[k0].
+
+    info: [nfev, status, t, index, value]. Returns the number of grid points done
+    (k + 1 when interval k diverges: the bad state is not stored).
+    """
+    nx = xs.shape[1]
+    x = xs[k0].copy()
+    k1_ = np.empty(nx)
+    k2_ = np.empty(nx)
+    k3_ = np.empty(nx)
+    k4_ = np.empty(nx)
+    xt = np.empty(nx)
+    for k in range(k0, k1):
+        h = (grid[k + 1] - grid[k]) / substeps
+        t = grid[k]
+        for _ in range(substeps):
+            info[0] += 1
+            st = rhs(t, x, P, W, k1_)
+            if st != 0:
+                return _stop(st, W, info, k + 1)
+            for i in range(nx):
+                xt[i] = x[i] + h / 2 * k1_[i]
+            info[0] += 1
+            st = rhs(t + h / 2, xt, P, W, k2_)
+            if st != 0:
+                return _stop(st, W, info, k + 1)
+            for i in range(nx):
+                xt[i] = x[i] + h / 2 * k2_[i]
+            info[0] += 1
+            st = rhs(t + h / 2, xt, P, W, k3_)
+            if st != 0:
+                return _stop(st, W, info, k + 1)
+            for i in range(nx):
+                xt[i] = x[i] + h * k3_[i]
+            info[0] += 1
+            st = rhs(t + h, xt, P, W, k4_)
+            if st != 0:
+                return _stop(st, W, info, k + 1)
+            for i in range(nx):
+                x[i] = x[i] + h / 6 * (k1_[i] + 2 * k2_[i] + 2 * k3_[i] + k4_[i])
+            t += h
+            if not check_state(t, x, bound, W):
+                return _stop(1, W, info, k + 1)
+        for i in range(nx):
+            xs[k + 1, i] = x[i]
+    return k1 + 1
+
+
+# ---------------------------------------------------------------- RK45 (scipy's RK45, stepped as simulate._scipy)
+@njit(cache=True)
+def _rms(v, n):
+    acc = 0.0
+    for i in range(n):
+        acc += v[i] * v[i]
+    return math.sqrt(acc) / math.sqrt(n)
+
+
+@njit(cache=True)
+def _rk45_init(rhs, t0, y, tb, rtol, atol, max_step, P, W, f, tmp, f1, info):
+    """RK45.__init__: f = rhs(t0, y) and select_initial_step; returns (status, h_abs)."""
+    nx = y.size
+    info[0] += 1
+    st = rhs(t0, y, P, W, f)
+    if st != 0:
+        return st, 0.0
+    interval = abs(tb - t0)
+    if interval == 0.0:
+        return 0, 0.0
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(nx):
+        sc = atol[i] + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (f[i] / sc) ** 2
+    d0 = math.sqrt(d0) / math.sqrt(nx)
+    d1 = math.sqrt(d1) / math.sqrt(nx)
+    if d0 < 1e-5 or d1 < 1e-5:
+        h0 = 1e-6
+    else:
+        h0 = 0.01 * d0 / d1
+    h0 = min(h0, interval)
+    for i in range(nx):
+        tmp[i] = y[i] + h0 * 1.0 * f[i]
+    info[0] += 1
+    st = rhs(t0 + h0 * 1.0, tmp, P, W, f1)
+    if st != 0:
+        return st, 0.0
+    d2 = 0.0
+    for i in range(nx):
+        sc = atol[i] + abs(y[i]) * rtol
+        d2 += ((f1[i] - f[i]) / sc) ** 2
+    d2 = math.sqrt(d2) / math.sqrt(nx) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1 / 5)
+    return 0, min(100 * h0, h1, interval, max_step)
+
+
+@njit(cache=True)
+def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog):
+    """scipy's RK45 from grid[0] to grid[-1], stepped and sampled as simulate._scipy.
+
+    After each accepted step the grid points up to t_new (+ 1e-12 relative) are taken
+    from the dense output and checked; a divergence (in a stage or at a grid point)
+    restarts the solver from the last accepted state with max_step = max(span/4, dt/4)
+    while the span to the divergence exceeds dt, else stops. Resumable: the solver
+    state is S = [t, h_abs, max_step, next grid index, number of progress times,
+    initialised], y and f; it returns when the next grid index reaches k_stop.
+    info = [nfev, status, t, index, value], status 0 running or done, 1 diverged,
+    4 step too small (t = solver time), 6 diverged while (re)initialising (simulate
+    raises). prog receives t_new of every step that produced grid points.
+    """
+    n = grid.size
+    nx = y.size
+    dt = grid[1] - grid[0] if n > 1 else 1.0
+    tb = grid[n - 1]
+    A = RK_A
+    B = RK_B
+    C = RK_C
+    E = RK_E
+    PP = RK_P
+    K = np.empty((7, nx))
+    y_new = np.empty(nx)
+    y_old = np.empty(nx)
+    yt = np.empty(nx)
+    err = np.empty(nx)
+    xk = np.empty(nx)
+    Q = np.empty((nx, 4))
+    t = S[0]
+    h_abs = S[1]
+    cap = S[2]
+    k = int(S[3])
+    npg = int(S[4])
+    if S[5] == 0.0:
+        st, h_abs = _rk45_init(rhs, t, y, tb, rtol, atol, cap, P, W, f, yt, K[1], info)
+        if st != 0:
+            info[1] = 6 if st == 1 else st
+            info[2] = W[0]
+            info[3] = W[1]
+            info[4] = W[2]
+            return
+        S[5] = 1.0
+    while k < n and k < k_stop:
+        t_old = t
+        for i in range(nx):
+            y_old[i] = y[i]
+        diverged = False
+        st = 1
+        # ---- RungeKutta._step_impl
+        min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+        if h_abs > cap:
+            ha = cap
+        elif h_abs < min_step:
+            ha = min_step
+        else:
+            ha = h_abs
+        accepted = False
+        rejected = False
+        t_new = t
+        h = 0.0
+        while not accepted:
+            if ha < min_step:
+                info[1] = 4
+                info[2] = t
+                S[0] = t
+                S[3] = k
+                return
+            h = ha
+            t_new = t + h
+            if t_new - tb > 0:
+                t_new = tb
+            h = t_new - t
+            ha = abs(h)
+            for i in range(nx):
+                K[0, i] = f[i]
+            for s in range(1, 6):
+                for i in range(nx):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += K[j, i] * A[s, j]
+                    yt[i] = y[i] + acc * h
+                info[0] += 1
+                st = rhs(t + C[s] * h, yt, P, W, K[s])
+                if st != 0:
+                    diverged = True
+                    break
+            if diverged:
+                break
+            for i in range(nx):
+                acc = 0.0
+                for j in range(6):
+                    acc += K[j, i] * B[j]
+                y_new[i] = y[i] + h * acc
+            info[0] += 1
+            st = rhs(t + h, y_new, P, W, K[6])
+            if st != 0:
+                diverged = True
+                break
+            for i in range(nx):
+                acc = 0.0
+                for j in range(7):
+                    acc += K[j, i] * E[j]
+                err[i] = acc * h / (atol[i] + max(abs(y[i]), abs(y_new[i])) * rtol)
+            error_norm = _rms(err, nx)
+            if error_norm < 1:
+                if error_norm == 0:
+                    factor = 10.0
+                else:
+                    factor = min(10.0, 0.9 * error_norm ** (-1 / 5))
+                if rejected:
+                    factor = min(1.0, factor)
+                ha *= factor
+                accepted = True
+            else:
+                ha *= max(0.2, 0.9 * error_norm ** (-1 / 5))
+                rejected = True
+        if not diverged:
+            t = t_new
+            for i in range(nx):
+                y[i] = y_new[i]
+                f[i] = K[6, i]
+            h_abs = ha
+            if grid[k] <= t_new:
+                hh = t_new - t_old
+                for i in range(nx):
+                    for c in range(4):
+                        acc = 0.0
+                        for j in range(7):
+                            acc += K[j, i] * PP[j, c]
+                        Q[i, c] = acc
+                tol = 1e-12 * max(1.0, abs(t_new))
+                while k < n and grid[k] <= t_new + tol:
+                    xx = (grid[k] - t_old) / hh
+                    p1 = xx
+                    p2 = p1 * xx
+                    p3 = p2 * xx
+                    p4 = p3 * xx
+                    for i in range(nx):
+                        xk[i] = hh * (Q[i, 0] * p1 + Q[i, 1] * p2 + Q[i, 2] * p3 + Q[i, 3] * p4) + y_old[i]
+                    if not check_state(grid[k], xk, bound, W):
+                        diverged = True
+                        st = 1
+                        break
+                    for i in range(nx):
+                        xs[k, i] = xk[i]
+                    k += 1
+                if not diverged:
+                    prog[npg] = t_new
+                    npg += 1
+        if diverged and st != 1:     # the controller raised: simulate raises
+            info[1] = st
+            info[2] = W[0]
+            info[3] = W[1]
+            info[4] = W[2]
+            S[3] = k
+            return
+        if diverged:
+            exc_t = W[0]
+            span = exc_t - t_old
+            if span > dt and math.isfinite(span):
+                cap = min(cap, max(span / 4, dt / 4))
+                t = t_old
+                for i in range(nx):
+                    y[i] = y_old[i]
+                st, h_abs = _rk45_init(rhs, t, y, tb, rtol, atol, cap, P, W, f, yt, K[1], info)
+                if st != 0:
+                    info[1] = 6 if st == 1 else st
+                    info[2] = W[0]
+                    info[3] = W[1]
+                    info[4] = W[2]
+                    S[3] = k
+                    return
+                continue
+            info[1] = 1
+            info[2] = W[0]
+            info[3] = W[1]
+            info[4] = W[2]
+            S[3] = k
+            S[4] = npg
+            return
+    S[0] = t
+    S[1] = h_abs
+    S[2] = cap
+    S[3] = k
+    S[4] = npg
+
+
+# ---------------------------------------------------------------- result assembly
+@njit(cache=True)
+def assemble(output, t, xs, n, nq, P, W, o, tovw, rd, eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d,
+             zeta, zeta_d, ok):
+    """What simulate._assemble computes, for the first n rows.
+
+    ``output(t, x, P, W, o)`` evaluates the controller and the plant's end effector into
+    o = [eta_c, eta_c_dot, tau_bar, zeta, ee, ref base_vel, ref ee, ref zeta] and returns
+    the controller's status (non-zero: the reference path's controller raised).
+    """
+    ne = eta_c.shape[1]
+    nzeta = zeta.shape[1]
+    o_ee = 3 * ne + nzeta
+    for k in range(n):
+        x = xs[k]
+        st = output(t[k], x, P, W, o)
+        ok[k] = 1.0 if st == 0 else 0.0
+        for i in range(ne):
+            if st == 0:
+                eta_c[k, i] = o[i]
+                eta_c_dot[k, i] = o[ne + i]
+                tau_bar[k, i] = o[2 * ne + i]
+            else:
+                eta_c[k, i] = 0.0
+                eta_c_dot[k, i] = 0.0
+                tau_bar[k, i] = 0.0
+        if st == 0:
+            for i in range(nzeta):
+                zeta[k, i] = o[3 * ne + i]
+                zeta_d[k, i] = o[o_ee + 8 + i]
+        # tau = solve(H^T B, tau_bar): the base block [[a, b], [c, d]], the arm block identity
+        c_ = math.cos(x[2])
+        s_ = math.sin(x[2])
+        r_ = rd[0]
+        d_ = rd[1]
+        h00 = c_ * tovw[0]
+        h01 = c_ * tovw[1]
+        h10 = s_ * tovw[0]
+        h11 = s_ * tovw[1]
+        h20 = tovw[2]
+        h21 = tovw[3]
+        b00 = c_ / r_
+        b10 = s_ / r_
+        b20 = d_ / r_
+        a00 = h00 * b00 + h10 * b10 + h20 * b20
+        a01 = h00 * b00 + h10 * b10 - h20 * b20
+        a10 = h01 * b00 + h11 * b10 + h21 * b20
+        a11 = h01 * b00 + h11 * b10 - h21 * b20
+        r0 = tau_bar[k, 0]
+        r1 = tau_bar[k, 1]
+        if abs(a10) > abs(a00):
+            a00, a01, a10, a11 = a10, a11, a00, a01
+            r0, r1 = r1, r0
+        l10 = a10 / a00
+        u11 = a11 - l10 * a01
+        y1 = r1 - l10 * r0
+        tau[k, 1] = y1 / u11
+        tau[k, 0] = (r0 - a01 * tau[k, 1]) / a00
+        for i in range(2, ne):
+            tau[k, i] = tau_bar[k, i]
+        for i in range(3):
+            ee[k, i] = o[o_ee + i]
+            ee_d[k, i] = o[o_ee + 5 + i]
+        bv[k, 0] = h00 * x[nq] + h01 * x[nq + 1]
+        bv[k, 1] = h10 * x[nq] + h11 * x[nq + 1]
+        bv_d[k, 0] = o[o_ee + 3]
+        bv_d[k, 1] = o[o_ee + 4]
+
+
+# ---------------------------------------------------------------- benchmark
+@njit(cache=True)
+def bench_rhs(rhs, n, t, x, P, W, out):
+    """n RHS calls inside compiled code (t varied so that no call can be hoisted)."""
+    acc = 0.0
+    for i in range(n):
+        rhs(t + i * 1e-9, x, P, W, out)
+        acc += out[0]
+    return acc

@@ -1,0 +1,276 @@
+"""The compiled fast path (mobman.fast) against the reference path (mobman.sim.simulate).
+
+Per right-hand-side call (<= 1e-12 relative), whole runs (RK45 within a few rtol, RK4 to
+round-off, same statuses, messages, nfev and metadata), divergence handling, errors, the
+cases the fast path declines, and the cache across processes.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from mobman import fast  # noqa: E402
+from mobman.control import AdaptiveController, BacksteppingKinematic, ComputedTorqueController  # noqa: E402
+from mobman.control import KnownParameterController  # noqa: E402
+from mobman.model import Model  # noqa: E402
+from mobman.reference import Reference  # noqa: E402
+from mobman.scenarios import load_scenario  # noqa: E402
+from mobman.sim.simulate import Diverged, closed_loop_rhs, simulate  # noqa: E402
+
+ARRAYS = ("t", "q", "eta", "eta_c", "eta_c_dot", "tau", "tau_bar", "p_hat", "ee", "ee_d", "base_vel",
+          "base_vel_d", "zeta", "zeta_d")
+
+
+def _case(name, **over):
+    plant, ctrl, ref, kw = load_scenario(name).build()
+    kw.update(over)
+    return plant, ctrl, ref, kw
+
+
+def _x0(plant, ctrl, kw):
+    return np.concatenate([kw["q0"], kw.get("eta0", np.zeros(plant.n_eta)), ctrl.initial_state()])
+
+
+def _rel(a, b) -> float:
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+def _states(plant, ctrl, ref, kw, n=40, seed=0):
+    """States along a short fast-path run and random perturbations of them."""
+    res = fast.try_simulate(plant, ctrl, ref, **{**kw, "t_final": 2.0})
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in np.linspace(0, res.t.size - 1, n // 2).astype(int):
+        x = np.concatenate([res.q[k], res.eta[k], res.p_hat[k]])
+        out.append((float(res.t[k]), x))
+        out.append((float(rng.uniform(0, 10)), x + 0.2 * rng.normal(size=x.size)))
+    return out
+
+
+def _assert_same_run(a, b, tol_rel: float, nfev_tol: float = 0.02):
+    assert a is not None
+    assert a.status == b.status and a.message == b.message
+    assert abs(a.nfev - b.nfev) <= nfev_tol * b.nfev
+    assert a.metadata == b.metadata
+    for f in ARRAYS:
+        A, B = getattr(a, f), getattr(b, f)
+        assert A.shape == B.shape, f
+        assert np.array_equal(np.isnan(A), np.isnan(B)), f
+        if A.size and not np.all(np.isnan(B)):
+            scale = max(1.0, float(np.nanmax(np.abs(B))))
+            err = float(np.nanmax(np.abs(A - B)))
+            assert err <= tol_rel * scale, f"{f}: {err:.3e} > {tol_rel:.1e} * {scale:.3g}"
+
+
+# ------------------------------------------------------------------ per call
+@pytest.mark.parametrize("name", ["case1", "mbc"])
+def test_rhs_matches_reference_per_call(name):
+    plant, ctrl, ref, kw = _case(name)
+    loop = fast.get_loop(plant, ctrl, ref)
+    assert loop is not None
+    rhs = closed_loop_rhs(plant, ctrl, ref)
+    worst = max(_rel(loop.rhs(t, x), rhs(t, x)) for t, x in _states(plant, ctrl, ref, kw))
+    assert worst <= 1e-12
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["case3", "known-pinv", "adaptive-standard", "ct-wheels-Ki", "exact-1link"])
+def test_rhs_variants_per_call(variant):
+    if variant == "case3":
+        plant, ctrl, ref, kw = _case("case3")
+    elif variant == "known-pinv":
+        plant, _, ref, kw = _case("case1")
+        kin = BacksteppingKinematic(plant, rows=("x_dot", "y_dot", "x", "y", "z"), inverse="pinv", gain=[1.0, 2.0, 3.0])
+        ctrl = KnownParameterController(plant.with_parameters(plant.parameter_vector() * 1.1), kin, K1=30.0)
+    elif variant == "adaptive-standard":
+        plant, _, ref, kw = _case("case1")
+        kin = BacksteppingKinematic(plant, rows=("x", "y", "z"), inverse="dls", damping=0.3, gain=2.0)
+        ctrl = AdaptiveController(plant, kin, parameter_set="standard", Gamma=5.0,
+                                  p_hat0=np.linspace(0.0, 1.0, plant.n_p))
+    elif variant == "ct-wheels-Ki":
+        base, _, ref, kw = _case("mbc")
+        plant = Model(base.robot, velocities="wheels")
+        ctrl = ComputedTorqueController(plant.with_parameters(plant.parameter_vector() * 0.9), Kp=2.0, Kzeta=1.5,
+                                        Ki=0.3)
+    else:
+        from mobman.robot import DiffDriveBase, Link, RobotSpec
+
+        robot = RobotSpec(name="one", base=DiffDriveBase(wheel_radius=0.2, half_track=0.3, mass=10.0, yaw_inertia=1.0,
+                                                         com=(0.1, 0.0, 0.1)),
+                          links=(Link(name="l1", mass=2.0, com=(0.2, 0.0, 0.0), inertia=((0.1, 0, 0), (0, 0.1, 0), (0, 0, 0.1)),
+                                      origin_xyz=(0.1, 0.0, 0.3), axis=(0.0, 1.0, 0.0)),),
+                          mount_xyz=(0.2, 0.0, 0.1), ee_xyz=(0.5, 0.0, 0.0))
+        plant = Model(robot, velocities="vw")
+        kin = BacksteppingKinematic(plant, rows=("x", "y", "z"), inverse="exact")
+        ctrl = AdaptiveController(plant, kin, parameter_set="minimal")
+        ref = Reference(ee_x="0.7 + 0.1*t", ee_y="0.05*sin(t)", ee_z="0.4 + 0.05*cos(t)")
+        kw = dict(q0=np.array([0.0, 0.0, 0.1, 0.3]), t_final=2.0)
+    loop = fast.get_loop(plant, ctrl, ref)
+    assert loop is not None
+    rhs = closed_loop_rhs(plant, ctrl, ref)
+    worst = max(_rel(loop.rhs(t, x), rhs(t, x)) for t, x in _states(plant, ctrl, ref, kw))
+    assert worst <= 1e-12
+
+
+def test_rhs_raises_as_reference():
+    plant, ctrl, ref, kw = _case("mbc")
+    loop = fast.get_loop(plant, ctrl, ref)
+    x = _x0(plant, ctrl, kw)
+    x[2] = 0.0                         # sin(theta_b) = 0: the zeta map is singular
+    rhs = closed_loop_rhs(plant, ctrl, ref)
+    with pytest.raises(ValueError) as e_ref:
+        rhs(0.0, x)
+    with pytest.raises(ValueError) as e_fast:
+        loop.rhs(0.0, x)
+    assert str(e_fast.value) == str(e_ref.value)
+    x = _x0(plant, ctrl, kw)
+    x[6] = np.nan
+    with pytest.raises(Diverged, match=r"eta\[1\] = nan"):
+        loop.rhs(0.5, x)
+    with pytest.raises(Diverged, match=r"diverged at t = 0.5 s: eta\[1\] = nan"):
+        rhs(0.5, x)
+
+
+# ------------------------------------------------------------------ whole runs
+def test_case1_rk45_matches_reference():
+    plant, ctrl, ref, kw = _case("case1", t_final=1.5)
+    a = fast.try_simulate(plant, ctrl, ref, **kw)
+    b = simulate(plant, ctrl, ref, **kw)
+    _assert_same_run(a, b, 10 * kw["rtol"])
+
+
+def test_mbc_rk45_and_rk4_match_reference():
+    plant, ctrl, ref, kw = _case("mbc")
+    _assert_same_run(fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw), 10 * kw["rtol"])
+    kw.update(method="RK4", t_final=4.0, dt=0.02, substeps=2)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw)
+    _assert_same_run(a, b, 1e-10, nfev_tol=0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["case1", "case3"])
+def test_scenarios_10s_match_reference(name):
+    plant, ctrl, ref, kw = _case(name)
+    _assert_same_run(fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw), 10 * kw["rtol"])
+
+
+def test_rk4_divergence_matches_reference():
+    # case 1 with a fixed step of 10 ms is unstable (K1 = 80): both stop at the same sample
+    plant, ctrl, ref, kw = _case("case1", method="RK4", t_final=0.5)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw)
+    assert b.status == "diverged"
+    _assert_same_run(a, b, 1e-6, nfev_tol=0.0)      # round-off grows with the blow-up
+
+
+def test_rk45_divergence_with_restarts_matches_reference():
+    # a bound the run exceeds: the reference retries with shorter steps until the
+    # divergence is located within one output interval, keeping every sample before it
+    plant, ctrl, ref, kw = _case("mbc", bound=4.05)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw)
+    assert b.status == "diverged" and b.t.size > 10
+    _assert_same_run(a, b, 10 * kw["rtol"])
+
+
+def test_initial_divergence_raises_like_reference():
+    plant, ctrl, ref, kw = _case("mbc")
+    kw["q0"] = np.array(kw["q0"]) * 1e7
+    with pytest.raises(Diverged) as e_ref:
+        simulate(plant, ctrl, ref, **kw)
+    with pytest.raises(Diverged) as e_fast:
+        fast.try_simulate(plant, ctrl, ref, **kw)
+    assert str(e_fast.value) == str(e_ref.value)
+
+
+def test_progress_calls_match_reference():
+    plant, ctrl, ref, kw = _case("mbc", t_final=3.0)
+    seen_a, seen_b = [], []
+    fast.try_simulate(plant, ctrl, ref, progress=seen_a.append, **kw)
+    simulate(plant, ctrl, ref, progress=seen_b.append, **kw)
+    assert np.allclose(seen_a, seen_b, rtol=0, atol=1e-9) and len(seen_a) == len(seen_b)
+    seen_a, seen_b = [], []
+    kw.update(method="RK4", dt=0.02)
+    fast.try_simulate(plant, ctrl, ref, progress=seen_a.append, **kw)
+    simulate(plant, ctrl, ref, progress=seen_b.append, **kw)
+    assert seen_a == seen_b
+
+
+# ------------------------------------------------------------------ declines
+def test_declines_what_it_does_not_cover():
+    plant, ctrl, ref, kw = _case("mbc", t_final=0.1)
+    for method in ("LSODA", "DOP853"):
+        assert fast.try_simulate(plant, ctrl, ref, **{**kw, "method": method}) is None
+    with pytest.raises(ValueError, match="fast path"):
+        fast.try_simulate(plant, ctrl, ref, require=True, **{**kw, "method": "LSODA"})
+
+    class Custom(ComputedTorqueController):
+        pass
+
+    custom = Custom(ctrl.model, Kp=1.0)
+    assert fast.try_simulate(plant, custom, ref, **kw) is None
+    from mobman.sim.effects import Effects
+
+    eff = Effects.from_dict({"noise": {"q_std": 0.01}}, plant.n_eta)
+    if eff.active:
+        assert fast.try_simulate(plant, ctrl, ref, **{**kw, "effects": eff}) is None
+    p1, c1, r1, kw1 = _case("case1", t_final=0.1)
+    robust = AdaptiveController(c1.model, c1.kinematic, parameter_set="thesis6", sigma=0.1)
+    assert fast.try_simulate(p1, robust, r1, **kw1) is None
+    # arguments simulate() rejects are left to simulate()
+    assert fast.try_simulate(plant, ctrl, ref, **{**kw, "dt": -1.0}) is None
+
+
+def test_plan_depends_on_structure_not_gains():
+    from mobman.fast.loopgen import make_plan
+
+    plant, ctrl, ref, _ = _case("case1")
+    p = plant.parameter_vector()
+    key = make_plan(plant, ctrl, ref, p).key
+    kin = ctrl.kinematic
+    k2 = BacksteppingKinematic(kin.model, rows=kin.rows, inverse="dls", damping=0.5, gain=1.0)
+    other_gains = AdaptiveController(ctrl.model, k2, K1=10.0, Gamma=3.0, parameter_set="thesis6")
+    assert make_plan(plant, other_gains, ref, p * 1.3).key == key
+    k3 = BacksteppingKinematic(kin.model, rows=("x_dot", "y_dot", "x", "y"), inverse="dls", damping=0.5)
+    assert make_plan(plant, AdaptiveController(ctrl.model, k3, parameter_set="thesis6"), ref, p).key != key
+    assert make_plan(plant, ctrl, Reference(**{**ref.to_dict(), "ee_z": "1.5"}), p).key != key
+    p0 = p.copy()
+    p0[5] = 0.0                                  # a zero pattern change changes the code
+    assert make_plan(plant, ctrl, ref, p0).key != key
+
+
+def test_compiled_code_is_reused_across_processes(tmp_path):
+    plant, ctrl, ref, _ = _case("case1")
+    loop = fast.get_loop(plant, ctrl, ref)
+    assert loop is not None
+    code = ("import time; from mobman.scenarios import load_scenario; from mobman import fast; "
+            "p, c, r, kw = load_scenario('case1').build(); t0 = time.perf_counter(); "
+            "loop = fast.get_loop(p, c, r); print(time.perf_counter() - t0, loop.module.__file__)")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    secs, path = out.stdout.split()
+    assert path == loop.module.__file__
+    assert float(secs) < 5.0, out.stdout          # loaded from numba's cache, not compiled
+    assert any(f.endswith(".nbi") for f in os.listdir(os.path.join(os.path.dirname(path), "__pycache__")))
+
+
+# ------------------------------------------------------------------ benchmark
+@pytest.mark.slow
+def test_bench_smoke(tmp_path):
+    from mobman.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--repeats", "1", "--number", "200", "--baseline-repeats", "1", "--links", "2",
+                 "--json", str(out), "--quiet"]) == 0
+    import json
+
+    res = json.loads(out.read_text())
+    for key in ("rhs_us", "pinocchio_crba_nle_us", "fast_case1_s", "baseline_case1_s", "compile_s", "scaling"):
+        assert key in res
+    assert res["final_state_max_diff"] <= 1e-6
+    assert res["scaling"][0]["links"] == 2 and res["scaling"][0]["status"] == "success"
