@@ -4,7 +4,8 @@
 SimResult fields, metadata, nfev counting right-hand-side calls, divergence handling)
 and returns None where the fast path does not apply: an unknown controller, plant or
 reference type, effects (noise, disturbances, saturation), a method other than RK45 and
-RK4, or arguments simulate() would reject (so that simulate() reports them).
+RK4, or arguments simulate() would reject (so that simulate() reports them). The
+environment variable ``MOBMAN_FAST=0`` turns the fast path off.
 
 Supported: :class:`~mobman.control.AdaptiveController` and
 :class:`~mobman.control.KnownParameterController` with a
@@ -22,6 +23,7 @@ second. :class:`FastLoop` gives direct access to the compiled right-hand side.
 from __future__ import annotations
 
 import logging
+import os
 import time
 import warnings
 from typing import Any, Callable
@@ -216,6 +218,8 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
         log.debug("fast path not used: %s", reason)
         return None
 
+    if os.environ.get("MOBMAN_FAST", "1") == "0":
+        return no("disabled by MOBMAN_FAST=0")
     if effects is not None and getattr(effects, "active", True):
         return no("effects (noise, disturbance, saturation) are handled by the reference path only")
     if method not in ("RK45", "RK4"):
@@ -235,7 +239,9 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
         if method == "RK45":
             rtol_ = float(rtol)
             atol_ = np.asarray(atol, dtype=float)
-            if not max_step > 0 or np.any(atol_ < 0) or not np.isfinite(rtol_):
+            nx = nq + ne + z0.size
+            if (not max_step > 0 or np.any(atol_ < 0) or not np.isfinite(rtol_)
+                    or (atol_.ndim > 0 and atol_.shape != (nx,))):
                 return no("invalid tolerances or max_step")
     except (ValueError, TypeError, AttributeError) as exc:
         return no(f"invalid arguments ({exc})")
