@@ -46,8 +46,9 @@ class FastLoop:
     ----------
     plan : mobman.fast.loopgen.Plan
     module : module
-        The generated module: ``control``, ``rhs(t, x, P, W, out)``, ``output`` and
-        ``make_cfuncs``; the integrators are in :mod:`mobman.fast.kernels`.
+        The generated module: ``control``, ``rhs(t, x, P, W, out)``, ``rhs_packed(t, x, B)``
+        (see :meth:`packed`), ``output`` and ``make_cfuncs``; the integrators are in
+        :mod:`mobman.fast.kernels`.
     P : ndarray
         Run-time inputs (parameters, gains, bound) for the objects it was built from.
     """
