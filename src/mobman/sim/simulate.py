@@ -161,7 +161,8 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
              t_final: float, dt: float = 0.01, method: str = "RK45", rtol: float = 1e-6,
              atol: float = 1e-9, max_step: float = np.inf, substeps: int = 1,
              plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None,
-             effects: Effects | None = None, progress: Callable[[float], None] | None = None) -> SimResult:
+             effects: Effects | None = None, progress: Callable[[float], None] | None = None,
+             backend: str = "auto") -> SimResult:
     """Simulate the closed loop.
 
     Parameters
@@ -190,6 +191,11 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
         Disturbance torques, sensor noise and actuator saturation.
     progress : callable, optional
         Called with the simulated time as the run advances (for progress bars).
+    backend : {"auto", "fast", "reference"}
+        "auto" (default) uses the compiled fast path (:mod:`mobman.fast`) where it
+        supports the controller, integrator and options, and this Python path otherwise;
+        "fast" requires the fast path; "reference" forces this path. ``MOBMAN_FAST=0``
+        in the environment disables the fast path.
 
     Returns
     -------
@@ -203,6 +209,18 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
         raise ValueError(f"dt: expected a number in (0, t_final], got {dt}")
     if int(substeps) < 1:
         raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
+    if backend not in ("auto", "fast", "reference"):
+        raise ValueError(f"backend: expected 'auto', 'fast' or 'reference', got {backend!r}")
+    if backend != "reference":
+        from mobman.fast import try_simulate
+
+        res = try_simulate(plant, controller, reference, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method,
+                           rtol=rtol, atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params,
+                           bound=bound, metadata=metadata, effects=effects, progress=progress,
+                           require=backend == "fast")
+        if res is not None:
+            res.metadata["backend"] = "fast"
+            return res
     nq, ne = plant.nq, plant.n_eta
     q0 = plant._vec(q0, "q0", nq)
     eta0 = np.zeros(ne) if eta0 is None else plant._vec(eta0, "eta0", ne)
@@ -235,6 +253,7 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
                     "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
     if hasattr(controller, "parameter_names"):
         res.metadata["parameter_names"] = controller.parameter_names()
+    res.metadata["backend"] = "reference"
     return res
 
 
