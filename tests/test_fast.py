@@ -58,7 +58,9 @@ def _assert_same_run(a, b, tol_rel: float, nfev_tol: float = 0.02):
     assert a is not None
     assert a.status == b.status and a.message == b.message
     assert abs(a.nfev - b.nfev) <= nfev_tol * b.nfev
-    assert a.metadata == b.metadata
+    strip = lambda m: {k: v for k, v in m.items() if k != "backend"}  # noqa: E731
+    assert strip(a.metadata) == strip(b.metadata)      # the same run, only the path differs
+    assert b.metadata.get("backend") == "reference"
     for f in ARRAYS:
         A, B = getattr(a, f), getattr(b, f)
         assert A.shape == B.shape, f
@@ -142,15 +144,15 @@ def test_rhs_raises_as_reference():
 def test_case1_rk45_matches_reference():
     plant, ctrl, ref, kw = _case("case1", t_final=1.5)
     a = fast.try_simulate(plant, ctrl, ref, **kw)
-    b = simulate(plant, ctrl, ref, **kw)
+    b = simulate(plant, ctrl, ref, backend="reference", **kw)
     _assert_same_run(a, b, 10 * kw["rtol"])
 
 
 def test_mbc_rk45_and_rk4_match_reference():
     plant, ctrl, ref, kw = _case("mbc")
-    _assert_same_run(fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw), 10 * kw["rtol"])
+    _assert_same_run(fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw), 10 * kw["rtol"])
     kw.update(method="RK4", t_final=4.0, dt=0.02, substeps=2)
-    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
     _assert_same_run(a, b, 1e-10, nfev_tol=0.0)
 
 
@@ -158,13 +160,13 @@ def test_mbc_rk45_and_rk4_match_reference():
 @pytest.mark.parametrize("name", ["case1", "case3"])
 def test_scenarios_10s_match_reference(name):
     plant, ctrl, ref, kw = _case(name)
-    _assert_same_run(fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw), 10 * kw["rtol"])
+    _assert_same_run(fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw), 10 * kw["rtol"])
 
 
 def test_rk4_divergence_matches_reference():
     # case 1 with a fixed step of 10 ms is unstable (K1 = 80): both stop at the same sample
     plant, ctrl, ref, kw = _case("case1", method="RK4", t_final=0.5)
-    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
     assert b.status == "diverged"
     _assert_same_run(a, b, 1e-6, nfev_tol=0.0)      # round-off grows with the blow-up
 
@@ -173,7 +175,7 @@ def test_rk45_divergence_with_restarts_matches_reference():
     # a bound the run exceeds: the reference retries with shorter steps until the
     # divergence is located within one output interval, keeping every sample before it
     plant, ctrl, ref, kw = _case("mbc", bound=4.05)
-    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, **kw)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
     assert b.status == "diverged" and b.t.size > 10
     _assert_same_run(a, b, 10 * kw["rtol"])
 
@@ -182,7 +184,7 @@ def test_initial_divergence_raises_like_reference():
     plant, ctrl, ref, kw = _case("mbc")
     kw["q0"] = np.array(kw["q0"]) * 1e7
     with pytest.raises(Diverged) as e_ref:
-        simulate(plant, ctrl, ref, **kw)
+        simulate(plant, ctrl, ref, backend="reference", **kw)
     with pytest.raises(Diverged) as e_fast:
         fast.try_simulate(plant, ctrl, ref, **kw)
     assert str(e_fast.value) == str(e_ref.value)
@@ -192,12 +194,12 @@ def test_progress_calls_match_reference():
     plant, ctrl, ref, kw = _case("mbc", t_final=3.0)
     seen_a, seen_b = [], []
     fast.try_simulate(plant, ctrl, ref, progress=seen_a.append, **kw)
-    simulate(plant, ctrl, ref, progress=seen_b.append, **kw)
+    simulate(plant, ctrl, ref, backend="reference", progress=seen_b.append, **kw)
     assert np.allclose(seen_a, seen_b, rtol=0, atol=1e-9) and len(seen_a) == len(seen_b)
     seen_a, seen_b = [], []
     kw.update(method="RK4", dt=0.02)
     fast.try_simulate(plant, ctrl, ref, progress=seen_a.append, **kw)
-    simulate(plant, ctrl, ref, progress=seen_b.append, **kw)
+    simulate(plant, ctrl, ref, backend="reference", progress=seen_b.append, **kw)
     assert seen_a == seen_b
 
 
