@@ -16,6 +16,7 @@ from typing import Callable, Mapping, Sequence
 
 import symengine as se
 
+
 from mobman.model import codegen
 
 __all__ = ["emit_block", "print_expr", "MATH_FUNCTIONS"]
@@ -119,26 +120,7 @@ def emit_block(bindings: Mapping, defs: Sequence, outputs: Sequence[tuple[str, o
     """
     sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
     flat = [se.sympify(e) for _, e in outputs]
-    defmap = dict(defs)
-    needed: dict = {}
-    stack = [s for e in flat for s in e.free_symbols if s in defmap]
-    while stack:
-        s = stack.pop()
-        if s in needed:
-            continue
-        needed[s] = defmap[s]
-        stack.extend(d for d in defmap[s].free_symbols if d in defmap and d not in needed)
-    def_syms = list(needed)
-    exprs = [needed[s] for s in def_syms] + flat
-    nonzero = [i for i, e in enumerate(exprs) if e != 0]
-    repl, reduced = se.cse([exprs[i] for i in nonzero]) if nonzero else ([], [])
-    red = list(exprs)
-    for i, e in zip(nonzero, reduced):
-        red[i] = e
-    items = {s: e for s, e in repl}
-    for s, e in zip(def_syms, red[: len(def_syms)]):
-        items[s] = e
-    out_exprs = red[len(def_syms):]
+    items, out_exprs = codegen.cse_with_definitions(defs, flat)
 
     def name(s) -> str:
         b = bindings.get(s)

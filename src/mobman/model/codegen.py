@@ -22,7 +22,7 @@ import symengine as se
 
 from mobman._io import atomic_write_text
 
-__all__ = ["Output", "generate_function", "cache_dir", "load_module", "GENERATOR_VERSION"]
+__all__ = ["Output", "generate_function", "cse_with_definitions", "cache_dir", "load_module", "GENERATOR_VERSION"]
 
 GENERATOR_VERSION = "2"
 
@@ -69,6 +69,46 @@ def _printer(expr) -> str:
     return str(expr)
 
 
+def cse_with_definitions(defs: Sequence, flat: Sequence) -> tuple[dict, list]:
+    """Common-subexpression elimination over ``flat`` and the definitions it needs.
+
+    Parameters
+    ----------
+    defs : sequence of (Symbol, expr)
+        Named intermediate definitions (they stay named).
+    flat : sequence of expr
+        Output expressions.
+
+    Returns
+    -------
+    items : dict
+        Symbol -> reduced expression, for CSE temporaries and the needed definitions;
+        emit them in dependency order.
+    out_exprs : list
+        The reduced output expressions.
+    """
+    defmap = dict(defs)
+    needed: dict = {}
+    stack = [s for e in flat for s in e.free_symbols if s in defmap]
+    while stack:
+        s = stack.pop()
+        if s in needed:
+            continue
+        needed[s] = defmap[s]
+        stack.extend(d for d in defmap[s].free_symbols if d in defmap and d not in needed)
+    def_syms = list(needed)
+    exprs = [needed[s] for s in def_syms] + list(flat)
+    nonzero = [i for i, e in enumerate(exprs) if e != 0]
+    repl, reduced = se.cse([exprs[i] for i in nonzero]) if nonzero else ([], [])
+    red = list(exprs)
+    for i, e in zip(nonzero, reduced):
+        red[i] = e
+    items = {s: e for s, e in repl}
+    for s, e in zip(def_syms, red[: len(def_syms)]):
+        items[s] = e
+    return items, red[len(def_syms):]
+
+
 def generate_function(name: str, args: Sequence[tuple[str, Sequence]], defs: Sequence,
                       outputs: Sequence[Output], doc: str) -> str:
     """Python source of one function.
@@ -92,27 +132,7 @@ def generate_function(name: str, args: Sequence[tuple[str, Sequence]], defs: Seq
         Source code defining ``name``.
     """
     flat = [e for out in outputs for e in out.exprs]
-    # CSE on the outputs and on the definitions they need; definitions stay named
-    defmap = dict(defs)
-    needed: dict = {}
-    stack = [s for e in flat for s in e.free_symbols if s in defmap]
-    while stack:
-        s = stack.pop()
-        if s in needed:
-            continue
-        needed[s] = defmap[s]
-        stack.extend(d for d in defmap[s].free_symbols if d in defmap and d not in needed)
-    def_syms = list(needed)
-    exprs = [needed[s] for s in def_syms] + flat
-    nonzero = [i for i, e in enumerate(exprs) if e != 0]
-    repl, reduced = se.cse([exprs[i] for i in nonzero]) if nonzero else ([], [])
-    red = list(exprs)
-    for i, e in zip(nonzero, reduced):
-        red[i] = e
-    items = {s: e for s, e in repl}
-    for s, e in zip(def_syms, red[: len(def_syms)]):
-        items[s] = e
-    out_exprs = red[len(def_syms):]
+    items, out_exprs = cse_with_definitions(defs, flat)
 
     lines = [f"def {name}({', '.join(a for a, _ in args)}):", f'    """{doc}"""']
     for a, syms in args:
