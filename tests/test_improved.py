@@ -166,3 +166,24 @@ def test_improved_scenarios_build():
         plant, ctrl, ref, kw = load_scenario(name).build("improved")
         assert isinstance(ctrl.kinematic, TaskPriorityKinematic)
         np.testing.assert_array_equal(ctrl.initial_state(), 0.0)      # p_hat(0) = 0
+
+
+@pytest.mark.parametrize("rows", [dict(w_speed=0.0, w_heading=0.0, w_yaw=0.0),
+                                  dict(ee_rows=("x", "y"), w_heading=1.0, w_yaw=0.0)])
+def test_joint_limit_objective_moves_only_in_the_null_space_and_improves_it(model, ref, rows):
+    """The tertiary objective (also with no secondary rows at all) changes eta_c only in
+    the null space of the end-effector task and moves the arm towards mid-range."""
+    lim = [[-1.0, 1.0], [-2.0, 2.0]]
+    base = TaskPriorityKinematic(model, ref, **rows)
+    obj = TaskPriorityKinematic(model, ref, objective="joint_limits", k_objective=1.0, joint_limits=lim, **rows)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = np.r_[rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-0.9, 0.9), rng.uniform(0.3, 1.2)]
+        t = rng.uniform(0, 10)
+        d = obj.velocity(q, t) - base.velocity(q, t)
+        assert np.linalg.norm(d) > 1e-6
+        J1 = model.task_jacobian(q)[obj.idx]
+        np.testing.assert_allclose(J1 @ d, 0, atol=1e-9)
+        qd = model.constraint_basis(q) @ d
+        # d/dt of the cost sum ((q - mid) / span)^2 along the extra motion is negative
+        assert (2 * q[3] / 4 * qd[3] + 2 * q[4] / 16 * qd[4]) < 0

@@ -205,6 +205,8 @@ class TaskPriorityKinematic:
         J1i, N1, _ = damped_pinv(J1, self.epsilon, self.lambda_max)
         eta1 = J1i @ nu1
         if not np.any(self._keep):
+            if self.objective != "none" and self.k_objective > 0:
+                eta1 = eta1 + self.k_objective * (N1 @ self._objective_grad(q))
             return eta1
         bv, ba = ref.base_vel, ref.base_acc
         if np.all(np.isfinite(bv)):
