@@ -94,6 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
     else:
         add_bench_command(sub)
     try:
+        from mobman.cli_sweep import add_sweep_command
+    except ImportError:  # pragma: no cover - during development
+        pass
+    else:
+        add_sweep_command(sub)
+    try:
         from mobman.cli_view import add_view_commands
     except ImportError:  # pragma: no cover - during development
         pass

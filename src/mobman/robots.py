@@ -6,7 +6,7 @@ from typing import Any
 
 from mobman.robot import DiffDriveBase, Link, RobotSpec
 
-__all__ = ["thesis_5dof", "li_ge_ming_2007", "PRESETS", "get"]
+__all__ = ["thesis_5dof", "li_ge_ming_2007", "PRESETS", "get", "preset_defaults"]
 
 _THESIS_DEFAULTS: dict[str, float] = {
     "m_b": 32.0, "m1": 3.0, "m2": 3.0, "I_b": 1.0, "I1": 1.0, "I2": 1.0,
@@ -91,6 +91,19 @@ def li_ge_ming_2007() -> RobotSpec:
 
 
 PRESETS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007}
+
+
+def preset_defaults(name: str) -> dict[str, float]:
+    """The keyword overrides a preset accepts, with their default values ({} if none).
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a preset.
+    """
+    if name not in PRESETS:
+        raise ValueError(f"robot: unknown preset {name!r} (available: {', '.join(PRESETS)})")
+    return dict(_THESIS_DEFAULTS) if name == "thesis_5dof" else {}
 
 
 def get(name: str, **overrides: Any) -> RobotSpec:
