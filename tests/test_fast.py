@@ -2,7 +2,9 @@
 
 Per right-hand-side call (<= 1e-12 relative), whole runs (RK45 within a few rtol, RK4 to
 round-off, same statuses, messages, nfev and metadata), divergence handling, errors, the
-cases the fast path declines, and the cache across processes.
+cases the fast path declines, and the cache across processes; the improved controller
+(task-priority kinematic level, robust adaptation) and the plant effects (disturbance,
+sensor noise, saturation) likewise.
 """
 
 from __future__ import annotations
@@ -216,14 +218,6 @@ def test_declines_what_it_does_not_cover():
 
     custom = Custom(ctrl.model, Kp=1.0)
     assert fast.try_simulate(plant, custom, ref, **kw) is None
-    from mobman.sim.effects import Effects
-
-    eff = Effects.from_dict({"noise": {"q_std": 0.01}}, plant.n_eta)
-    if eff.active:
-        assert fast.try_simulate(plant, ctrl, ref, **{**kw, "effects": eff}) is None
-    p1, c1, r1, kw1 = _case("case1", t_final=0.1)
-    robust = AdaptiveController(c1.model, c1.kinematic, parameter_set="thesis6", sigma=0.1)
-    assert fast.try_simulate(p1, robust, r1, **kw1) is None
     # arguments simulate() rejects are left to simulate()
     assert fast.try_simulate(plant, ctrl, ref, **{**kw, "dt": -1.0}) is None
 
@@ -276,3 +270,174 @@ def test_bench_smoke(tmp_path):
         assert key in res
     assert res["final_state_max_diff"] <= 1e-6
     assert res["scaling"][0]["links"] == 2 and res["scaling"][0]["status"] == "success"
+
+
+# ------------------------------------------------------------------ improved controller, effects
+def _improved(name, kin=None, ctrl=None, **over):
+    """The scenario's improved controller with kinematic / adaptive options replaced."""
+    from mobman.control.priority import TaskPriorityKinematic
+
+    plant, c, ref, kw = load_scenario(name).build("improved")
+    k = c.kinematic
+    if kin:
+        opts = dict(ee_rows=k.rows, K=k.K, K_theta=k.K_theta, w_speed=k.w[0], w_heading=k.w[1], w_yaw=k.w[2],
+                    epsilon=k.epsilon, lambda_max=k.lambda_max, objective=k.objective, k_objective=k.k_objective,
+                    joint_limits=k.joint_limits, fd_step=k.fd_step, fd_order=k.fd_order, ramp=k.ramp)
+        opts.update(kin)
+        if opts.get("fd_order") != k.fd_order and "fd_step" not in kin:
+            opts["fd_step"] = None
+        k = TaskPriorityKinematic(k.model, ref, **opts)
+    if isinstance(c, AdaptiveController):
+        opts = dict(K1=c.K1, Gamma=c.Gamma, parameter_set=c.parameter_set, p_hat0=c._p0, sigma=c.sigma,
+                    e_modification=c.e_modification, dead_zone=c.dead_zone, bounds=c.bounds)
+        opts.update(ctrl or {})
+        c = AdaptiveController(c.model, k, **opts)
+    else:
+        c = KnownParameterController(c.model, k, **{"K1": c.K1, **(ctrl or {})})
+    kw.update(over)
+    return plant, c, ref, kw
+
+
+JL = [[-1.5707963267948966, 1.5707963267948966], [-3.141592653589793, 3.141592653589793]]
+# realistic configurations (the scenarios' [improved] tables) and the options beyond them
+IMPROVED = {
+    "case1-z1": ("case1-z1", {}, {}),                                         # heading and yaw rows
+    "case1-z1-all-rows-ramp-fd4": ("case1-z1", dict(w_speed=1.0, ramp=0.3, fd_order=4), {}),
+    "case2-joint-limits": ("case2", {}, {}),                                   # no secondary row, objective
+    "case1-z1-rows-joint-limits": ("case1-z1", dict(objective="joint_limits", k_objective=2.0, joint_limits=JL), {}),
+    "case3-2-rows-thesis8": ("case3", {}, {}),
+    "robust-effects": ("robust", {}, {}),                                      # sigma, dead zone, bounds, effects
+    "robust-e-modification": ("robust", {}, dict(e_modification=True)),
+    "known-torque": ("case3", {}, "known"),
+}
+
+
+def _build(variant, **over):
+    name, kin, ctrl = IMPROVED[variant]
+    if ctrl == "known":
+        plant, c, ref, kw = _improved(name, kin, **over)
+        c = KnownParameterController(c.model.with_parameters(c.model.parameter_vector() * 1.05), c.kinematic,
+                                     K1=100.0)
+        return plant, c, ref, kw
+    return _improved(name, kin, ctrl, **over)
+
+
+@pytest.mark.parametrize("variant", list(IMPROVED))
+def test_improved_rhs_matches_reference_per_call(variant):
+    plant, ctrl, ref, kw = _build(variant)
+    eff = kw.get("effects")
+    loop = fast.get_loop(plant, ctrl, ref, effects=eff)
+    assert loop is not None and loop.plan.kin == "priority"
+    rhs = closed_loop_rhs(plant, ctrl, ref, effects=eff)
+    rng = np.random.default_rng(3)
+    x0 = _x0(plant, ctrl, kw)
+    worst = 0.0
+    for _ in range(12):
+        t, x = float(rng.uniform(0, 3)), x0 + 0.2 * rng.normal(size=x0.size)
+        worst = max(worst, _rel(loop.rhs(t, x), rhs(t, x)))
+    # eta_c_dot is a central difference (h = 1e-5): rounding is amplified about 1e5 times
+    assert worst <= 1e-9
+
+
+def _saturated(plant, kw, limits=(3.0, 3.0, 40.0, 15.0)):
+    from mobman.sim.effects import Disturbance, Effects, SensorNoise
+
+    eff = Effects(disturbance=Disturbance(("0.5*sin(3*t)", "-0.5*cos(2*t)", "sin(t + 1)", "2*exp(-t)")),
+                  noise=SensorNoise(q_std=1e-3, eta_std=2e-3, bandwidth=5.0, components=8, seed=4),
+                  saturation=np.asarray(limits, dtype=float))
+    return {**kw, "effects": eff}
+
+
+@pytest.mark.parametrize("variant", ["case1-z1-all-rows-ramp-fd4", "case2-joint-limits", "case3-2-rows-thesis8",
+                                     "robust-effects", "robust-e-modification", "case1-z1-rows-joint-limits"])
+def test_improved_rk4_matches_reference(variant):
+    plant, ctrl, ref, kw = _build(variant, t_final=0.5, method="RK4", dt=0.01, substeps=20)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
+    assert b.status == "success"
+    _assert_same_run(a, b, 1e-8, nfev_tol=0.0)
+
+
+def test_improved_rk45_tight_matches_reference():
+    plant, ctrl, ref, kw = _build("case1-z1-all-rows-ramp-fd4", t_final=0.5, rtol=1e-10, atol=1e-12)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
+    assert b.status == "success"
+    _assert_same_run(a, b, 1e-7)      # the step sequences differ slightly: tolerance-level differences
+
+
+def _robust_active(**over):
+    """robust with every robust option on, an upper bound the first estimate reaches, and
+    a disturbance, sensor noise and a saturation that is reached."""
+    plant, ctrl, ref, kw = _build("robust-e-modification", t_final=0.5, **over)
+    b0 = ctrl.bounds.copy()
+    b0[1, 0] = ctrl._p0[0] + 0.02
+    ctrl = AdaptiveController(ctrl.model, ctrl.kinematic, K1=ctrl.K1, Gamma=ctrl.Gamma, parameter_set="thesis6",
+                              p_hat0=ctrl._p0, sigma=0.5, e_modification=True, dead_zone=0.005, bounds=b0)
+    return plant, ctrl, ref, _saturated(plant, kw)
+
+
+def _check_active(res, ctrl):
+    assert res.status == "success" and res.metadata["effects"]["saturation"] == [3.0, 3.0, 40.0, 15.0]
+    assert np.isclose(res.p_hat[:, 0].max(), ctrl.bounds[1, 0])                   # the projection acts
+    assert np.any(np.isclose(np.abs(res.tau[:, :2]), 3.0, rtol=0, atol=1e-12))   # so does the saturation
+
+
+def test_robust_options_and_effects_rk4_match_reference():
+    """sigma, e-modification, dead zone, active bounds; disturbance, noise and active saturation."""
+    plant, ctrl, ref, kw = _robust_active(method="RK4", dt=0.01, substeps=5)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
+    _check_active(b, ctrl)
+    _assert_same_run(a, b, 1e-8, nfev_tol=0.0)
+
+
+def test_robust_options_and_effects_rk45_match_reference():
+    # the projection and the saturation switch the right-hand side discontinuously: the two
+    # step sequences differ slightly across the switches (nfev within 1 %), which bounds the
+    # agreement (about 1e-7 of scale, against 1e-9 for the same run without them)
+    plant, ctrl, ref, kw = _robust_active(rtol=1e-10, atol=1e-12)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
+    _check_active(b, ctrl)
+    _assert_same_run(a, b, 1e-6)
+
+
+def test_effects_rk4_match_reference_for_the_seed_controllers():
+    for name in ("case1", "mbc"):
+        plant, ctrl, ref, kw = _case(name, t_final=0.5, method="RK4", dt=0.01, substeps=4)
+        kw = _saturated(plant, kw, limits=(20.0, 20.0, 20.0, 20.0))
+        a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
+        _assert_same_run(a, b, 1e-8, nfev_tol=0.0)
+
+
+def test_improved_scenarios_run_on_the_fast_path():
+    for name in ("robust", "case1-z1", "case3", "case2"):
+        plant, ctrl, ref, kw = load_scenario(name).build("improved")
+        res = simulate(plant, ctrl, ref, **{**kw, "t_final": 0.2})
+        assert res.metadata["backend"] == "fast" and res.status == "success", name
+
+
+def test_improved_unsupported_options_fall_back():
+    plant, ctrl, ref, kw = _improved("case1-z1", dict(objective="manipulability", k_objective=1.0), t_final=0.05)
+    assert fast.try_simulate(plant, ctrl, ref, **kw) is None
+    with pytest.raises(ValueError, match="fast path: unsupported combination .*TaskPriorityKinematic"):
+        fast.try_simulate(plant, ctrl, ref, require=True, **kw)
+    res = simulate(plant, ctrl, ref, **{**kw, "t_final": 0.02})
+    assert res.metadata["backend"] == "reference"
+    # a kinematic level sampling another reference than the run's
+    plant, ctrl, ref, kw = _improved("case1-z1", t_final=0.05)
+    other = Reference(**{**ref.to_dict(), "ee_z": "1.1"})
+    assert fast.try_simulate(plant, ctrl, other, **kw) is None
+
+
+def test_improved_plan_depends_on_structure_not_gains():
+    from mobman.fast.loopgen import make_plan
+
+    plant, ctrl, ref, kw = _improved("robust")
+    p, eff = plant.parameter_vector(), kw["effects"]
+    key = make_plan(plant, ctrl, ref, p, eff).key
+    _, c2, _, _ = _improved("robust", dict(K=1.0, K_theta=0.5, epsilon=0.2, ramp=0.1),
+                            dict(sigma=0.1, dead_zone=0.01, Gamma=3.0))
+    assert make_plan(plant, c2, ref, p, eff).key == key
+    _, c3, _, _ = _improved("robust", dict(w_speed=0.0))
+    assert make_plan(plant, c3, ref, p, eff).key != key                       # a secondary row fewer
+    _, c4, _, _ = _improved("robust", None, dict(e_modification=True))
+    assert make_plan(plant, c4, ref, p, eff).key != key
+    assert make_plan(plant, ctrl, ref, p, None).key != key

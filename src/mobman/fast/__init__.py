@@ -3,21 +3,25 @@
 :func:`try_simulate` has the semantics and output of :func:`mobman.sim.simulate` (same
 SimResult fields, metadata, nfev counting right-hand-side calls, divergence handling)
 and returns None where the fast path does not apply: an unknown controller, plant or
-reference type, effects (noise, disturbances, saturation), a method other than RK45 and
-RK4, or arguments simulate() would reject (so that simulate() reports them). The
-environment variable ``MOBMAN_FAST=0`` turns the fast path off.
+reference type, an unsupported option, a method other than RK45 and RK4, or arguments
+simulate() would reject (so that simulate() reports them). The environment variable
+``MOBMAN_FAST=0`` turns the fast path off.
 
-Supported: :class:`~mobman.control.AdaptiveController` and
-:class:`~mobman.control.KnownParameterController` with a
-:class:`~mobman.control.BacksteppingKinematic` (any task rows, inverse exact, pinv or
-dls), and :class:`~mobman.control.ComputedTorqueController`, with any
-:class:`~mobman.reference.Reference`.
+Supported: :class:`~mobman.control.AdaptiveController` (with its robust options sigma,
+e_modification, dead_zone and bounds) and :class:`~mobman.control.KnownParameterController`
+with a :class:`~mobman.control.BacksteppingKinematic` (any task rows, inverse exact, pinv
+or dls) or a :class:`~mobman.control.priority.TaskPriorityKinematic` (objectives "none"
+and "joint_limits"; "manipulability" falls back), and
+:class:`~mobman.control.ComputedTorqueController`, with any
+:class:`~mobman.reference.Reference` and any :class:`~mobman.sim.effects.Effects`
+(disturbance torques, sensor noise, actuator saturation).
 
 The generated code is specialised to the structure (robot geometry, which parameters
-are zero, task rows, inverse, parameter set, reference expressions), not to gains,
-parameter values, initial state or tolerances, and compiled once: numba caches the
-machine code under the mobman cache folder, so later processes start in well under a
-second. :class:`FastLoop` gives direct access to the compiled right-hand side.
+are zero, task rows, inverse, parameter set, reference expressions, which options and
+effects are on, disturbance expressions), not to gains, parameter values, noise tables,
+limits, initial state or tolerances, and compiled once: numba caches the machine code
+under the mobman cache folder, so later processes start in well under a second.
+:class:`FastLoop` gives direct access to the compiled right-hand side.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ class FastLoop:
         Run-time inputs (parameters, gains, bound) for the objects it was built from.
     """
 
-    def __init__(self, plan, module, plant, controller, p_plant: np.ndarray, bound: float) -> None:
+    def __init__(self, plan, module, plant, controller, p_plant: np.ndarray, bound: float, effects=None) -> None:
         import json
 
         self.plan = plan
@@ -62,7 +66,11 @@ class FastLoop:
         self._P = lay["P"]
         self._W = lay["W"]
         self.nx = plan.nq + plan.ne + plan.nz
-        self.P = self.params(plant, controller, p_plant, bound)
+        self.P = self.params(plant, controller, p_plant, bound, effects)
+        self.sat = np.full(plan.ne, np.inf)
+        if plan.effects and plan.effects[2]:
+            self.sat = np.asarray(effects.saturation, dtype=float).copy()
+        self.eff = 1 if plan.effects else 0
         self.tovw = np.ascontiguousarray(plant._to_vw, dtype=float).ravel()
         self.rd = np.array([plant.robot.base.wheel_radius, plant.robot.base.half_track], dtype=float)
         if not hasattr(module, "_mobman_cfuncs"):
@@ -75,8 +83,25 @@ class FastLoop:
         n = int(np.prod(shape))
         arr[off:off + n] = np.asarray(value, dtype=float).ravel()
 
-    def params(self, plant, controller, p_plant: np.ndarray, bound: float) -> np.ndarray:
-        """The run-time input array P."""
+    def params(self, plant, controller, p_plant: np.ndarray, bound: float, effects=None) -> np.ndarray:
+        """The run-time input array P.
+
+        Parameters
+        ----------
+        plant : Model
+        controller : object
+            The controller the plan was made for (its gains and options are read).
+        p_plant : ndarray
+            The plant's parameters.
+        bound : float
+            The divergence bound.
+        effects : Effects, optional
+            The run's effects (noise tables, saturation limits).
+
+        Returns
+        -------
+        ndarray
+        """
         P = np.zeros(self._P["size"])
         put = self._put
         put(P, "pp", p_plant)
@@ -86,13 +111,36 @@ class FastLoop:
         kind = self.plan.kind
         if kind in ("adaptive", "known"):
             kin = controller.kinematic
-            if kin.ee_rows:
-                put(P, "gain", kin.gain)
-            put(P, "damp", kin.damping)
+            if self.plan.kin == "priority":
+                put(P, "K", kin.K)
+                put(P, "Kth", kin.K_theta)
+                put(P, "w", kin.w)
+                put(P, "J2", kin._J2)
+                put(P, "ktovw", kin.model._to_vw)
+                put(P, "eps", kin.epsilon)
+                put(P, "lmax", kin.lambda_max)
+                put(P, "kobj", kin.k_objective)
+                put(P, "ramp", kin.ramp)
+                put(P, "fdh", kin.fd_step)
+                if self.plan.prio[1] == "joint_limits":
+                    put(P, "jl", kin.joint_limits)
+            else:
+                if kin.ee_rows:
+                    put(P, "gain", kin.gain)
+                put(P, "damp", kin.damping)
             put(P, "K1", controller.K1)
             if kind == "adaptive":
                 put(P, "Gi", controller._Gamma_inv)
                 put(P, "adapt", 1.0 if controller.adapt else 0.0)
+                dz, sig, _, bnd = self.plan.robust
+                if dz:
+                    put(P, "dz", controller.dead_zone)
+                if sig:
+                    put(P, "sigma", controller.sigma)
+                    put(P, "p0", controller._p0)
+                if bnd:
+                    put(P, "lo", controller.bounds[0])
+                    put(P, "hi", controller.bounds[1])
             else:
                 put(P, "pc", controller.model._p)
         else:
@@ -101,6 +149,15 @@ class FastLoop:
             put(P, "Kz", controller.Kzeta)
             put(P, "Ki", controller.Ki)
             put(P, "Wc", controller._W)
+        if self.plan.effects:
+            _, comps, sat = self.plan.effects
+            if comps:
+                w, ph, amp, _ = effects.noise.tables(plant.nq, plant.n_eta)
+                put(P, "nw", w)
+                put(P, "nph", ph)
+                put(P, "namp", amp)
+            if sat:
+                put(P, "sat", effects.saturation)
         return P
 
     def work(self) -> np.ndarray:
@@ -139,7 +196,7 @@ class FastLoop:
         zz = np.zeros((2, self.plan.nzeta))
         kn.assemble(self.output_c, grid, xs, 0, self.plan.nq, self.P, W, np.zeros(self.module.N_OUT), self.tovw,
                     self.rd, z2, z2.copy(), z2.copy(), z2.copy(), z3, z3.copy(), np.zeros((2, 2)), np.zeros((2, 2)),
-                    zz, zz.copy(), np.zeros(2))
+                    zz, zz.copy(), np.zeros(2), self.sat, self.eff)
         kn.bench_rhs(self.rhs_c, 0, 0.0, x, self.P, W, np.empty(self.nx))
 
 
@@ -161,6 +218,8 @@ def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray 
         raise np.linalg.LinAlgError("Singular matrix")
     if st == 5:
         raise ValueError(f"reference: the task rows {list(loop.plan.rows)} need a reference for each row")
+    if st == 8:
+        raise ValueError(f"reference: the task rows {list(loop.plan.rows)} need ee references")
     if st == 7:
         m = loop.plan.m
         off = loop._W["slots"]["J"][0]
@@ -169,10 +228,27 @@ def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray 
     raise RuntimeError(f"fast path: unexpected status {st}")  # pragma: no cover
 
 
-def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: float = 1e6) -> FastLoop | None:
-    """The compiled loop of (plant, controller, reference), or None if unsupported.
+def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: float = 1e6,
+             effects=None) -> FastLoop | None:
+    """The compiled loop of (plant, controller, reference, effects), or None if unsupported.
 
     Generates and compiles on first use (cached on disk across processes).
+
+    Parameters
+    ----------
+    plant : Model
+    controller : object
+    reference : Reference
+    plant_params : array_like, optional
+        The plant's standard parameters (default: its robot's).
+    bound : float
+        The divergence bound.
+    effects : Effects, optional
+        Disturbance, sensor noise and actuator saturation.
+
+    Returns
+    -------
+    FastLoop or None
     """
     try:
         import numba  # noqa: F401
@@ -181,14 +257,14 @@ def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: f
     from mobman.fast import loopgen
 
     p_plant = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
-    plan = loopgen.make_plan(plant, controller, reference, p_plant)
+    plan = loopgen.make_plan(plant, controller, reference, p_plant, effects)
     if plan is None or plan.key in _FAILED:
         return None
     try:
         t0 = time.perf_counter()
         mod = loopgen.load_loop(plan)
         first = not hasattr(mod, "_mobman_cfuncs")
-        loop = FastLoop(plan, mod, plant, controller, p_plant, bound)
+        loop = FastLoop(plan, mod, plant, controller, p_plant, bound, effects)
         if first:
             loop.compile_all()
             mod._mobman_compile_s = time.perf_counter() - t0
@@ -221,8 +297,8 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
 
     if os.environ.get("MOBMAN_FAST", "1") == "0":
         return no("disabled by MOBMAN_FAST=0")
-    if effects is not None and getattr(effects, "active", True):
-        return no("effects (noise, disturbance, saturation) are handled by the reference path only")
+    if effects is not None and not getattr(effects, "active", True):
+        effects = None
     if method not in ("RK45", "RK4"):
         return no(f"method {method!r} (fast path: RK45, RK4)")
     # arguments simulate() rejects: let it report them
@@ -246,10 +322,12 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
                 return no("invalid tolerances or max_step")
     except (ValueError, TypeError, AttributeError) as exc:
         return no(f"invalid arguments ({exc})")
-    loop = get_loop(plant, controller, reference, plant_params=p_plant, bound=bound)
+    loop = get_loop(plant, controller, reference, plant_params=p_plant, bound=bound, effects=effects)
     if loop is None:
-        return no(f"unsupported combination {type(plant).__name__}, {type(controller).__name__}, "
-                  f"{type(reference).__name__}")
+        kin = getattr(controller, "kinematic", None)
+        return no(f"unsupported combination {type(plant).__name__}, {type(controller).__name__}"
+                  f"{'' if kin is None else ' (' + type(kin).__name__ + ')'}, {type(reference).__name__}"
+                  f"{'' if effects is None else ', effects'}")
     from mobman.fast import kernels as kn
 
     plan, f = loop.plan, loop.rhs_c
@@ -325,7 +403,7 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
     res.metadata = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt,
                                    "substeps": int(substeps), "max_step": None if np.isinf(max_step) else max_step},
                     "controller": controller.describe(), "t_final": t_final,
-                    "effects": {}, **(metadata or {})}
+                    "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
     if hasattr(controller, "parameter_names"):
         res.metadata["parameter_names"] = controller.parameter_names()
     return res
@@ -354,7 +432,7 @@ def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: n
     from mobman.fast import kernels as kn
 
     kn.assemble(loop.output_c, t, xs_c, N, nq, P, W, np.zeros(loop.module.N_OUT), loop.tovw, loop.rd, eta_c,
-                eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d, zeta, zeta_d, ok)
+                eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d, zeta, zeta_d, ok, loop.sat, loop.eff)
     if nzeta:
         good = np.flatnonzero(ok)
         if good.size == 0:

@@ -393,12 +393,14 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
 # ---------------------------------------------------------------- result assembly
 @njit(cache=True)
 def assemble(output, t, xs, n, nq, P, W, o, tovw, rd, eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d,
-             zeta, zeta_d, ok):
+             zeta, zeta_d, ok, sat, eff):
     """What simulate._assemble computes, for the first n rows.
 
     ``output(t, x, P, W, o)`` evaluates the controller and the plant's end effector into
     o = [eta_c, eta_c_dot, tau_bar, zeta, ee, ref base_vel, ref ee, ref zeta] and returns
-    the controller's status (non-zero: the reference path's controller raised).
+    the controller's status (non-zero: the reference path's controller raised). With
+    effects (``eff`` non-zero) tau is the saturated actuator torque (limits ``sat``, inf
+    for none) and tau_bar = H^T B tau, as simulate._assemble records them.
     """
     ne = eta_c.shape[1]
     nzeta = zeta.shape[1]
@@ -440,6 +442,10 @@ def assemble(output, t, xs, n, nq, P, W, o, tovw, rd, eta_c, eta_c_dot, tau_bar,
         a11 = h01 * b00 + h11 * b10 - h21 * b20
         r0 = tau_bar[k, 0]
         r1 = tau_bar[k, 1]
+        o00 = a00
+        o01 = a01
+        o10 = a10
+        o11 = a11
         if abs(a10) > abs(a00):
             a00, a01, a10, a11 = a10, a11, a00, a01
             r0, r1 = r1, r0
@@ -450,6 +456,13 @@ def assemble(output, t, xs, n, nq, P, W, o, tovw, rd, eta_c, eta_c_dot, tau_bar,
         tau[k, 0] = (r0 - a01 * tau[k, 1]) / a00
         for i in range(2, ne):
             tau[k, i] = tau_bar[k, i]
+        if eff != 0:
+            for i in range(ne):
+                tau[k, i] = min(max(tau[k, i], -sat[i]), sat[i])
+            tau_bar[k, 0] = o00 * tau[k, 0] + o01 * tau[k, 1]
+            tau_bar[k, 1] = o10 * tau[k, 0] + o11 * tau[k, 1]
+            for i in range(2, ne):
+                tau_bar[k, i] = tau[k, i]
         for i in range(3):
             ee[k, i] = o[o_ee + i]
             ee_d[k, i] = o[o_ee + 5 + i]

@@ -41,7 +41,7 @@ __all__ = ["Plan", "Layout", "make_plan", "load_loop", "fast_cache_dir", "FAST_V
 
 log = logging.getLogger(__name__)
 
-FAST_VERSION = "1"
+FAST_VERSION = "2"
 _LOCK = threading.Lock()
 _LOADED: dict[str, Any] = {}
 
@@ -112,6 +112,10 @@ class Plan:
     n_set: int = 0
     nzeta: int = 0
     reference: tuple[tuple[str, str], ...] = ()
+    kin: str = ""                # "backstepping" or "priority" (adaptive, known)
+    prio: tuple = ()             # priority: (kept secondary rows (speed, heading, yaw), objective, fd_order)
+    robust: tuple = ()           # adaptive: (dead zone, sigma, e-modification, bounds) switched on
+    effects: tuple = ()          # () or (disturbance expressions, noise components (0: off), saturation)
     sources: str = ""
     versions: str = ""
     extra: dict = field(default_factory=dict, compare=False, hash=False)
@@ -138,11 +142,57 @@ def _zero_pattern(p: np.ndarray) -> tuple[int, ...]:
     return tuple(int(i) for i in np.flatnonzero(np.asarray(p) == 0.0))
 
 
-def make_plan(plant, controller, reference, p_plant: np.ndarray) -> Plan | None:
-    """The plan of a supported (plant, controller, reference); None if unsupported."""
+def _effects_plan(effects, ne: int) -> tuple | None:
+    """The structure of the plant effects: () for none, None if unsupported."""
+    from mobman.sim.effects import Disturbance, Effects, SensorNoise
+
+    if effects is None or not effects.active:
+        return ()
+    if type(effects) is not Effects:
+        return None
+    dist: tuple[str, ...] = ()
+    if effects.disturbance is not None:
+        if type(effects.disturbance) is not Disturbance or len(effects.disturbance.torque) != ne:
+            return None
+        dist = tuple(str(d) for d in effects.disturbance.torque)
+    comps = 0
+    nz = effects.noise
+    if nz is not None:
+        if type(nz) is not SensorNoise:
+            return None
+        if not (nz.q_std == 0 and nz.eta_std == 0):   # as Effects.measure
+            comps = int(nz.components)
+    sat = effects.saturation is not None
+    if sat and np.shape(effects.saturation) != (ne,):
+        return None
+    return (dist, comps, sat)
+
+
+def make_plan(plant, controller, reference, p_plant: np.ndarray, effects=None) -> Plan | None:
+    """The plan of a supported (plant, controller, reference, effects); None if unsupported.
+
+    Parameters
+    ----------
+    plant : Model
+        The plant's model.
+    controller : object
+        The controller (supported: AdaptiveController and KnownParameterController with a
+        BacksteppingKinematic or TaskPriorityKinematic, ComputedTorqueController).
+    reference : Reference
+        The reference of the run.
+    p_plant : ndarray
+        The plant's parameters (their zero pattern is structure).
+    effects : Effects, optional
+        Disturbance, sensor noise and saturation of the run.
+
+    Returns
+    -------
+    Plan or None
+    """
     from mobman.control.adaptive import AdaptiveController, KnownParameterController
     from mobman.control.computed_torque import ComputedTorqueController
     from mobman.control.kinematic import BacksteppingKinematic
+    from mobman.control.priority import TaskPriorityKinematic
     from mobman.model import Model
     from mobman.reference import Reference
 
@@ -155,39 +205,56 @@ def make_plan(plant, controller, reference, p_plant: np.ndarray) -> Plan | None:
     cm = controller.model
     if type(cm) is not Model or cm.nq != plant.nq:
         return None
+    eff = _effects_plan(effects, plant.n_eta)
+    if eff is None:
+        return None
     ref = tuple((k, str(v)) for k, v in reference.to_dict().items() if k != "zeta")
     if reference.zeta is not None:
         ref += tuple((f"zeta{i}", str(z)) for i, z in enumerate(reference.zeta))
     common = dict(nq=plant.nq, ne=plant.n_eta, plant_key=plant.key, plant_zero=_zero_pattern(p_plant),
-                  n_pp=plant.n_p, ctrl_key=cm.key, n_pc=cm.n_p, reference=ref, sources=_sources_digest(),
-                  versions=_versions())
+                  n_pp=plant.n_p, ctrl_key=cm.key, n_pc=cm.n_p, reference=ref, effects=eff,
+                  sources=_sources_digest(), versions=_versions())
     extra: dict = {"plant": plant, "ctrl_model": cm}
     if kind in ("adaptive", "known"):
         kin = controller.kinematic
-        if type(kin) is not BacksteppingKinematic or kin.model.key != cm.key:
-            return None
-        rows = kin.rows
-        # the reference must prescribe every row (else the reference path raises)
-        if kin.base_rows and not reference.has_base_velocity:
-            return None
-        if any(r not in reference.ee_rows for r in kin.ee_rows):
-            return None
-        if kin.inverse == "exact" and len(rows) != plant.n_eta:
+        if type(kin) is BacksteppingKinematic:
+            if kin.model.key != cm.key:
+                return None
+            rows = kin.rows
+            # the reference must prescribe every row (else the reference path raises)
+            if kin.base_rows and not reference.has_base_velocity:
+                return None
+            if any(r not in reference.ee_rows for r in kin.ee_rows):
+                return None
+            if kin.inverse == "exact" and len(rows) != plant.n_eta:
+                return None
+            kin_plan = dict(kin="backstepping", rows=rows, inverse=kin.inverse)
+        elif type(kin) is TaskPriorityKinematic:
+            if kin.model.key != cm.key or type(kin.reference) is not Reference:
+                return None
+            if kin.reference is not reference and kin.reference.to_dict() != reference.to_dict():
+                return None   # eta_c_dot samples the kinematic level's own reference
+            if any(r not in reference.ee_rows for r in kin.idx):
+                return None   # the reference path raises
+            if kin.objective not in ("none", "joint_limits"):
+                return None   # manipulability: nested differences, reference path
+            keep = tuple(bool(k) for k in np.asarray(kin.w) > 0)
+            kin_plan = dict(kin="priority", rows=tuple(kin.rows),
+                            prio=(keep, kin.objective, int(kin.fd_order)))
+        else:
             return None
         if kind == "adaptive":
-            if (getattr(controller, "sigma", 0.0) or getattr(controller, "dead_zone", 0.0)
-                    or getattr(controller, "bounds", None) is not None):
-                return None   # robust adaptation options: reference path
+            robust = (bool(controller.dead_zone > 0), bool(controller.sigma > 0),
+                      bool(controller.sigma > 0 and controller.e_modification), controller.bounds is not None)
             if controller.parameter_set == "standard":
                 Pi = np.eye(cm.n_p)
             else:
                 Pi = np.asarray(cm.parameter_set(controller.parameter_set).Pi, dtype=float)
             extra["Pi"] = Pi
             pi_digest = hashlib.sha256(np.ascontiguousarray(Pi).tobytes() + str(Pi.shape).encode()).hexdigest()[:16]
-            return Plan(kind=kind, nz=Pi.shape[1], ctrl_zero=(), rows=rows, inverse=kin.inverse,
-                        pi_digest=pi_digest, n_set=Pi.shape[1], extra=extra, **common)
-        return Plan(kind=kind, nz=0, ctrl_zero=_zero_pattern(cm._p), rows=rows, inverse=kin.inverse,
-                    extra=extra, **common)
+            return Plan(kind=kind, nz=Pi.shape[1], ctrl_zero=(), pi_digest=pi_digest, n_set=Pi.shape[1],
+                        robust=robust, extra=extra, **kin_plan, **common)
+        return Plan(kind=kind, nz=0, ctrl_zero=_zero_pattern(cm._p), extra=extra, **kin_plan, **common)
     if reference.zeta is None or len(reference.zeta) != plant.n_eta:
         return None
     wc = np.asarray(controller._W)
@@ -221,12 +288,34 @@ def layouts(plan: Plan) -> tuple[Layout, Layout]:
     W.add("fbb", nmax)
     W.add("piv", nmax)
     if plan.kind in ("adaptive", "known"):
-        P.add("gain", max(len(plan.ee_rows), 1))
-        P.add("damp")
+        if plan.kin == "priority":
+            P.add("K")
+            P.add("Kth")
+            P.add("w", 3)
+            P.add("J2", 3, ne)
+            P.add("ktovw", 2, 2)
+            P.add("eps")
+            P.add("lmax")
+            P.add("kobj")
+            P.add("ramp")
+            P.add("fdh")
+            if plan.prio[1] == "joint_limits":
+                P.add("jl", nq - 3, 2)
+        else:
+            P.add("gain", max(len(plan.ee_rows), 1))
+            P.add("damp")
         P.add("K1", ne, ne)
         if plan.kind == "adaptive":
             P.add("Gi", plan.n_set, plan.n_set)
             P.add("adapt")
+            if plan.robust[0]:
+                P.add("dz")
+            if plan.robust[1]:
+                P.add("sigma")
+                P.add("p0", plan.n_set)
+            if plan.robust[3]:
+                P.add("lo", plan.n_set)
+                P.add("hi", plan.n_set)
         else:
             P.add("pc", plan.n_pc)
         if plan.inverse in ("pinv", "exact"):
@@ -237,6 +326,15 @@ def layouts(plan: Plan) -> tuple[Layout, Layout]:
         P.add("Kz", ne, ne)
         P.add("Ki", ne, ne)
         P.add("Wc", ne, ne)
+    if plan.effects:
+        _, comps, sat = plan.effects
+        if comps:
+            P.add("nw", nq + ne, comps)
+            P.add("nph", nq + ne, comps)
+            P.add("namp", nq + ne)
+            W.add("xm", nq + ne + plan.nz)
+        if sat:
+            P.add("sat", ne)
     return P, W
 
 
@@ -500,6 +598,243 @@ def _spd_solve(code: _Code, W: Layout, A, n: int, name: str, rhs_list: list, ind
         _lu_solve(code, W, full, n, b(), x, ind + 1)
 
 
+def _kinv_lines(plan: Plan, nq: int) -> list[str]:
+    """The end-effector task rows J and coordinates pe at a configuration array ``q`` (no
+    derivative: the priority level differentiates numerically)."""
+    from mobman.fast import pieces as pc
+
+    cm = plan.extra["ctrl_model"]
+
+    def build():
+        sm = cm.symbolic
+        blk = pc.kin_block(sm, False, plan.ee_rows, pc.specialisation(sm, ()))
+        blk = pc.Block(blk.inputs, blk.defs, {k: v for k, v in blk.outputs.items() if k != "Jd"})
+        b = _bind(blk, q=lambda k: f"q[{k}]", e=lambda k: f"_no_eta{k}", tr=lambda k: f"q[{k}]",
+                  **_trig_sources(nq))
+        return _emit(blk, b, {"J": "J_", "pe": "pe"}, "kv_")
+
+    return _piece("kinv", [plan.ctrl_key, plan.ee_rows], build)
+
+
+def _priority_source(plan: Plan, P: Layout, W: Layout) -> str:
+    """``velocity(t, q, P, out)`` = TaskPriorityKinematic.velocity and ``priority(t, x, P, W)``
+    = its command (eta_c, and eta_c_dot by the same central difference along (H eta, 1))."""
+    nq, ne, m = plan.nq, plan.ne, plan.m
+    ee = plan.ee_rows
+    keep, objective, fd_order = plan.prio
+    oP = P.off
+    code = _Code()
+    code.lines += ["@njit(cache=True, error_model='numpy', fastmath=_FM)", "def velocity(t, q, P, out):",
+                   '    """eta_c = f(q, t) (TaskPriorityKinematic.velocity) into out; 0, or 8: no ee reference."""']
+    for k in range(2, nq):
+        code(f"sq{k} = math.sin(q[{k}])")
+        code(f"cq{k} = math.cos(q[{k}])")
+    code.extend(_ref_lines(plan))
+    code.extend(_kinv_lines(plan, nq))
+    code(f"K = P[{oP('K')}]")
+    code(f"nu = np.empty({m})")
+    for a, r in enumerate(ee):
+        code(f"nu[{a}] = ref{7 + r} + K * (ref{4 + r} - pe{a})")
+    code(f"if not ({' and '.join(f'math.isfinite(nu[{a}])' for a in range(m))}):")
+    code("return 8", 2)
+    # damped_pinv: variable damping from sigma_min, N1 = I - V_m V_m^T
+    code(f"J1 = np.empty(({m}, {ne}))")
+    for a in range(m):
+        for j in range(ne):
+            code(f"J1[{a}, {j}] = J_{a}_{j}")
+    code("U, sv, Vt = np.linalg.svd(J1)")
+    code(f"smin = sv[{m - 1}]")
+    code(f"eps = P[{oP('eps')}]")
+    code("lam2 = 0.0")
+    code("if smin < eps:")
+    code(f"lam2 = P[{oP('lmax')}] ** 2 * (1.0 - (smin / eps) ** 2) ** 2", 2)
+    code(f"eta1 = np.zeros({ne})")
+    code(f"for k in range({m}):")
+    code("uk = 0.0", 2)
+    code(f"for a in range({m}):", 2)
+    code("uk += U[a, k] * nu[a]", 3)
+    code("ck = sv[k] / (sv[k] ** 2 + lam2) * uk", 2)
+    code(f"for i in range({ne}):", 2)
+    code("eta1[i] += Vt[k, i] * ck", 3)
+    code(f"N1 = np.eye({ne})")
+    code(f"for i in range({ne}):")
+    code(f"for j in range({ne}):", 2)
+    code("acc = 0.0", 3)
+    code(f"for k in range({m}):", 3)
+    code("acc += Vt[k, i] * Vt[k, j]", 4)
+    code("N1[i, j] -= acc", 3)
+    # tertiary objective gradient in eta space (H^T g: the arm entries of g)
+    obj = objective != "none"
+    if obj:
+        jl = oP("jl")
+        code(f"gr = np.zeros({ne})")
+        for i in range(nq - 3):
+            lo, hi = f"P[{jl + 2 * i}]", f"P[{jl + 2 * i + 1}]"
+            code(f"gr[{2 + i}] = -2.0 * (q[{3 + i}] - ({lo} + {hi}) / 2) / ({hi} - {lo}) ** 2")
+        code(f"kobj = P[{oP('kobj')}]")
+    code(f"eta = np.empty({ne})")
+    rows = [r for r in range(3) if keep[r]]
+    code("nk = 0")
+    if rows:
+        code("vnone = not (math.isfinite(ref0) and math.isfinite(ref1))")
+        code("omega = 0.0")
+        code("v_d = 0.0")
+        code("if not vnone:")
+        code("speed2 = ref0 * ref0 + ref1 * ref1", 2)
+        code("speed = math.sqrt(speed2)", 2)
+        code("if speed > 1e-9:", 2)
+        code("th_d = math.atan2(ref1, ref0)", 3)
+        code("th_d_dot = (ref0 * ref3 - ref1 * ref2) / speed2", 3)
+        code("dth = (th_d - q[2] + math.pi) % (2 * math.pi) - math.pi", 3)
+        code(f"omega = th_d_dot + P[{oP('Kth')}] * dth", 3)
+        code("v_d = speed * math.cos(dth)", 3)
+        code(f"J2k = np.empty((3, {ne}))")
+        code("nu2 = np.empty(3)")
+        oJ2, ow = oP("J2"), oP("w")
+        for r in rows:
+            ind = 1
+            if r == 0:
+                code("if not vnone:")
+                ind = 2
+            for j in range(ne):
+                code(f"J2k[nk, {j}] = P[{oJ2 + r * ne + j}]", ind)
+            code(f"nu2[nk] = {('v_d', 'omega', '0.0')[r]} * P[{ow + r}]", ind)
+            code("nk += 1", ind)
+    code("if nk == 0:")
+    code(f"for i in range({ne}):", 2)
+    code("eta[i] = eta1[i]", 3)
+    if obj:
+        code("if kobj > 0.0:", 2)
+        code(f"for i in range({ne}):", 3)
+        code("acc = 0.0", 4)
+        code(f"for j in range({ne}):", 4)
+        code("acc += N1[i, j] * gr[j]", 5)
+        code("eta[i] = eta[i] + kobj * acc", 4)
+    if rows:
+        code("else:")
+        code(f"JN = np.empty((nk, {ne}))", 2)
+        code("for a in range(nk):", 2)
+        code(f"for j in range({ne}):", 3)
+        code("acc = 0.0", 4)
+        code(f"for i in range({ne}):", 4)
+        code("acc += J2k[a, i] * N1[i, j]", 5)
+        code("JN[a, j] = acc", 4)
+        code("JNi = np.linalg.pinv(JN, rcond=1e-9)", 2)
+        code("rr = np.empty(nk)", 2)
+        code("for a in range(nk):", 2)
+        code("acc = 0.0", 3)
+        code(f"for i in range({ne}):", 3)
+        code("acc += J2k[a, i] * eta1[i]", 4)
+        code("rr[a] = nu2[a] - acc", 3)
+        code(f"yy = np.zeros({ne})", 2)
+        code(f"for i in range({ne}):", 2)
+        code("for a in range(nk):", 3)
+        code("yy[i] += JNi[i, a] * rr[a]", 4)
+        code(f"for i in range({ne}):", 2)
+        code("acc = 0.0", 3)
+        code(f"for j in range({ne}):", 3)
+        code("acc += N1[i, j] * yy[j]", 4)
+        code("eta[i] = eta1[i] + acc", 3)
+        if obj:
+            # N12 = N1 (I - JN^+ JN)
+            code("if kobj > 0.0:", 2)
+            code(f"Mm = np.eye({ne})", 3)
+            code(f"for i in range({ne}):", 3)
+            code(f"for j in range({ne}):", 4)
+            code("acc = 0.0", 5)
+            code("for a in range(nk):", 5)
+            code("acc += JNi[i, a] * JN[a, j]", 6)
+            code("Mm[i, j] -= acc", 5)
+            code(f"gm = np.zeros({ne})", 3)
+            code(f"for k in range({ne}):", 3)
+            code(f"for j in range({ne}):", 4)
+            code("gm[k] += Mm[k, j] * gr[j]", 5)
+            code(f"for i in range({ne}):", 3)
+            code("acc = 0.0", 4)
+            code(f"for k in range({ne}):", 4)
+            code("acc += N1[i, k] * gm[k]", 5)
+            code("eta[i] = eta[i] + kobj * acc", 4)
+    # soft start
+    code(f"ramp = P[{oP('ramp')}]")
+    code("if ramp > 0.0 and t < ramp:")
+    code("u = max(t, 0.0) / ramp", 2)
+    code("sc = u * u * (3.0 - 2.0 * u)", 2)
+    code(f"for i in range({ne}):", 2)
+    code("out[i] = sc * eta[i]", 3)
+    code("else:")
+    code(f"for i in range({ne}):", 2)
+    code("out[i] = eta[i]", 3)
+    code("return 0")
+
+    tv = oP("ktovw")
+    code.lines += ["", "", "@njit(cache=True, error_model='numpy', fastmath=_FM)", "def priority(t, x, P, W):",
+                   '    """TaskPriorityKinematic.command at (t, x): eta_c, eta_c_dot into W; 0 or a status."""']
+    code(f"q = np.empty({nq})")
+    code(f"for i in range({nq}):")
+    code("q[i] = x[i]", 2)
+    code("c = math.cos(x[2])")
+    code("s = math.sin(x[2])")
+    code(f"qd = np.empty({nq})")
+    code(f"qd[0] = (c * P[{tv}]) * x[{nq}] + (c * P[{tv + 1}]) * x[{nq + 1}]")
+    code(f"qd[1] = (s * P[{tv}]) * x[{nq}] + (s * P[{tv + 1}]) * x[{nq + 1}]")
+    code(f"qd[2] = P[{tv + 2}] * x[{nq}] + P[{tv + 3}] * x[{nq + 1}]")
+    for k in range(3, nq):
+        code(f"qd[{k}] = x[{nq + k - 1}]")
+    code(f"ec = np.empty({ne})")
+    code("st = velocity(t, q, P, ec)")
+    code("if st != 0:")
+    code("return st", 2)
+    code(f"h = P[{oP('fdh')}]")
+    code(f"qs = np.empty({nq})")
+    steps = (("fp1", "h"), ("fm1", "-h")) if fd_order == 2 else \
+        (("fp2", "2 * h"), ("fp1", "h"), ("fm1", "-h"), ("fm2", "-2 * h"))
+    for name, sv in steps:
+        code(f"sh = {sv}")
+        code(f"for i in range({nq}):")
+        code("qs[i] = q[i] + sh * qd[i]", 2)
+        code(f"{name} = np.empty({ne})")
+        code(f"st = velocity(t + sh, qs, P, {name})")
+        code("if st != 0:")
+        code("return st", 2)
+    oec, oecd = W.off("ec"), W.off("ecd")
+    code(f"for i in range({ne}):")
+    code(f"W[{oec} + i] = ec[i]", 2)
+    if fd_order == 2:
+        code(f"W[{oecd} + i] = (fp1[i] - fm1[i]) / (2 * h)", 2)
+    else:
+        code(f"W[{oecd} + i] = (-fp2[i] + 8 * fp1[i] - 8 * fm1[i] + fm2[i]) / (12 * h)", 2)
+    code("return 0")
+    return code.text()
+
+
+def _robust_lines(code: _Code, plan: Plan, P: Layout) -> None:
+    """z_dot of AdaptiveController.__call__ with its robust options, from g = Y^T eta_e
+    (indented under the adapt test)."""
+    ns, ne = plan.n_set, plan.ne
+    dz, sig, emod, bounds = plan.robust
+    gi = P.off("Gi")
+    for j in range(ns):
+        code(f"u{j} = -g{j}", 2)                                   # update = -(Y^T e)
+    if dz or emod:
+        code(f"nrm = math.sqrt({' + '.join(f'err{i} * err{i}' for i in range(ne))})", 2)
+    if dz:
+        code(f"fac = min(1.0, max(0.0, nrm / P[{P.off('dz')}] - 1.0))", 2)
+        for j in range(ns):
+            code(f"u{j} = u{j} * fac", 2)
+    if sig:
+        s_, p0 = P.off("sigma"), P.off("p0")
+        for j in range(ns):
+            leak = f"P[{s_}] * (z{j} - P[{p0 + j}])"
+            code(f"u{j} = u{j} - {leak} * nrm" if emod else f"u{j} = u{j} - {leak}", 2)
+    for j in range(ns):
+        code(f"zd{j} = {' + '.join(f'P[{gi + j * ns + k}] * u{k}' for k in range(ns))}", 2)
+    if bounds:
+        lo, hi = P.off("lo"), P.off("hi")
+        for j in range(ns):
+            code(f"if (z{j} >= P[{hi + j}] and zd{j} > 0.0) or (z{j} <= P[{lo + j}] and zd{j} < 0.0):", 2)
+            code(f"zd{j} = 0.0", 3)
+
+
 def _control_source(plan: Plan, P: Layout, W: Layout) -> str:
     ne, nq, nz = plan.ne, plan.nq, plan.nz
     oP = P.off
@@ -521,92 +856,101 @@ def _control_source(plan: Plan, P: Layout, W: Layout) -> str:
     for s in range(13 + 3 * plan.nzeta):
         code(f"W[{oR + s}] = ref{s}")
     if plan.kind in ("adaptive", "known"):
-        m = plan.m
-        ee = plan.ee_rows
-        code.extend(_kin_lines(plan, nq, ne))
-        row = 0
-        if plan.base_rows:
-            code("nu0 = ref0")
-            code("nu1 = ref1")
-            code("nud0 = ref2")
-            code("nud1 = ref3")
-            row = 2
-        for idx, r in enumerate(ee):
-            j = row + idx
-            g = f"P[{oP('gain') + idx}]"
-            code(f"pdot = {code.sum([f'J_{j}_{k} * e{k}' for k in range(ne)])}")
-            code(f"nu{j} = ref{7 + r} + {g} * (ref{4 + r} - pe{idx})")
-            code(f"nud{j} = ref{10 + r} + {g} * (ref{7 + r} - pdot)")
-        code(f"if not ({' and '.join(f'math.isfinite(nu{a})' for a in range(m))}):")
-        code("return 5", 2)
-        if plan.inverse == "dls":
-            code(f"d2 = P[{oP('damp')}] ** 2")
-            for a in range(m):
-                for b in range(a + 1):
-                    code.comb(f"S_{a}_{b}", [f'J_{a}_{k} * J_{b}_{k}' for k in range(ne)] + (["d2"] if a == b else []), [])
-            S = lambda i, j: f"S_{i}_{j}"  # noqa: E731
-
-            def rhs2():
-                # w2r = nud - (Jd ec + J u2), after ec = J^T w, u2 = Jd^T w
-                for i in range(ne):
-                    code(f"ec{i} = {code.sum([f'J_{a}_{i} * w{a}' for a in range(m)])}", 2)
-                    code(f"u2{i} = {code.sum([f'Jd_{a}_{i} * w{a}' for a in range(m)])}", 2)
+        if plan.kin == "priority":
+            # TaskPriorityKinematic.command: eta_c and its central difference (see _priority_source)
+            code("st = priority(t, x, P, W)")
+            code("if st != 0:")
+            code("return st", 2)
+            for i in range(ne):
+                code(f"ec{i} = W[{W.off('ec') + i}]")
+                code(f"ecd{i} = W[{W.off('ecd') + i}]")
+        else:
+            m = plan.m
+            ee = plan.ee_rows
+            code.extend(_kin_lines(plan, nq, ne))
+            row = 0
+            if plan.base_rows:
+                code("nu0 = ref0")
+                code("nu1 = ref1")
+                code("nud0 = ref2")
+                code("nud1 = ref3")
+                row = 2
+            for idx, r in enumerate(ee):
+                j = row + idx
+                g = f"P[{oP('gain') + idx}]"
+                code(f"pdot = {code.sum([f'J_{j}_{k} * e{k}' for k in range(ne)])}")
+                code(f"nu{j} = ref{7 + r} + {g} * (ref{4 + r} - pe{idx})")
+                code(f"nud{j} = ref{10 + r} + {g} * (ref{7 + r} - pdot)")
+            code(f"if not ({' and '.join(f'math.isfinite(nu{a})' for a in range(m))}):")
+            code("return 5", 2)
+            if plan.inverse == "dls":
+                code(f"d2 = P[{oP('damp')}] ** 2")
                 for a in range(m):
-                    code(f"w2r{a} = nud{a} - ({code.sum([f'Jd_{a}_{i} * ec{i}' for i in range(ne)] + [f'J_{a}_{i} * u2{i}' for i in range(ne)])})", 2)
-                return [f"w2r{a}" for a in range(m)]
+                    for b in range(a + 1):
+                        code.comb(f"S_{a}_{b}", [f'J_{a}_{k} * J_{b}_{k}' for k in range(ne)] + (["d2"] if a == b else []), [])
+                S = lambda i, j: f"S_{i}_{j}"  # noqa: E731
 
-            # the second right-hand side depends on the first solution: emit per branch
-            cond = _ldl(code, S, m, "sl")
-            code(f"if {cond}:")
-            _ldl_solve(code, "sl", m, [f"nu{a}" for a in range(m)], [f"w{a}" for a in range(m)], 2)
-            b2 = rhs2()
-            _ldl_solve(code, "sl", m, b2, [f"w2{a}" for a in range(m)], 2)
-            code("else:")
-            full = lambda i, j: S(max(i, j), min(i, j))  # noqa: E731
-            _lu_solve(code, W, full, m, [f"nu{a}" for a in range(m)], [f"w{a}" for a in range(m)], 2)
-            b2 = rhs2()
-            _lu_solve(code, W, full, m, b2, [f"w2{a}" for a in range(m)], 2)
-            for i in range(ne):
-                code(f"ecd{i} = u2{i} + {code.sum([f'J_{a}_{i} * w2{a}' for a in range(m)])}")
-        elif plan.inverse == "exact":
-            Jf = lambda i, j: f"J_{i}_{j}"  # noqa: E731
-            oJ = W.off("J")   # kept for the error message (rank) of a singular task Jacobian
-            for a in range(m):
+                def rhs2():
+                    # w2r = nud - (Jd ec + J u2), after ec = J^T w, u2 = Jd^T w
+                    for i in range(ne):
+                        code(f"ec{i} = {code.sum([f'J_{a}_{i} * w{a}' for a in range(m)])}", 2)
+                        code(f"u2{i} = {code.sum([f'Jd_{a}_{i} * w{a}' for a in range(m)])}", 2)
+                    for a in range(m):
+                        code(f"w2r{a} = nud{a} - ({code.sum([f'Jd_{a}_{i} * ec{i}' for i in range(ne)] + [f'J_{a}_{i} * u2{i}' for i in range(ne)])})", 2)
+                    return [f"w2r{a}" for a in range(m)]
+
+                # the second right-hand side depends on the first solution: emit per branch
+                cond = _ldl(code, S, m, "sl")
+                code(f"if {cond}:")
+                _ldl_solve(code, "sl", m, [f"nu{a}" for a in range(m)], [f"w{a}" for a in range(m)], 2)
+                b2 = rhs2()
+                _ldl_solve(code, "sl", m, b2, [f"w2{a}" for a in range(m)], 2)
+                code("else:")
+                full = lambda i, j: S(max(i, j), min(i, j))  # noqa: E731
+                _lu_solve(code, W, full, m, [f"nu{a}" for a in range(m)], [f"w{a}" for a in range(m)], 2)
+                b2 = rhs2()
+                _lu_solve(code, W, full, m, b2, [f"w2{a}" for a in range(m)], 2)
                 for i in range(ne):
-                    code(f"W[{oJ + a * ne + i}] = J_{a}_{i}")
-            _lu_solve(code, W, Jf, m, [f"nu{a}" for a in range(m)], [f"ec{a}" for a in range(m)], 1, singular=7,
-                      relative=True)
-            for a in range(m):
-                code(f"w2r{a} = nud{a} - ({code.sum([f'Jd_{a}_{i} * ec{i}' for i in range(ne)])})")
-            _lu_solve(code, W, Jf, m, [f"w2r{a}" for a in range(m)], [f"ecd{a}" for a in range(m)], 1, singular=7,
-                      relative=True)
-        else:  # pinv, derivative as kinematic.inverse_and_derivative
-            oJ = W.off("J")
-            code(f"Jm = W[{oJ}:{oJ + m * ne}].reshape(({m}, {ne}))")
-            for a in range(m):
-                for i in range(ne):
-                    code(f"Jm[{a}, {i}] = J_{a}_{i}")
-            code("Pm = np.linalg.pinv(Jm, rcond=1e-10)")
-            for i in range(ne):
+                    code(f"ecd{i} = u2{i} + {code.sum([f'J_{a}_{i} * w2{a}' for a in range(m)])}")
+            elif plan.inverse == "exact":
+                Jf = lambda i, j: f"J_{i}_{j}"  # noqa: E731
+                oJ = W.off("J")   # kept for the error message (rank) of a singular task Jacobian
                 for a in range(m):
-                    code(f"Pm_{i}_{a} = Pm[{i}, {a}]")
-            for i in range(ne):
-                code(f"ec{i} = {code.sum([f'Pm_{i}_{a} * nu{a}' for a in range(m)])}")
-            for a in range(m):
-                code(f"w{a} = nu{a} - ({code.sum([f'J_{a}_{i} * ec{i}' for i in range(ne)])})")   # (I - J P) nu
-                code(f"w2{a} = {code.sum([f'Jd_{a}_{i} * ec{i}' for i in range(ne)])}")           # Jd P nu
-            for i in range(ne):
-                code(f"t2{i} = {code.sum([f'Jd_{a}_{i} * w{a}' for a in range(m)])}")             # Jd^T r
-            for a in range(m):
-                code(f"bb{a} = {code.sum([f'Pm_{i}_{a} * ec{i}' for i in range(ne)])}")          # P^T P nu
-                code(f"tt{a} = {code.sum([f'Pm_{i}_{a} * t2{i}' for i in range(ne)])}")          # P^T Jd^T r
-            for i in range(ne):
-                code(f"cc{i} = {code.sum([f'Jd_{a}_{i} * bb{a}' for a in range(m)])}")            # Jd^T P^T P nu
-            for a in range(m):
-                code(f"jc{a} = {code.sum([f'J_{a}_{i} * cc{i}' for i in range(ne)])}")
-            for i in range(ne):
-                code(f"ecd{i} = {code.sum([f'Pm_{i}_{a} * (-w2{a} + tt{a} - jc{a} + nud{a})' for a in range(m)])}"
-                     f" + cc{i}")
+                    for i in range(ne):
+                        code(f"W[{oJ + a * ne + i}] = J_{a}_{i}")
+                _lu_solve(code, W, Jf, m, [f"nu{a}" for a in range(m)], [f"ec{a}" for a in range(m)], 1, singular=7,
+                          relative=True)
+                for a in range(m):
+                    code(f"w2r{a} = nud{a} - ({code.sum([f'Jd_{a}_{i} * ec{i}' for i in range(ne)])})")
+                _lu_solve(code, W, Jf, m, [f"w2r{a}" for a in range(m)], [f"ecd{a}" for a in range(m)], 1, singular=7,
+                          relative=True)
+            else:  # pinv, derivative as kinematic.inverse_and_derivative
+                oJ = W.off("J")
+                code(f"Jm = W[{oJ}:{oJ + m * ne}].reshape(({m}, {ne}))")
+                for a in range(m):
+                    for i in range(ne):
+                        code(f"Jm[{a}, {i}] = J_{a}_{i}")
+                code("Pm = np.linalg.pinv(Jm, rcond=1e-10)")
+                for i in range(ne):
+                    for a in range(m):
+                        code(f"Pm_{i}_{a} = Pm[{i}, {a}]")
+                for i in range(ne):
+                    code(f"ec{i} = {code.sum([f'Pm_{i}_{a} * nu{a}' for a in range(m)])}")
+                for a in range(m):
+                    code(f"w{a} = nu{a} - ({code.sum([f'J_{a}_{i} * ec{i}' for i in range(ne)])})")   # (I - J P) nu
+                    code(f"w2{a} = {code.sum([f'Jd_{a}_{i} * ec{i}' for i in range(ne)])}")           # Jd P nu
+                for i in range(ne):
+                    code(f"t2{i} = {code.sum([f'Jd_{a}_{i} * w{a}' for a in range(m)])}")             # Jd^T r
+                for a in range(m):
+                    code(f"bb{a} = {code.sum([f'Pm_{i}_{a} * ec{i}' for i in range(ne)])}")          # P^T P nu
+                    code(f"tt{a} = {code.sum([f'Pm_{i}_{a} * t2{i}' for i in range(ne)])}")          # P^T Jd^T r
+                for i in range(ne):
+                    code(f"cc{i} = {code.sum([f'Jd_{a}_{i} * bb{a}' for a in range(m)])}")            # Jd^T P^T P nu
+                for a in range(m):
+                    code(f"jc{a} = {code.sum([f'J_{a}_{i} * cc{i}' for i in range(ne)])}")
+                for i in range(ne):
+                    code(f"ecd{i} = {code.sum([f'Pm_{i}_{a} * (-w2{a} + tt{a} - jc{a} + nud{a})' for a in range(m)])}"
+                         f" + cc{i}")
         for i in range(ne):
             code(f"err{i} = e{i} - ec{i}")
         k1 = oP("K1")
@@ -620,8 +964,11 @@ def _control_source(plan: Plan, P: Layout, W: Layout) -> str:
             code(f"if P[{oP('adapt')}] != 0.0:")
             for j in range(ns):
                 code(f"g{j} = {code.sum([f'Y_{i}_{j} * err{i}' for i in range(ne)])}", 2)
-            for j in range(ns):
-                code(f"zd{j} = -({code.sum([f'P[{gi + j * ns + k}] * g{k}' for k in range(ns)])})", 2)
+            if any(plan.robust):
+                _robust_lines(code, plan, P)
+            else:
+                for j in range(ns):
+                    code(f"zd{j} = -({code.sum([f'P[{gi + j * ns + k}] * g{k}' for k in range(ns)])})", 2)
             code("else:")
             for j in range(ns):
                 code(f"zd{j} = 0.0", 2)
@@ -741,6 +1088,94 @@ def _trig_store(code: _Code, nq: int, W: Layout) -> None:
         code(f"W[{ot + nq + k}] = cq{k}")
 
 
+def _texpr(expr: str) -> str:
+    """Python source of an expression of t as mobman.reference and mobman.sim.effects evaluate
+    it (sympy, lambdify with math)."""
+    import sympy
+    from sympy.printing.pycode import PythonCodePrinter
+
+    t = sympy.Symbol("t", real=True)
+    pr = PythonCodePrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+    return "float(" + pr.doprint(sympy.sympify(expr, locals={"t": t})) + ")"
+
+
+def _measure_source(plan: Plan, P: Layout, W: Layout) -> str:
+    """``measure(t, x, P, W)``: Effects.measure, x with the sensor noise on q and eta (a sum of
+    sinusoids per channel, tables in P) into W["xm"], and sin/cos of its coordinates into W."""
+    nq, ne, nz = plan.nq, plan.ne, plan.nz
+    comps = plan.effects[1]
+    ox, ow, oph, oa, ot = W.off("xm"), P.off("nw"), P.off("nph"), P.off("namp"), W.off("trig")
+    code = _Code()
+    code.lines += ["@njit(cache=True, error_model='numpy', fastmath=_FM)", "def measure(t, x, P, W):",
+                   '    """What the sensors report: the measured state (a view of W), its sin/cos into W."""']
+    code(f"xm = W[{ox}:{ox + nq + ne + nz}]")
+    code(f"for i in range({nq + ne}):")
+    code("acc = 0.0", 2)
+    code(f"for k in range({comps}):", 2)
+    code(f"acc += P[{oa} + i] * math.sin(P[{ow} + i * {comps} + k] * t + P[{oph} + i * {comps} + k])", 3)
+    code("xm[i] = x[i] + acc", 2)
+    for j in range(nz):
+        code(f"xm[{nq + ne + j}] = x[{nq + ne + j}]")
+    for k in range(2, nq):
+        code(f"W[{ot + k}] = math.sin(xm[{k}])")
+        code(f"W[{ot + nq + k}] = math.cos(xm[{k}])")
+    code("return xm")
+    return code.text()
+
+
+def _control_call(code: _Code, plan: Plan) -> None:
+    """st = the controller on the state, or on the measured state with sensor noise."""
+    if plan.effects and plan.effects[1]:
+        code("xm = measure(t, x, P, W)")
+        code("st = control(t, xm, P, W)")
+    else:
+        code("st = control(t, x, P, W)")
+
+
+def _actuate_lines(code: _Code, plan: Plan, P: Layout, W: Layout) -> None:
+    """rv = tau_bar reaching the plant - bias, as closed_loop_rhs with effects: actuator torques
+    solve(H^T B, tau_bar), saturated, plus the disturbance, mapped back by H^T B."""
+    ne = plan.ne
+    dist, _, sat = plan.effects
+    otv, ord_, otb = P.off("tovw"), P.off("rd"), W.off("tb")
+    code(f"hh00 = cq2 * P[{otv}]")
+    code(f"hh01 = cq2 * P[{otv + 1}]")
+    code(f"hh10 = sq2 * P[{otv}]")
+    code(f"hh11 = sq2 * P[{otv + 1}]")
+    code(f"hh20 = P[{otv + 2}]")
+    code(f"hh21 = P[{otv + 3}]")
+    code(f"bb00 = cq2 / P[{ord_}]")
+    code(f"bb10 = sq2 / P[{ord_}]")
+    code(f"bb20 = P[{ord_ + 1}] / P[{ord_}]")
+    code("ha00 = hh00 * bb00 + hh10 * bb10 + hh20 * bb20")
+    code("ha01 = hh00 * bb00 + hh10 * bb10 - hh20 * bb20")
+    code("ha10 = hh01 * bb00 + hh11 * bb10 + hh21 * bb20")
+    code("ha11 = hh01 * bb00 + hh11 * bb10 - hh21 * bb20")
+    # solve the base block with partial pivoting (np.linalg.solve on the block-diagonal H^T B)
+    code("p00, p01, p10, p11 = ha00, ha01, ha10, ha11")
+    code(f"s0 = W[{otb}]")
+    code(f"s1 = W[{otb + 1}]")
+    code("if abs(p10) > abs(p00):")
+    code("p00, p01, p10, p11 = p10, p11, p00, p01", 2)
+    code("s0, s1 = s1, s0", 2)
+    code("l10 = p10 / p00")
+    code("u11 = p11 - l10 * p01")
+    code("ta1 = (s1 - l10 * s0) / u11")
+    code("ta0 = (s0 - p01 * ta1) / p00")
+    for i in range(2, ne):
+        code(f"ta{i} = W[{otb + i}]")
+    if sat:
+        os_ = P.off("sat")
+        for i in range(ne):
+            code(f"ta{i} = min(max(ta{i}, -P[{os_ + i}]), P[{os_ + i}])")
+    for i, d in enumerate(dist):
+        code(f"ta{i} = ta{i} + {_texpr(d)}")
+    code("rv0 = ha00 * ta0 + ha01 * ta1 - bias0")
+    code("rv1 = ha10 * ta0 + ha11 * ta1 - bias1")
+    for i in range(2, ne):
+        code(f"rv{i} = ta{i} - bias{i}")
+
+
 def _rhs_source(plan: Plan, P: Layout, W: Layout) -> str:
     nq, ne, nz = plan.nq, plan.ne, plan.nz
     nx = nq + ne + nz
@@ -757,15 +1192,18 @@ def _rhs_source(plan: Plan, P: Layout, W: Layout) -> str:
     code("W[2] = v", 3)
     code("return 1", 3)
     _trig_store(code, nq, W)
-    code("st = control(t, x, P, W)")
+    _control_call(code, plan)
     code("if st != 0:")
     code("return st", 2)
     for i in range(ne):
         code(f"e{i} = x[{nq + i}]")
     code.extend(_dyn_lines(plan, nq, ne, P.off("pp")))
     otb = W.off("tb")
-    for i in range(ne):
-        code(f"rv{i} = W[{otb + i}] - bias{i}")
+    if plan.effects:
+        _actuate_lines(code, plan, P, W)
+    else:
+        for i in range(ne):
+            code(f"rv{i} = W[{otb + i}] - bias{i}")
     Mb = lambda i, j: f"Mb_{i}_{j}"  # noqa: E731
     _spd_solve(code, W, Mb, ne, "ml", [(lambda: [f"rv{i}" for i in range(ne)], [f"ed{i}" for i in range(ne)])])
     code(f"out[0] = cq2 * P[{tv}] * e0 + cq2 * P[{tv + 1}] * e1")
@@ -794,7 +1232,7 @@ def _output_source(plan: Plan, W: Layout) -> str:
     code.lines += ["@njit(cache=True, error_model='numpy', fastmath=_FM)", "def output(t, x, P, W, o):",
                    '    """One row of the result: controller outputs, plant EE, reference (see kernels.assemble)."""']
     _trig_store(code, nq, W)
-    code("st = control(t, x, P, W)")
+    _control_call(code, plan)
     code("if st == 0:")
     for name, base in (("ec", 0), ("ecd", ne), ("tb", 2 * ne)):
         for i in range(ne):
@@ -848,6 +1286,8 @@ def generate_source(plan: Plan) -> str:
     parts = [_HEADER.format(version=FAST_VERSION, key=plan.key, kind=plan.kind, plant_key=plan.plant_key,
                             ctrl_key=plan.ctrl_key),
              "\n".join(consts) + "\n",
+             *([_priority_source(plan, P, W)] if plan.kin == "priority" else []),
+             *([_measure_source(plan, P, W)] if plan.effects and plan.effects[1] else []),
              _control_source(plan, P, W), _rhs_source(plan, P, W), _output_source(plan, W)]
     return "\n\n".join(parts)
 
