@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit, types
 from scipy.integrate._ivp.rk import RK45 as _RK45
 
-__all__ = ["RHS_SIG", "lu_factor", "lu_solve", "check_state", "rk4_run", "rk45_run", "assemble", "bench_rhs"]
+__all__ = ["RHS_SIG", "lu_factor", "lu_solve", "jacobi_svd", "check_state", "rk4_run", "rk45_run", "assemble", "bench_rhs"]
 
 _arr = types.float64[::1]
 RHS_SIG = types.int64(types.float64, _arr, _arr, _arr, _arr)
@@ -73,6 +73,58 @@ def lu_solve(A, piv, n, b):
         for j in range(i + 1, n):
             acc -= A[i, j] * b[j]
         b[i] = acc / A[i, i]
+
+
+@njit(cache=True)
+def jacobi_svd(G, R, sv):
+    """One-sided (Hestenes) Jacobi SVD of a small matrix G (n x k, k <= n), in place.
+
+    On return G holds G R with mutually orthogonal columns (R, k x k, orthogonal), and sv
+    their norms: G_in = V diag(sv) R^T with V = G_out / sv, the singular values unsorted.
+    A pair is rotated until its columns are orthogonal to 1e-15 relative; a column below
+    1e-15 of its partner's norm (rounding noise: below any rank cutoff) is left alone.
+    """
+    n, k = G.shape
+    for i in range(k):
+        for j in range(k):
+            R[i, j] = 1.0 if i == j else 0.0
+    for _ in range(60):
+        rotated = False
+        for p in range(k - 1):
+            for q in range(p + 1, k):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for i in range(n):
+                    alpha += G[i, p] * G[i, p]
+                    beta += G[i, q] * G[i, q]
+                    gamma += G[i, p] * G[i, q]
+                if gamma == 0.0 or abs(gamma) <= 1e-15 * math.sqrt(alpha * beta):
+                    continue
+                if min(alpha, beta) <= 1e-30 * max(alpha, beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for i in range(n):
+                    gp = G[i, p]
+                    gq = G[i, q]
+                    G[i, p] = c * gp - s * gq
+                    G[i, q] = s * gp + c * gq
+                for i in range(k):
+                    rp = R[i, p]
+                    rq = R[i, q]
+                    R[i, p] = c * rp - s * rq
+                    R[i, q] = s * rp + c * rq
+        if not rotated:
+            break
+    for j in range(k):
+        acc = 0.0
+        for i in range(n):
+            acc += G[i, j] * G[i, j]
+        sv[j] = math.sqrt(acc)
 
 
 # ---------------------------------------------------------------- state check (simulate.state_check)

@@ -637,13 +637,36 @@ def _priority_source(plan: Plan, P: Layout, W: Layout) -> str:
         code(f"nu[{a}] = ref{7 + r} + K * (ref{4 + r} - pe{a})")
     code(f"if not ({' and '.join(f'math.isfinite(nu[{a}])' for a in range(m))}):")
     code("return 8", 2)
-    # damped_pinv: variable damping from sigma_min, N1 = I - V_m V_m^T
-    code(f"J1 = np.empty(({m}, {ne}))")
+    # damped_pinv: J1 = U diag(sv) V^T, variable damping from sigma_min, N1 = I - V V^T.
+    # Jacobi SVD of J1^T (tiny: much cheaper than LAPACK); LAPACK's gesdd as np.linalg.svd
+    # where J1 is (nearly) rank deficient, its singular directions ill-determined
+    code(f"G = np.empty(({ne}, {m}))")
     for a in range(m):
         for j in range(ne):
-            code(f"J1[{a}, {j}] = J_{a}_{j}")
-    code("U, sv, Vt = np.linalg.svd(J1)")
-    code(f"smin = sv[{m - 1}]")
+            code(f"G[{j}, {a}] = J_{a}_{j}")
+    code(f"U = np.empty(({m}, {m}))")
+    code(f"sv = np.empty({m})")
+    code("jacobi_svd(G, U, sv)")
+    code("smax = sv.max()")
+    code("smin = sv.min()")
+    code(f"V = np.empty(({ne}, {m}))")
+    code("if smin > 1e-10 * smax:")
+    code(f"for k in range({m}):", 2)
+    code(f"for i in range({ne}):", 3)
+    code("V[i, k] = G[i, k] / sv[k]", 4)
+    code("else:")
+    code(f"J1 = np.empty(({m}, {ne}))", 2)
+    for a in range(m):
+        for j in range(ne):
+            code(f"J1[{a}, {j}] = J_{a}_{j}", 2)
+    code("Ul, sl, Vt = np.linalg.svd(J1)", 2)
+    code(f"for k in range({m}):", 2)
+    code("sv[k] = sl[k]", 3)
+    code(f"for a in range({m}):", 3)
+    code("U[a, k] = Ul[a, k]", 4)
+    code(f"for i in range({ne}):", 3)
+    code("V[i, k] = Vt[k, i]", 4)
+    code(f"smin = sl[{m - 1}]", 2)
     code(f"eps = P[{oP('eps')}]")
     code("lam2 = 0.0")
     code("if smin < eps:")
@@ -655,13 +678,13 @@ def _priority_source(plan: Plan, P: Layout, W: Layout) -> str:
     code("uk += U[a, k] * nu[a]", 3)
     code("ck = sv[k] / (sv[k] ** 2 + lam2) * uk", 2)
     code(f"for i in range({ne}):", 2)
-    code("eta1[i] += Vt[k, i] * ck", 3)
+    code("eta1[i] += V[i, k] * ck", 3)
     code(f"N1 = np.eye({ne})")
     code(f"for i in range({ne}):")
     code(f"for j in range({ne}):", 2)
     code("acc = 0.0", 3)
     code(f"for k in range({m}):", 3)
-    code("acc += Vt[k, i] * Vt[k, j]", 4)
+    code("acc += V[i, k] * V[j, k]", 4)
     code("N1[i, j] -= acc", 3)
     # tertiary objective gradient in eta space (H^T g: the arm entries of g)
     obj = objective != "none"
@@ -719,7 +742,22 @@ def _priority_source(plan: Plan, P: Layout, W: Layout) -> str:
         code(f"for i in range({ne}):", 4)
         code("acc += J2k[a, i] * N1[i, j]", 5)
         code("JN[a, j] = acc", 4)
-        code("JNi = np.linalg.pinv(JN, rcond=1e-9)", 2)
+        # JNi = np.linalg.pinv(JN, rcond=1e-9): singular values <= 1e-9 s_max dropped
+        code(f"G2 = np.empty(({ne}, nk))", 2)
+        code("for a in range(nk):", 2)
+        code(f"for j in range({ne}):", 3)
+        code("G2[j, a] = JN[a, j]", 4)
+        code("R2 = np.empty((nk, nk))", 2)
+        code("s2 = np.empty(nk)", 2)
+        code("jacobi_svd(G2, R2, s2)", 2)
+        code("cut = 1e-9 * s2.max()", 2)
+        code(f"JNi = np.zeros(({ne}, nk))", 2)
+        code("for k in range(nk):", 2)
+        code("if s2[k] > cut:", 3)
+        code(f"for i in range({ne}):", 4)
+        code("vk = G2[i, k] / s2[k] / s2[k]", 5)
+        code("for a in range(nk):", 5)
+        code("JNi[i, a] += vk * R2[a, k]", 6)
         code("rr = np.empty(nk)", 2)
         code("for a in range(nk):", 2)
         code("acc = 0.0", 3)
@@ -1269,7 +1307,7 @@ import numpy as np
 from numba import njit
 from math import sin, cos, tan, exp, log, sqrt, asin, acos, atan, sinh, cosh, tanh
 
-from mobman.fast.kernels import lu_factor, lu_solve
+from mobman.fast.kernels import jacobi_svd, lu_factor, lu_solve
 
 # re-association, contraction (FMA), no signed zeros, reciprocals; never "no NaN / no inf":
 # the divergence checks and the LDL pivot tests must see non-finite values
