@@ -273,13 +273,15 @@ def test_bench_smoke(tmp_path):
 
 
 # ------------------------------------------------------------------ improved controller, effects
-def _improved(name, kin=None, ctrl=None, **over):
-    """The scenario's improved controller with kinematic / adaptive options replaced."""
+def _improved(name, kin=None, ctrl=None, ref=None, **over):
+    """The scenario's improved controller with kinematic / adaptive options (and the
+    reference, a dict of Reference fields) replaced."""
     from mobman.control.priority import TaskPriorityKinematic
 
-    plant, c, ref, kw = load_scenario(name).build("improved")
+    plant, c, ref0, kw = load_scenario(name).build("improved")
     k = c.kinematic
-    if kin:
+    ref = ref0 if ref is None else Reference(**ref)
+    if kin or ref is not ref0:
         opts = dict(ee_rows=k.rows, K=k.K, K_theta=k.K_theta, w_speed=k.w[0], w_heading=k.w[1], w_yaw=k.w[2],
                     epsilon=k.epsilon, lambda_max=k.lambda_max, objective=k.objective, k_objective=k.k_objective,
                     joint_limits=k.joint_limits, fd_step=k.fd_step, fd_order=k.fd_order, ramp=k.ramp)
@@ -299,13 +301,22 @@ def _improved(name, kin=None, ctrl=None, **over):
 
 
 JL = [[-1.5707963267948966, 1.5707963267948966], [-3.141592653589793, 3.141592653589793]]
+EE_ONLY = dict(ee_x="0.1*t - 0.05*cos(t) + 1.05", ee_y="0.1*t + 0.05*sin(t) + 1", ee_z="1")
+ALL_ROWS = dict(w_speed=1.0, w_heading=1.0, w_yaw=1.0)
 # realistic configurations (the scenarios' [improved] tables) and the options beyond them
 IMPROVED = {
-    "case1-z1": ("case1-z1", {}, {}),                                         # heading and yaw rows
-    "case1-z1-all-rows-ramp-fd4": ("case1-z1", dict(w_speed=1.0, ramp=0.3, fd_order=4), {}),
-    "case2-joint-limits": ("case2", {}, {}),                                   # no secondary row, objective
-    "case1-z1-rows-joint-limits": ("case1-z1", dict(objective="joint_limits", k_objective=2.0, joint_limits=JL), {}),
-    "case3-2-rows-thesis8": ("case3", {}, {}),
+    "case1-z1": ("case1-z1", dict(w_speed=0.0, w_heading=1.0, w_yaw=1.0), {}),   # heading and yaw rows
+    "case1-z1-all-rows-ramp-fd4": ("case1-z1", dict(ALL_ROWS, ramp=0.3, fd_order=4), {}),
+    "case2-joint-limits": ("case2", dict(w_speed=0.0, w_heading=0.0, w_yaw=0.0, objective="joint_limits",
+                                         k_objective=5.0, joint_limits=JL), {}),  # no secondary row, objective
+    "case1-z1-rows-joint-limits": ("case1-z1", dict(ALL_ROWS, objective="joint_limits", k_objective=2.0,
+                                                    joint_limits=JL), {}),
+    # no base velocity in the reference: v_d is None, the speed row is dropped at run time
+    "no-base-velocity": ("case1-z1", dict(ALL_ROWS, ramp=0.2), {}, EE_ONLY),
+    "no-base-velocity-speed-row-only": ("case1-z1", dict(w_speed=1.0, w_heading=0.0, w_yaw=0.0,
+                                                         objective="joint_limits", k_objective=2.0,
+                                                         joint_limits=JL), {}, EE_ONLY),
+    "case3-2-rows-thesis8": ("case3", dict(ALL_ROWS, ramp=0.5), {}),
     "robust-effects": ("robust", {}, {}),                                      # sigma, dead zone, bounds, effects
     "robust-e-modification": ("robust", {}, dict(e_modification=True)),
     "known-torque": ("case3", {}, "known"),
@@ -313,7 +324,9 @@ IMPROVED = {
 
 
 def _build(variant, **over):
-    name, kin, ctrl = IMPROVED[variant]
+    name, kin, ctrl, *ref = IMPROVED[variant]
+    if ref:
+        over["ref"] = ref[0]
     if ctrl == "known":
         plant, c, ref, kw = _improved(name, kin, **over)
         c = KnownParameterController(c.model.with_parameters(c.model.parameter_vector() * 1.05), c.kinematic,
@@ -349,7 +362,8 @@ def _saturated(plant, kw, limits=(3.0, 3.0, 40.0, 15.0)):
 
 
 @pytest.mark.parametrize("variant", ["case1-z1-all-rows-ramp-fd4", "case2-joint-limits", "case3-2-rows-thesis8",
-                                     "robust-effects", "robust-e-modification", "case1-z1-rows-joint-limits"])
+                                     "robust-effects", "robust-e-modification", "case1-z1-rows-joint-limits",
+                                     "no-base-velocity", "no-base-velocity-speed-row-only", "known-torque"])
 def test_improved_rk4_matches_reference(variant):
     plant, ctrl, ref, kw = _build(variant, t_final=0.5, method="RK4", dt=0.01, substeps=20)
     a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)

@@ -76,13 +76,22 @@ def lu_solve(A, piv, n, b):
 
 
 @njit(cache=True)
-def jacobi_svd(G, R, sv):
-    """One-sided (Hestenes) Jacobi SVD of a small matrix G (n x k, k <= n), in place.
+def jacobi_svd(G: np.ndarray, R: np.ndarray, sv: np.ndarray) -> None:
+    """One-sided (Hestenes) Jacobi SVD of a small matrix, in place.
 
-    On return G holds G R with mutually orthogonal columns (R, k x k, orthogonal), and sv
-    their norms: G_in = V diag(sv) R^T with V = G_out / sv, the singular values unsorted.
-    A pair is rotated until its columns are orthogonal to 1e-15 relative; a column below
-    1e-15 of its partner's norm (rounding noise: below any rank cutoff) is left alone.
+    A pair of columns is rotated until they are orthogonal to 1e-15 relative; a column
+    below 1e-15 of its partner's norm (rounding noise: below any rank cutoff) is left
+    alone.
+
+    Parameters
+    ----------
+    G : (n, k) ndarray, k <= n
+        The matrix; on return G R, with mutually orthogonal columns, so that
+        G_in = V diag(sv) R^T with V = G_out / sv.
+    R : (k, k) ndarray
+        Output: the accumulated rotation (orthogonal).
+    sv : (k,) ndarray
+        Output: the column norms of G R, the singular values (unsorted).
     """
     n, k = G.shape
     for i in range(k):
