@@ -187,3 +187,30 @@ def test_joint_limit_objective_moves_only_in_the_null_space_and_improves_it(mode
         qd = model.constraint_basis(q) @ d
         # d/dt of the cost sum ((q - mid) / span)^2 along the extra motion is negative
         assert (2 * q[3] / 4 * qd[3] + 2 * q[4] / 16 * qd[4]) < 0
+
+
+def _improved_metrics(name: str):
+    from mobman.runner import run_scenario
+
+    result, metrics = run_scenario(load_scenario(name), None, controller="improved", figures=False)
+    assert result.success, result.message
+    return result, metrics
+
+
+def test_case1_z1_improved_meets_the_issue_targets():
+    """Full dynamics, adaptive torque level, p_hat(0) = 0: the end effector converges
+    (<= 1e-2 m after 2 s, <= 1e-3 m after 5 s) and the base velocity too (<= 1e-2 m/s)."""
+    result, m = _improved_metrics("case1-z1")
+    np.testing.assert_array_equal(result.p_hat[0], 0.0)
+    assert m["ee_error"]["max_after"]["2"] <= 1e-2
+    assert m["ee_error"]["max_after"]["5"] <= 1e-3
+    assert m["base_velocity_error"]["max_after"]["5"] <= 1e-2
+
+
+def test_case2_improved_tracks_the_end_effector_and_reports_the_infeasible_reference():
+    result, m = _improved_metrics("case2")
+    assert m["ee_error"]["max_after"]["40"] <= 1e-3
+    assert m["reference_check"]["status"] == "infeasible"
+    # the base cannot follow its velocity reference and keep the arm out of singularity:
+    # the error stays of the order of the reference speed 0.2 pi m/s
+    assert 0.3 < m["base_velocity_error"]["final"] < 0.7
