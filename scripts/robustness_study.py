@@ -4,9 +4,10 @@ disturbances, sensor noise, 600 s) with three torque levels on the improved kine
 Usage: python scripts/robustness_study.py VARIANT [T_FINAL] [OUT_DIR]
   VARIANT: robust (sigma-modification, dead zone, projection), plain (Eq. 3.34 as is),
            ct (model-based torque with the nominal parameters)
+       python scripts/robustness_study.py figure PLAIN_DIR ROBUST_DIR OUT.png
+  draws the estimates of the two adaptive runs against time.
 
-Each 600 s run takes tens of minutes on the Python reference path (the improved controller
-is not compiled yet); run the three variants in parallel processes.
+A 600 s run takes about a minute on the compiled fast path.
 """
 
 from __future__ import annotations
@@ -26,7 +27,37 @@ VARIANTS = {
 }
 
 
+def figure(plain_dir: str, robust_dir: str, out: str) -> int:
+    """p_hat(t) of the plain and the robust law, one panel per estimated parameter."""
+    import json
+    from pathlib import Path
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from mobman.sim import SimResult
+
+    runs = {"plain (Eq. 3.34)": SimResult.load(plain_dir), "robust": SimResult.load(robust_dir)}
+    names = json.loads((Path(plain_dir) / "metadata.json").read_text())["parameter_names"]
+    fig = Figure(figsize=(10, 5.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 3, sharex=True).ravel()
+    for k, ax in enumerate(axes[:len(names)]):
+        for (label, r), color in zip(runs.items(), ("C3", "C0")):
+            ax.plot(r.t, r.p_hat[:, k], color=color, lw=1.0, label=label)
+        ax.set_title(f"estimate of {names[k]}", fontsize=10)
+        ax.grid(alpha=0.3)
+    for ax in axes[3:]:
+        ax.set_xlabel("t [s]")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("robust scenario: +-30 % plant, 5 N m disturbances, sensor noise")
+    fig.savefig(out, dpi=80)
+    return 0
+
+
 def main(argv: list[str]) -> int:
+    if argv and argv[0] == "figure" and len(argv) == 4:
+        return figure(*argv[1:])
     if not argv or argv[0] not in VARIANTS:
         print(__doc__)
         return 2
