@@ -457,3 +457,25 @@ def test_improved_plan_depends_on_structure_not_gains():
     _, c4, _, _ = _improved("robust", None, dict(e_modification=True))
     assert make_plan(plant, c4, ref, p, eff).key != key
     assert make_plan(plant, ctrl, ref, p, None).key != key
+
+
+@pytest.mark.parametrize("parameter_set", ["thesis6", "standard"])
+def test_robust_options_with_the_seed_kinematic_level_per_call(parameter_set):
+    plant, c, ref, kw = _case("case1")
+    n = plant.n_p if parameter_set == "standard" else c.model.parameter_set(parameter_set).size
+    bounds = np.array([np.full(n, -0.5), np.full(n, 0.5)])
+    ctrl = AdaptiveController(c.model, c.kinematic, K1=c.K1, Gamma=np.diag(np.linspace(1.0, 3.0, n)),
+                              parameter_set=parameter_set, sigma=0.3, e_modification=True, dead_zone=0.01,
+                              bounds=bounds)
+    loop = fast.get_loop(plant, ctrl, ref)
+    assert loop is not None and loop.plan.robust == (True, True, True, True)
+    rhs = closed_loop_rhs(plant, ctrl, ref)
+    rng = np.random.default_rng(7)
+    x0 = _x0(plant, ctrl, kw)
+    worst = 0.0
+    for _ in range(20):
+        x = x0 + 0.2 * rng.normal(size=x0.size)
+        x[plant.nq + plant.n_eta:] = rng.uniform(-0.7, 0.7, n)       # some estimates beyond the bounds
+        t = float(rng.uniform(0, 3))
+        worst = max(worst, _rel(loop.rhs(t, x), rhs(t, x)))
+    assert worst <= 1e-12

@@ -852,20 +852,20 @@ def _robust_lines(code: _Code, plan: Plan, P: Layout) -> None:
     dz, sig, emod, bounds = plan.robust
     gi = P.off("Gi")
     for j in range(ns):
-        code(f"u{j} = -g{j}", 2)                                   # update = -(Y^T e)
+        code(f"upd{j} = -g{j}", 2)                                   # update = -(Y^T e)
     if dz or emod:
         code(f"nrm = math.sqrt({' + '.join(f'err{i} * err{i}' for i in range(ne))})", 2)
     if dz:
         code(f"fac = min(1.0, max(0.0, nrm / P[{P.off('dz')}] - 1.0))", 2)
         for j in range(ns):
-            code(f"u{j} = u{j} * fac", 2)
+            code(f"upd{j} = upd{j} * fac", 2)
     if sig:
         s_, p0 = P.off("sigma"), P.off("p0")
         for j in range(ns):
             leak = f"P[{s_}] * (z{j} - P[{p0 + j}])"
-            code(f"u{j} = u{j} - {leak} * nrm" if emod else f"u{j} = u{j} - {leak}", 2)
+            code(f"upd{j} = upd{j} - {leak} * nrm" if emod else f"upd{j} = upd{j} - {leak}", 2)
     for j in range(ns):
-        code(f"zd{j} = {' + '.join(f'P[{gi + j * ns + k}] * u{k}' for k in range(ns))}", 2)
+        code(f"zd{j} = {' + '.join(f'P[{gi + j * ns + k}] * upd{k}' for k in range(ns))}", 2)
     if bounds:
         lo, hi = P.off("lo"), P.off("hi")
         for j in range(ns):
