@@ -2,9 +2,11 @@
 
 A :class:`Plan` holds everything the generated code depends on structurally: sizes, the
 plant's and the controller model's geometry keys, which parameters are exactly zero
-(the code is specialised to that pattern, not to the values), the controller kind, task
-rows, inverse, the parameter set's Pi, the reference expressions, and the versions of
-the generators. Gains, parameter values and tolerances are run-time inputs (arrays P),
+(the code is specialised to that pattern, not to the values), the controller kind, the
+kinematic level (backstepping: task rows and inverse; task priority: the kept secondary
+rows, objective and difference order), which robust adaptation options are on, the
+parameter set's Pi, the reference and disturbance expressions, whether noise (and how
+many components) and saturation are on, and the versions of the generators. Gains, parameter values and tolerances are run-time inputs (arrays P),
 so sweeps over them reuse the compiled code.
 
 The generated module (one file per plan, under ``<cache>/fast/``) holds ``control``,
