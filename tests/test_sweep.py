@@ -112,7 +112,22 @@ def test_run_task_never_raises():
 
 # ---------------------------------------------------------------------------- executors
 @pytest.fixture(scope="module")
-def serial_table(tmp_path_factory):
+def cold_cache(tmp_path_factory):
+    """A fresh code cache for this module's sweeps: the hardest case for reproducibility
+    (code compiled in one process can differ in the last bits from its cached copy)."""
+    import os
+
+    old = os.environ.get("MOBMAN_CACHE")
+    os.environ["MOBMAN_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    yield
+    if old is None:
+        os.environ.pop("MOBMAN_CACHE")
+    else:
+        os.environ["MOBMAN_CACHE"] = old
+
+
+@pytest.fixture(scope="module")
+def serial_table(tmp_path_factory, cold_cache):
     out = tmp_path_factory.mktemp("serial")
     return run_sweep(_spec(), out, executor="serial", quiet=True), out
 
@@ -130,7 +145,7 @@ def test_serial_sweep_writes_table_summary_and_figures(serial_table):
     # each row is that run: re-running one task alone gives its metrics
     t = _spec().tasks()[4]
     row = run_task(dict(t, data=_spec().base_scenario().data, source="x", controller="seed"))
-    assert row["metrics"]["ee_error.final"] == df.loc[4, "ee_error.final"]
+    assert row["metrics"]["ee_error.final"] == pytest.approx(df.loc[4, "ee_error.final"], rel=1e-8)
     # a larger gain K tracks better on average (the metric depends on the input)
     g = df.groupby("controller.K")["ee_error.final"].mean()
     assert g[3.0] < g[1.0]

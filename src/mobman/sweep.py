@@ -40,6 +40,7 @@ import numpy as np
 from mobman._io import atomic_write_bytes, atomic_write_text
 
 __all__ = ["Axis", "Draw", "SweepSpec", "parse_grid", "parse_sample", "run_sweep", "run_task", "load_table",
+           "apply_inputs", "warm_cache",
            "EXECUTORS", "DEFAULT_METRIC"]
 
 log = logging.getLogger(__name__)
@@ -469,14 +470,47 @@ def _run_batch(tasks: Sequence[Mapping[str, Any]]) -> list[dict]:
     return [run_task(t) for t in tasks]
 
 
+def _short(task: Mapping[str, Any]) -> dict:
+    """The task shortened to two output steps (same compiled structure)."""
+    data = apply_inputs(task["data"], task["inputs"])
+    sim = dict(data.get("sim", {}))
+    sim["t_final"] = 2 * float(sim.get("dt", 0.01))
+    data["sim"] = sim
+    return dict(task, data=data, inputs={})
+
+
+def _warm_batch(tasks: Sequence[Mapping[str, Any]]) -> None:
+    for t in tasks:
+        run_task(_short(t))
+
+
+def warm_cache(tasks: Sequence[Mapping[str, Any]]) -> None:
+    """Compile the closed loops ``tasks`` need into the on-disk cache, in a child process.
+
+    numba's machine code compiled in a process can differ in the last bits from the same
+    code loaded from its cache (fused multiply-adds, operation order), and an adaptive
+    integrator turns that into a different step sequence. Compiling in a throw-away child
+    means every process that runs the sweep (this one for the serial executor, every
+    worker) loads the same cached code, so the table does not depend on the executor.
+    """
+    if not tasks or os.environ.get("MOBMAN_FAST", "1") == "0":
+        return
+    import multiprocessing as mp
+
+    proc = mp.get_context("spawn").Process(target=_warm_batch, args=(list(tasks),), daemon=True)
+    proc.start()
+    proc.join()
+
+
 # ---------------------------------------------------------------------------- executors
 def _batches(tasks: list, size: int) -> list[list]:
     return [tasks[i:i + size] for i in range(0, len(tasks), size)]
 
 
 def _serial(tasks: list, **_: Any) -> Iterator[dict]:
-    for t in tasks:
-        yield run_task(t)
+    # one child process, in run order: this process may hold freshly compiled code, which
+    # can differ in the last bits from the cached code every worker loads (warm_cache)
+    yield from _processes(tasks, workers=1, batch=1)
 
 
 def _processes(tasks: list, *, workers: int, batch: int, **_: Any) -> Iterator[dict]:
@@ -496,7 +530,8 @@ def _processes(tasks: list, *, workers: int, batch: int, **_: Any) -> Iterator[d
                 fut.cancel()
 
 
-def _dask(tasks: list, *, workers: int, batch: int, scheduler: str | None, **_: Any) -> Iterator[dict]:
+def _dask(tasks: list, *, workers: int, batch: int, scheduler: str | None, warm: Sequence = (),
+          **_: Any) -> Iterator[dict]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -504,6 +539,8 @@ def _dask(tasks: list, *, workers: int, batch: int, scheduler: str | None, **_: 
     cluster = None
     if scheduler:
         client = Client(scheduler, timeout="30s")
+        if warm:   # each worker's machine gets the compiled loops into its own cache first
+            client.run(warm_cache, list(warm))
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
@@ -570,7 +607,8 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, executor: str = "processe
         Created if needed. If it holds a sweep already, it must be the same specification:
         finished runs are kept and only the others run.
     executor : {"serial", "processes", "dask"}
-        "processes": a local process pool; "dask": Dask distributed, on the cluster at
+        "serial": one worker process, runs in order; "processes": a local process pool;
+        "dask": Dask distributed, on the cluster at
         ``scheduler`` or on a LocalCluster of ``workers`` processes.
     workers : int, optional
         Worker processes (default: all cores). Ignored by "serial" and with ``scheduler``.
@@ -640,6 +678,11 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, executor: str = "processe
     rows = _read_rows(rows_path)
     todo = [dict(t, data=base_data, source=scn.source, controller=spec.controller)
             for t in tasks if t["run"] not in rows]
+    warm: list = []
+    if todo:   # one task per grid point: the compiled structure can depend on grid fields
+        firsts = {t["grid_index"]: t for t in reversed(todo)}
+        warm = [firsts[k] for k in sorted(firsts)]
+        warm_cache(warm)
     n_workers = workers or os.cpu_count() or 1
     if batch is None:
         batch = max(1, min(20, len(todo) // (8 * n_workers) if todo else 1))
@@ -651,7 +694,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, executor: str = "processe
         bar = progress_bar(len(tasks), f"sweep {scn.name}", unit="runs", quiet=quiet, delay=0.5)
         bar.to(len(rows))
         with bar, open(rows_path, "a", encoding="utf-8") as fh:
-            gen = _EXECUTOR_FUNCS[executor](todo, workers=n_workers, batch=batch, scheduler=scheduler)
+            gen = _EXECUTOR_FUNCS[executor](todo, workers=n_workers, batch=batch, scheduler=scheduler, warm=warm)
             try:
                 for row in gen:
                     fh.write(json.dumps(row, default=_json_default) + "\n")

@@ -78,7 +78,9 @@ def plot_sweep(table: Any, spec: Any, out_dir: str | Path, *, metric: str) -> li
                 ax.set_xscale("log")
             else:
                 bins = 30
+                ax.ticklabel_format(axis="x", style="sci", scilimits=(-2, 3))
             ax.hist(x, bins=bins, color="C0", alpha=0.8)
+            ax.tick_params(axis="x", labelsize=8)
             ax.axvline(np.median(x), color="C3", ls="--", lw=1.2, label=f"median {np.median(x):.3g}")
             ax.set_xlabel(c)
             ax.set_ylabel("runs")
