@@ -323,6 +323,17 @@ IMPROVED = {
 }
 
 
+# compiling a structure on a cold cache takes seconds: the default run covers each feature
+# once (heading/yaw rows, objective without rows, 2 rows with thesis8, robust options with
+# effects), the other structures run with -m slow
+_SLOW_VARIANTS = {"case1-z1-all-rows-ramp-fd4", "case1-z1-rows-joint-limits", "no-base-velocity",
+                  "no-base-velocity-speed-row-only", "known-torque"}
+
+
+def _variants(names):
+    return [pytest.param(v, marks=pytest.mark.slow) if v in _SLOW_VARIANTS else v for v in names]
+
+
 def _build(variant, **over):
     name, kin, ctrl, *ref = IMPROVED[variant]
     if ref:
@@ -335,7 +346,7 @@ def _build(variant, **over):
     return _improved(name, kin, ctrl, **over)
 
 
-@pytest.mark.parametrize("variant", list(IMPROVED))
+@pytest.mark.parametrize("variant", _variants(IMPROVED))
 def test_improved_rhs_matches_reference_per_call(variant):
     plant, ctrl, ref, kw = _build(variant)
     eff = kw.get("effects")
@@ -361,9 +372,10 @@ def _saturated(plant, kw, limits=(3.0, 3.0, 40.0, 15.0)):
     return {**kw, "effects": eff}
 
 
-@pytest.mark.parametrize("variant", ["case1-z1-all-rows-ramp-fd4", "case2-joint-limits", "case3-2-rows-thesis8",
-                                     "robust-effects", "robust-e-modification", "case1-z1-rows-joint-limits",
-                                     "no-base-velocity", "no-base-velocity-speed-row-only", "known-torque"])
+@pytest.mark.parametrize("variant", _variants(["case1-z1-all-rows-ramp-fd4", "case2-joint-limits",
+                                                "case3-2-rows-thesis8", "robust-effects", "robust-e-modification",
+                                                "case1-z1-rows-joint-limits", "no-base-velocity",
+                                                "no-base-velocity-speed-row-only", "known-torque"]))
 def test_improved_rk4_matches_reference(variant):
     plant, ctrl, ref, kw = _build(variant, t_final=0.5, method="RK4", dt=0.01, substeps=20)
     a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
@@ -371,8 +383,16 @@ def test_improved_rk4_matches_reference(variant):
     _assert_same_run(a, b, 1e-8, nfev_tol=0.0)
 
 
-def test_improved_rk45_tight_matches_reference():
+@pytest.mark.slow
+def test_improved_rk45_tight_all_rows_ramp_fd4_matches_reference():
     plant, ctrl, ref, kw = _build("case1-z1-all-rows-ramp-fd4", t_final=0.5, rtol=1e-10, atol=1e-12)
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
+    assert b.status == "success"
+    _assert_same_run(a, b, 1e-7)
+
+
+def test_improved_rk45_tight_matches_reference():
+    plant, ctrl, ref, kw = _build("case1-z1", t_final=0.2, rtol=1e-10, atol=1e-12)
     a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
     assert b.status == "success"
     _assert_same_run(a, b, 1e-7)      # the step sequences differ slightly: tolerance-level differences
