@@ -391,6 +391,7 @@ def test_improved_rk45_tight_all_rows_ramp_fd4_matches_reference():
     _assert_same_run(a, b, 1e-7)
 
 
+@pytest.mark.slow
 def test_improved_rk45_tight_matches_reference():
     plant, ctrl, ref, kw = _build("case1-z1", t_final=0.2, rtol=1e-10, atol=1e-12)
     a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
@@ -435,12 +436,12 @@ def test_robust_options_and_effects_rk45_match_reference():
     _assert_same_run(a, b, 1e-6, nfev_tol=0.05)
 
 
-def test_effects_rk4_match_reference_for_the_seed_controllers():
-    for name in ("case1", "mbc"):
-        plant, ctrl, ref, kw = _case(name, t_final=0.5, method="RK4", dt=0.01, substeps=4)
-        kw = _saturated(plant, kw, limits=(20.0, 20.0, 20.0, 20.0))
-        a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
-        _assert_same_run(a, b, 1e-8, nfev_tol=0.0)
+@pytest.mark.parametrize("name", ["case1", pytest.param("mbc", marks=pytest.mark.slow)])
+def test_effects_rk4_match_reference_for_the_seed_controllers(name):
+    plant, ctrl, ref, kw = _case(name, t_final=0.5, method="RK4", dt=0.01, substeps=4)
+    kw = _saturated(plant, kw, limits=(20.0, 20.0, 20.0, 20.0))
+    a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
+    _assert_same_run(a, b, 1e-8, nfev_tol=0.0)
 
 
 def test_improved_scenarios_run_on_the_fast_path():
@@ -479,7 +480,7 @@ def test_improved_plan_depends_on_structure_not_gains():
     assert make_plan(plant, ctrl, ref, p, None).key != key
 
 
-@pytest.mark.parametrize("parameter_set", ["thesis6", "standard"])
+@pytest.mark.parametrize("parameter_set", ["thesis6", pytest.param("standard", marks=pytest.mark.slow)])
 def test_robust_options_with_the_seed_kinematic_level_per_call(parameter_set):
     plant, c, ref, kw = _case("case1")
     n = plant.n_p if parameter_set == "standard" else c.model.parameter_set(parameter_set).size
