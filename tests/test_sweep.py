@@ -235,3 +235,29 @@ def test_cli_sweep_errors_are_one_line(argv, code, match, capsys, tmp_path):
     err = capsys.readouterr().err
     assert rc == code
     assert match in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_unexpected_error_is_one_line(monkeypatch, capsys, tmp_path):
+    import mobman.sweep as sw
+
+    def boom(*a, **k):
+        raise AssertionError("daemonic processes are not allowed to have children")
+
+    monkeypatch.setattr(sw, "run_sweep", boom)
+    rc = main(["sweep", "case1-z1", "--executor", "serial", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 1 and len(err.strip().splitlines()) == 1
+    assert err.startswith("mobman: error: AssertionError: daemonic")
+
+
+def test_warm_cache_compiles_into_the_cache_from_a_plain_subprocess(monkeypatch, tmp_path):
+    """warm_cache compiles in a child (not a multiprocessing child: Dask workers are daemonic)
+    and leaves the compiled loop in the on-disk cache; a bad task does not crash it."""
+    from mobman.sweep import warm_cache
+
+    monkeypatch.setenv("MOBMAN_CACHE", str(tmp_path))
+    t = _spec().tasks()[0]
+    bad = {"run": 1, "grid_index": 1, "sample": -1, "inputs": {}, "data": {"not": "a scenario"},
+           "source": "x", "controller": "seed"}
+    warm_cache([dict(t, data=_spec().base_scenario().data, source="x", controller="seed"), bad])
+    assert list(tmp_path.glob("fast/loop_*/__pycache__/*.nbi"))

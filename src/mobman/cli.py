@@ -126,6 +126,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mobman: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # anything else is still one line; --verbose logs the traceback
+        logging.getLogger("mobman").info("unexpected error", exc_info=True)
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        print(f"mobman: error: {type(exc).__name__}{': ' + msg if msg else ''} (run with -v for details)",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

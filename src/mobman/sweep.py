@@ -495,11 +495,16 @@ def warm_cache(tasks: Sequence[Mapping[str, Any]]) -> None:
     """
     if not tasks or os.environ.get("MOBMAN_FAST", "1") == "0":
         return
-    import multiprocessing as mp
+    import subprocess
+    import sys
 
-    proc = mp.get_context("spawn").Process(target=_warm_batch, args=(list(tasks),), daemon=True)
-    proc.start()
-    proc.join()
+    # a plain subprocess, not multiprocessing: Dask workers are daemonic and may not fork children
+    payload = json.dumps(list(tasks), default=_json_default)
+    code = "import json, sys; from mobman.sweep import _warm_batch; _warm_batch(json.load(sys.stdin))"
+    proc = subprocess.run([sys.executable, "-c", code], input=payload, text=True, capture_output=True)
+    if proc.returncode != 0:   # the runs themselves will report what is wrong
+        log.warning("sweep: compiling ahead in a child process failed: %s",
+                    (proc.stderr.strip().splitlines() or ["?"])[-1])
 
 
 # ---------------------------------------------------------------------------- executors
