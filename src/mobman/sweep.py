@@ -139,6 +139,13 @@ def _scalar(text: str) -> Any:
     return t.strip("'\"")
 
 
+def _assignment(text: str, what: str, usage: str) -> tuple[str, str]:
+    key, sep, spec = text.partition("=")
+    if not sep or not key.strip() or not spec.strip():
+        raise ValueError(f"{what} {text!r}: expected {usage}")
+    return key.strip(), spec.strip()
+
+
 def parse_grid(text: str) -> Axis:
     """``"controller.K=0.5:5:10"`` (START:STOP:COUNT, both ends included) or
     ``"controller.inverse=dls,pinv"`` (a list) -> :class:`Axis`.
@@ -148,10 +155,7 @@ def parse_grid(text: str) -> Axis:
     ValueError
         Naming the part that is wrong.
     """
-    key, sep, spec = text.partition("=")
-    key, spec = key.strip(), spec.strip()
-    if not sep or not spec:
-        raise ValueError(f"grid {text!r}: expected FIELD=START:STOP:COUNT or FIELD=V1,V2,...")
+    key, spec = _assignment(text, "grid", "FIELD=START:STOP:COUNT or FIELD=V1,V2,...")
     _check_field(key, "grid")
     parts = spec.split(":")
     if len(parts) == 3 and "," not in spec:
@@ -180,12 +184,9 @@ def parse_sample(text: str) -> Draw:
     ValueError
         Naming the part that is wrong.
     """
-    key, sep, spec = text.partition("=")
-    key, spec = key.strip(), spec.strip()
+    key, spec = _assignment(text, "sample", f"FIELD=DIST:A:B (DIST one of {', '.join(DISTRIBUTIONS)})")
     relative = key.endswith("*")
     key = key.rstrip("*").strip()
-    if not sep or not spec:
-        raise ValueError(f"sample {text!r}: expected FIELD=DIST:A:B (DIST one of {', '.join(DISTRIBUTIONS)})")
     parts = spec.split(":")
     if len(parts) != 3:
         raise ValueError(f"sample {key}: expected DIST:A:B, e.g. uniform:2:4 or normal:3:0.3, got {spec!r}")
