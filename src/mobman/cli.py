@@ -81,30 +81,15 @@ def build_parser() -> argparse.ArgumentParser:
     urdf.add_argument("-o", "--output", required=True, help="output file, or - for stdout")
     urdf.set_defaults(func=_cmd_export_urdf)
 
-    try:
-        from mobman.cli_run import add_run_commands
-    except ImportError:  # pragma: no cover - during development
-        pass
-    else:
-        add_run_commands(sub)
-    try:
-        from mobman.cli_bench import add_bench_command
-    except ImportError:  # pragma: no cover - during development
-        pass
-    else:
-        add_bench_command(sub)
-    try:
-        from mobman.cli_sweep import add_sweep_command
-    except ImportError:  # pragma: no cover - during development
-        pass
-    else:
-        add_sweep_command(sub)
-    try:
-        from mobman.cli_view import add_view_commands
-    except ImportError:  # pragma: no cover - during development
-        pass
-    else:
-        add_view_commands(sub)
+    import importlib
+
+    for module, register in (("mobman.cli_run", "add_run_commands"), ("mobman.cli_bench", "add_bench_command"),
+                             ("mobman.cli_sweep", "add_sweep_command"), ("mobman.cli_view", "add_view_commands")):
+        try:
+            mod = importlib.import_module(module)
+        except ImportError:  # pragma: no cover - during development
+            continue
+        getattr(mod, register)(sub)
     return parser
 
 

@@ -33,7 +33,7 @@ import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -104,9 +104,6 @@ class Draw:
             return rng.normal(self.a, self.b, n)
         return np.exp(rng.uniform(math.log(self.a), math.log(self.b), n))
 
-    def text(self) -> str:
-        """Back to the command-line form."""
-        return f"{self.field}{'*' if self.relative else ''}={self.dist}:{self.a!r}:{self.b!r}"
 
 
 def _check_field(name: str, what: str) -> None:
@@ -342,7 +339,7 @@ def _path_text(path: list) -> str:
     return out
 
 
-def _get(data: Any, path: list, field_name: str) -> Any:
+def _get(data: Any, path: list) -> Any:
     node = data
     for p in path:
         try:
@@ -356,7 +353,7 @@ def _nominal(data: Mapping[str, Any], field_name: str) -> float:
     """The scenario's value of a field (a preset's default when not overridden)."""
     path = _resolve(data, field_name)
     try:
-        value = _get(data, path, field_name)
+        value = _get(data, path)
     except KeyError:
         value = None
         if path[:2] == ["robot", "overrides"]:
@@ -737,7 +734,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, executor: str = "processe
 def _table(spec: SweepSpec, tasks: list[dict], rows: Mapping[int, dict]):
     import pandas as pd
 
-    fields = [a.field for a in spec.grid] + [d.field for d in spec.samples]
+    fields = iter_fields(spec)
     records = []
     metric_cols: list[str] = []
     seen: set[str] = set()
@@ -828,6 +825,6 @@ def _summary(df, spec: SweepSpec, metric: str) -> dict:
     return out
 
 
-def iter_fields(spec: SweepSpec) -> Iterable[str]:
+def iter_fields(spec: SweepSpec) -> list[str]:
     """The input columns of the table."""
     return [a.field for a in spec.grid] + [d.field for d in spec.samples]

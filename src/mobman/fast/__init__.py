@@ -400,12 +400,10 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
     res = _assemble(loop, grid[:n_ok], xs[:n_ok], P, W)
     res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
     res.nfev, res.wall_time = int(info[0]), wall
-    res.metadata = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt,
-                                   "substeps": int(substeps), "max_step": None if np.isinf(max_step) else max_step},
-                    "controller": controller.describe(), "t_final": t_final,
-                    "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
-    if hasattr(controller, "parameter_names"):
-        res.metadata["parameter_names"] = controller.parameter_names()
+    from mobman.sim.simulate import run_metadata
+
+    res.metadata = run_metadata(controller, effects, metadata, method=method, rtol=rtol, atol=atol, dt=dt,
+                                substeps=substeps, max_step=max_step, t_final=t_final)
     return res
 
 

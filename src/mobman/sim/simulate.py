@@ -247,14 +247,23 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     res = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], effects)
     res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
     res.nfev, res.wall_time = counter[0], wall
-    res.metadata = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt,
-                                   "substeps": int(substeps), "max_step": None if np.isinf(max_step) else max_step},
-                    "controller": controller.describe(), "t_final": t_final,
-                    "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
-    if hasattr(controller, "parameter_names"):
-        res.metadata["parameter_names"] = controller.parameter_names()
+    res.metadata = run_metadata(controller, effects, metadata, method=method, rtol=rtol, atol=atol, dt=dt,
+                                substeps=substeps, max_step=max_step, t_final=t_final)
     res.metadata["backend"] = "reference"
     return res
+
+
+def run_metadata(controller: Any, effects: Effects | None, metadata: dict | None, *, method: str, rtol: Any,
+                 atol: Any, dt: float, substeps: int, max_step: float, t_final: float) -> dict:
+    """The metadata of a run (integrator, controller, effects, the caller's ``metadata``), the
+    same for both backends."""
+    out = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt, "substeps": int(substeps),
+                          "max_step": None if np.isinf(max_step) else max_step},
+           "controller": controller.describe(), "t_final": t_final,
+           "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
+    if hasattr(controller, "parameter_names"):
+        out["parameter_names"] = controller.parameter_names()
+    return out
 
 
 def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.ndarray, xs: np.ndarray,
