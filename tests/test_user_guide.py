@@ -80,7 +80,7 @@ def test_documented_command_lines_parse(path):
 
 
 GUIDE_COMMANDS = ["list", "run", "report", "animate", "compare", "sweep", "export csv", "export mat", "export parquet",
-                  "export urdf", "model show"]
+                  "export urdf", "export mjcf", "model show"]
 
 
 def test_every_command_is_in_the_guide():
