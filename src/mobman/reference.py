@@ -2,9 +2,10 @@
 
 A reference may prescribe the base velocity (x_dot, y_dot), any of the end-effector
 coordinates x, y, z, and/or the joint-space coordinates zeta of the model-based
-controller. Expressions are sympy strings in ``t`` (``pi``, ``sin``, ``cos``, ``exp``,
-``sqrt`` and friends), e.g. ``"0.1*t - 0.05*cos(t) + 1.05"``; their first and second time
-derivatives are derived symbolically.
+controller. Expressions are written in the small language of :mod:`mobman.expr` (numbers,
+``t``, ``pi``, ``+ - * / **`` and ``sin``, ``cos``, ``exp``, ``sqrt`` and friends), e.g.
+``"0.1*t - 0.05*cos(t) + 1.05"``, parsed without evaluating Python; their first and second
+time derivatives are derived symbolically.
 """
 
 from __future__ import annotations
@@ -13,27 +14,17 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-import sympy
+
+from mobman import expr as _expr
 
 __all__ = ["Reference", "RefSample"]
 
-_T = sympy.Symbol("t", real=True)
 _KEYS = ("x_dot", "y_dot", "ee_x", "ee_y", "ee_z", "zeta")
+_MAX_ZETA = 64
 
 
-def _compile(expr: str, field_name: str):
-    if not isinstance(expr, str) or not expr.strip():
-        raise ValueError(f"reference.{field_name}: expected an expression in t, got {expr!r}")
-    try:
-        e = sympy.sympify(expr, locals={"t": _T})
-    except (sympy.SympifyError, SyntaxError, TypeError) as exc:
-        raise ValueError(f"reference.{field_name}: cannot parse {expr!r}: {exc}") from None
-    extra = e.free_symbols - {_T}
-    if extra:
-        raise ValueError(f"reference.{field_name}: unknown symbol(s) {sorted(map(str, extra))} in {expr!r} "
-                         "(only t is allowed)")
-    ders = [e, sympy.diff(e, _T), sympy.diff(e, _T, 2)]
-    return sympy.lambdify(_T, ders, modules="math")
+def _compile(text: str, field_name: str):
+    return _expr.compile_derivatives(text, f"reference.{field_name}")
 
 
 @dataclass(frozen=True)
@@ -76,14 +67,21 @@ class Reference:
         if (self.x_dot is None) != (self.y_dot is None):
             raise ValueError("reference: x_dot and y_dot must be given together")
         if self.zeta is not None:
-            object.__setattr__(self, "zeta", tuple(self.zeta))
+            if isinstance(self.zeta, (str, bytes)) or not isinstance(self.zeta, (list, tuple)):
+                raise ValueError(f"reference.zeta: expected an array of expressions, got "
+                                 f"{type(self.zeta).__name__}")
+            if len(self.zeta) > _MAX_ZETA:
+                raise ValueError(f"reference.zeta: expected at most {_MAX_ZETA} expressions, got {len(self.zeta)}")
+            object.__setattr__(self, "zeta", tuple(_expr.expression_text(z, f"reference.zeta[{i}]")
+                                                   for i, z in enumerate(self.zeta)))
         fns: dict[str, Any] = {}
         for key in ("x_dot", "y_dot", "ee_x", "ee_y", "ee_z"):
             val = getattr(self, key)
             if val is not None:
-                fns[key] = _compile(str(val) if not isinstance(val, str) else val, key)
-        zf = [_compile(str(z) if not isinstance(z, str) else z, f"zeta[{i}]")
-              for i, z in enumerate(self.zeta or ())]
+                val = _expr.expression_text(val, f"reference.{key}")
+                object.__setattr__(self, key, val)
+                fns[key] = _compile(val, key)
+        zf = [_compile(z, f"zeta[{i}]") for i, z in enumerate(self.zeta or ())]
         if not fns and not zf:
             raise ValueError("reference: expected at least one of x_dot/y_dot, ee_x, ee_y, ee_z, zeta")
         object.__setattr__(self, "_fns", fns)
@@ -91,12 +89,27 @@ class Reference:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "Reference":
-        """Build from a TOML table, rejecting unknown keys."""
+        """Build from a TOML table, rejecting unknown keys and values that are not expressions."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"reference: expected a table, got {type(data).__name__}")
         unknown = sorted(set(data) - set(_KEYS))
         if unknown:
             raise ValueError(f"reference.{unknown[0]}: unknown key (allowed: {', '.join(_KEYS)})")
-        kw = {k: (str(v) if k != "zeta" else tuple(str(z) for z in v)) for k, v in data.items()}
-        return cls(**kw)
+        return cls(**dict(data))
+
+    def check_span(self, t_final: float) -> None:
+        """Refuse a reference that is not finite and real, with its first two derivatives,
+        on [0, t_final].
+
+        Raises
+        ------
+        ValueError
+            Naming the field (e.g. ``reference.ee_z``) and the first offending time.
+        """
+        for key, fn in self._fns.items():  # type: ignore[attr-defined]
+            _expr.check_span(fn, f"reference.{key}", t_final)
+        for i, fn in enumerate(self._zf):  # type: ignore[attr-defined]
+            _expr.check_span(fn, f"reference.zeta[{i}]", t_final)
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML table of this reference."""

@@ -397,17 +397,18 @@ class _Code:
 
 
 def _ref_lines(plan: Plan) -> list[str]:
-    """Scalar reference slots ref0.. (NaN where absent), as in mobman.reference (lambdify, math)."""
-    import sympy
+    """Scalar reference slots ref0.. (NaN where absent), as in mobman.reference (lambdify, math):
+    the expressions parsed by mobman.expr (never sympify: the text is not evaluated) and
+    printed by sympy's Python printer, so no user text reaches the generated source."""
     from sympy.printing.pycode import PythonCodePrinter
 
-    t = sympy.Symbol("t", real=True)
+    from mobman import expr as _expr
+
     pr = PythonCodePrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
     ref = dict(plan.reference)
 
-    def ders(expr: str):
-        e = sympy.sympify(expr, locals={"t": t})
-        return [e, sympy.diff(e, t), sympy.diff(e, t, 2)]
+    def ders(text: str):
+        return _expr.derivatives(text, "reference")
 
     slots: dict[int, Any] = {}
     for i, key in enumerate(("x_dot", "y_dot")):
@@ -1130,13 +1131,13 @@ def _trig_store(code: _Code, nq: int, W: Layout) -> None:
 
 def _texpr(expr: str) -> str:
     """Python source of an expression of t as mobman.reference and mobman.sim.effects evaluate
-    it (sympy, lambdify with math)."""
-    import sympy
+    it (parsed by mobman.expr, printed by sympy; no user text reaches the source)."""
     from sympy.printing.pycode import PythonCodePrinter
 
-    t = sympy.Symbol("t", real=True)
+    from mobman import expr as _expr
+
     pr = PythonCodePrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
-    return "float(" + pr.doprint(sympy.sympify(expr, locals={"t": t})) + ")"
+    return "float(" + pr.doprint(_expr.parse(expr, "disturbance.torque")) + ")"
 
 
 def _measure_source(plan: Plan, P: Layout, W: Layout) -> str:

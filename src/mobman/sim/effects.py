@@ -6,28 +6,19 @@ so adaptive integrators see a smooth right-hand side and runs are reproducible.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 
+from mobman import expr as _expr
+
 __all__ = ["Disturbance", "SensorNoise", "Effects"]
 
 
 def _compile_exprs(exprs, name: str):
-    import sympy
-
-    t = sympy.Symbol("t", real=True)
-    fns = []
-    for i, e in enumerate(exprs):
-        try:
-            ex = sympy.sympify(str(e), locals={"t": t})
-        except (sympy.SympifyError, SyntaxError, TypeError) as exc:
-            raise ValueError(f"{name}[{i}]: cannot parse {e!r}: {exc}") from None
-        if ex.free_symbols - {t}:
-            raise ValueError(f"{name}[{i}]: only t is allowed, got {e!r}")
-        fns.append(sympy.lambdify(t, ex, modules="math"))
-    return fns
+    return [_expr.compile_derivatives(e, f"{name}[{i}]", order=0) for i, e in enumerate(exprs)]
 
 
 @dataclass(frozen=True)
@@ -37,11 +28,19 @@ class Disturbance:
     torque: tuple[str, ...]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "torque", tuple(str(x) for x in self.torque))
+        if isinstance(self.torque, (str, bytes)) or not isinstance(self.torque, (list, tuple)):
+            raise ValueError(f"disturbance.torque: expected an array of expressions, got {type(self.torque).__name__}")
+        object.__setattr__(self, "torque", tuple(_expr.expression_text(x, f"disturbance.torque[{i}]")
+                                                 for i, x in enumerate(self.torque)))
         object.__setattr__(self, "_fns", _compile_exprs(self.torque, "disturbance.torque"))
 
     def __call__(self, t: float) -> np.ndarray:
-        return np.array([f(t) for f in self._fns], dtype=float)  # type: ignore[attr-defined]
+        return np.array([f(t)[0] for f in self._fns], dtype=float)  # type: ignore[attr-defined]
+
+    def check_span(self, t_final: float) -> None:
+        """Refuse torques that are not finite and real on [0, t_final] (ValueError naming the entry)."""
+        for i, fn in enumerate(self._fns):  # type: ignore[attr-defined]
+            _expr.check_span(fn, f"disturbance.torque[{i}]", t_final)
 
 
 @dataclass(frozen=True)
@@ -60,12 +59,21 @@ class SensorNoise:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        for k in ("q_std", "eta_std", "bandwidth", "components", "seed"):
+            v = getattr(self, k)
+            if not isinstance(v, numbers.Real) or isinstance(v, (bool, np.bool_)):
+                raise ValueError(f"noise.{k}: expected a number, got {v!r:.40}")
         for k in ("q_std", "eta_std", "bandwidth"):
             v = float(getattr(self, k))
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"noise.{k}: expected a non-negative number, got {v}")
         if self.bandwidth <= 0.1:
             raise ValueError(f"noise.bandwidth: expected > 0.1 Hz, got {self.bandwidth}")
+        for k, hi in (("components", 1000), ("seed", 2**63 - 1)):
+            v = getattr(self, k)
+            if not float(v).is_integer() or not (k == "seed" or v >= 1) or v < 0 or v > hi:
+                raise ValueError(f"noise.{k}: expected an integer in [{0 if k == 'seed' else 1}, {hi}], got {v!r}")
+            object.__setattr__(self, k, int(v))
 
     def tables(self, nq: int, ne: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(frequencies, phases, amplitudes) per channel for q and eta channels."""
