@@ -11,7 +11,6 @@ elimination and dependency-ordered emission of the frame definitions), but
 
 from __future__ import annotations
 
-import sys
 from typing import Callable, Mapping, Sequence
 
 import symengine as se
@@ -118,7 +117,12 @@ def emit_block(bindings: Mapping, defs: Sequence, outputs: Sequence[tuple[str, o
     prefix : str
         Prefix of every other name (definitions and common subexpressions).
     """
-    sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
+    with codegen.recursion_limit():
+        return _emit_block(bindings, defs, outputs, prefix, indent)
+
+
+def _emit_block(bindings: Mapping, defs: Sequence, outputs: Sequence[tuple[str, object]], prefix: str,
+                indent: str) -> list[str]:
     flat = [se.sympify(e) for _, e in outputs]
     items, out_exprs = codegen.cse_with_definitions(defs, flat)
 

@@ -141,9 +141,7 @@ class Model:
         t0 = time.perf_counter()
         if not path.exists():
             sources = _sources(self.symbolic, part)
-            header = codegen.HEADER.format(version=codegen.GENERATOR_VERSION, robot=self.robot.name,
-                                           vel=self.velocities)
-            codegen.write_module(path, header, sources)
+            codegen.write_module(path, codegen.header(self.key, self.velocities), sources)
             self.timings[f"generate_{part}"] = time.perf_counter() - t0
             t0 = time.perf_counter()
         mod = codegen.load_module(path, f"mobman_generated_{self.key}_{part}")
@@ -401,6 +399,32 @@ class Model:
         from mobman.model.urdf import robot_to_urdf
 
         return robot_to_urdf(self.robot, wheels=wheels)
+
+    def to_mjcf(self, **options: Any) -> str:
+        """The robot as MJCF for MuJoCo: a free base with wheels and casters on a ground plane.
+
+        Parameters
+        ----------
+        **options
+            Fields of :class:`mobman.plants.mjcf.MjcfOptions` (friction, cone, solref, solimp,
+            noslip_iterations, timestep, integrator, home, ...).
+
+        Returns
+        -------
+        str
+            MJCF XML of :attr:`robot` (its own inertial parameters, not those of
+            :meth:`with_parameters`); its reduced dynamics equal this model's for
+            ``mobman.plants.mjcf.equivalent_robot(robot)`` (the wheel spin inertia raised to
+            the export's floor where it is smaller).
+
+        Raises
+        ------
+        ValueError
+            On invalid options or a robot MuJoCo cannot represent (every problem named).
+        """
+        from mobman.plants.mjcf import MjcfOptions, robot_to_mjcf
+
+        return robot_to_mjcf(self.robot, options=MjcfOptions(**options))
 
     def __repr__(self) -> str:
         return (f"Model({self.robot.name!r}, velocities={self.velocities!r}, nq={self.nq}, "
