@@ -225,7 +225,7 @@ def test_cli_sweep_grid_heatmap_csv(tmp_path, capsys):
     (["sweep", "case1-z1", "--samples", "0", "--sample", "robot.m2=uniform:2:4"], 2, ">= 1"),
     (["sweep", "case1-z1", "--scheduler", "tcp://h:1"], 2, "--executor dask"),
     (["sweep", "nope"], 2, "unknown name"),
-    (["sweep", "case1-z1", "--grid", "robot.zz=1:2:2", "--executor", "serial"], 1, "unknown override"),
+    (["sweep", "case1-z1", "--grid", "robot.zz=1:2:2", "--executor", "serial"], 2, "unknown override"),
 ])
 def test_cli_sweep_errors_are_one_line(argv, code, match, capsys, tmp_path):
     try:

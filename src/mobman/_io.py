@@ -3,10 +3,20 @@
 from __future__ import annotations
 
 import os
+import stat as _stat
+import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_text", "atomic_write_bytes"]
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["atomic_write_text", "atomic_write_bytes", "read_text_file", "parse_toml", "MAX_FILE_BYTES"]
+
+MAX_FILE_BYTES = 1 << 20
+"""Largest scenario or robot file read (1 MiB)."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -34,3 +44,50 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def read_text_file(path: str | Path, what: str) -> str:
+    """The UTF-8 text of a regular file of at most :data:`MAX_FILE_BYTES`.
+
+    Raises
+    ------
+    ValueError
+        Naming ``what`` and the file: missing, a directory or another non-regular file (a
+        FIFO, a device), too large, unreadable, or not UTF-8 text.
+    """
+    path = Path(path)
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise ValueError(f"{what}: file not found: {path}" if isinstance(exc, FileNotFoundError)
+                         else f"{what}: cannot read {path}: {exc.strerror or exc}") from None
+    if _stat.S_ISDIR(st.st_mode):
+        raise ValueError(f"{what}: expected a file, got a directory: {path}")
+    if not _stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{what}: expected a regular file, got a special file (FIFO or device): {path}")
+    if st.st_size > MAX_FILE_BYTES:
+        raise ValueError(f"{what}: file {path} has {st.st_size:,} bytes, at most {MAX_FILE_BYTES:,}")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ValueError(f"{what}: cannot read {path}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ValueError(f"{what}: file {path} has more than {MAX_FILE_BYTES:,} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{what}: file {path} is not UTF-8 text (byte {exc.start})") from None
+    if "\x00" in text:
+        raise ValueError(f"{what}: file {path} is not a text file (it holds NUL bytes)")
+    return text
+
+
+def parse_toml(text: str, what: str) -> dict:
+    """TOML text parsed, with every failure a one-line ValueError naming ``what``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{what}: invalid TOML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:
+        raise ValueError(f"{what}: invalid TOML: nested too deeply") from None

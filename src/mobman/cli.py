@@ -1,6 +1,8 @@
 """Command-line interface: ``mobman model show``, ``mobman export urdf``, ``mobman run``, ``mobman list``.
 
-Errors are one line on stderr and a non-zero exit (2 for bad arguments), never a traceback.
+Errors are one line on stderr, never a traceback. Exit codes: 0 success; 2 bad input (an
+argument, a file, a value in a scenario or robot file: a ValueError or OSError naming it);
+3 a run that diverged or failed; 1 only for a bug (any other exception); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -52,6 +55,34 @@ def _cmd_export_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_mjcf(args: argparse.Namespace) -> int:
+    from mobman._io import atomic_write_text
+    from mobman.plants.mjcf import MjcfOptions, robot_to_mjcf
+
+    friction = None
+    if args.friction is not None:  # MU or MU,TORSIONAL,ROLLING
+        try:
+            values = [float(v) for v in args.friction.split(",")]
+        except ValueError:
+            values = []
+        if len(values) not in (1, 3):
+            raise CLIError(f"--friction: expected MU or MU,TORSIONAL,ROLLING, got {args.friction!r}")
+        friction = (values[0], 0.0, 0.0) if len(values) == 1 else tuple(values)
+    given = {"friction": friction, "timestep": args.timestep, "cone": args.cone,
+             "noslip_iterations": args.noslip_iterations}
+    try:
+        options = MjcfOptions(**{k: v for k, v in given.items() if v is not None})
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    text = robot_to_mjcf(_robot(args.robot), options=options)
+    if args.output == "-":
+        sys.stdout.write(text)
+    else:
+        atomic_write_text(Path(args.output), text)
+        print(f"wrote {args.output}")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
         self.exit(2, f"mobman: error: {message}\n")
@@ -80,6 +111,17 @@ def build_parser() -> argparse.ArgumentParser:
     urdf.add_argument("robot", help="preset name or robot TOML file")
     urdf.add_argument("-o", "--output", required=True, help="output file, or - for stdout")
     urdf.set_defaults(func=_cmd_export_urdf)
+    mjcf = esub.add_parser("mjcf", help="write the robot as MJCF for MuJoCo (free base, wheels on a ground plane)",
+                           description="Write the robot as MJCF: a free base with wheels, casters and the arm on a "
+                                       "ground plane, torque actuators whose ctrl is mobman's tau (N m).")
+    mjcf.add_argument("robot", help="preset name or robot TOML file")
+    mjcf.add_argument("-o", "--output", required=True, help="output file, or - for stdout")
+    mjcf.add_argument("--friction", metavar="MU[,TORSIONAL,ROLLING]",
+                      help="wheel-ground friction: sliding, or sliding,torsional,rolling (default 1,0,0)")
+    mjcf.add_argument("--timestep", type=float, metavar="S", help="time step in s (default 0.001)")
+    mjcf.add_argument("--cone", choices=("elliptic", "pyramidal"), help="friction cone (default elliptic)")
+    mjcf.add_argument("--noslip-iterations", type=int, metavar="N", help="no-slip solver iterations (default 0)")
+    mjcf.set_defaults(func=_cmd_export_mjcf)
 
     import importlib
 
@@ -93,21 +135,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Show a warning as one line on stderr (its first line), never a multi-line message."""
+    text = str(message).strip().splitlines()
+    print(f"mobman: warning: {text[0] if text else category.__name__}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mobman`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    warnings.showwarning = _one_line_warning
     try:
         return int(args.func(args) or 0)
     except CLIError as exc:
         print(f"mobman: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, OSError) as exc:  # bad input: a value, a file (the library names the field)
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"mobman: error: {msg}", file=sys.stderr)
-        return 1
+        return 2
     except KeyboardInterrupt:
         print("mobman: interrupted", file=sys.stderr)
         return 130

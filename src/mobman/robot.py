@@ -19,17 +19,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import sys
+import numbers
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["DiffDriveBase", "Link", "RobotSpec", "links_from_dh", "rpy_from_matrix"]
 
@@ -37,10 +33,39 @@ Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
 
 
+MAX_LINKS = 12
+"""Most arm links a robot may have (the symbolic derivation grows steeply with the chain)."""
+
+_MAX_MAGNITUDE = 1e9
+"""Largest magnitude of any number in a robot description (SI units)."""
+
+
+def _numbers_only(value: Any) -> bool:
+    """True if ``value`` is a number or a nested list/tuple/array of numbers (no booleans, no strings)."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "iuf"
+    if isinstance(value, (list, tuple)):
+        return len(value) <= 16 and all(_numbers_only(v) for v in value)
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _valid_name(name: Any) -> bool:
+    """A robot or link name: a non-empty printable string (no control characters) of at most 100
+    characters. Names are data: exports escape them, generated code never holds them."""
+    return isinstance(name, str) and 0 < len(name) <= 100 and name.isprintable()
+
+
+def _too_large(arr: np.ndarray) -> bool:
+    return bool(np.any(np.abs(arr[np.isfinite(arr)]) > _MAX_MAGNITUDE))
+
+
 def _vec3(value: Any, name: str, errors: list[str]) -> Vec3:
+    if not _numbers_only(value):
+        errors.append(f"{name}: expected 3 numbers, got {value!r:.60}")
+        return (0.0, 0.0, 0.0)
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         errors.append(f"{name}: expected 3 numbers, got {value!r}")
         return (0.0, 0.0, 0.0)
     if arr.shape != (3,):
@@ -48,13 +73,18 @@ def _vec3(value: Any, name: str, errors: list[str]) -> Vec3:
         return (0.0, 0.0, 0.0)
     if not np.all(np.isfinite(arr)):
         errors.append(f"{name}: expected finite numbers, got {arr.tolist()}")
+    elif _too_large(arr):
+        errors.append(f"{name}: expected numbers of magnitude at most {_MAX_MAGNITUDE:g}, got {arr.tolist()}")
     return tuple(float(x) for x in arr)  # type: ignore[return-value]
 
 
 def _mat3(value: Any, name: str, errors: list[str]) -> Mat3:
+    if not _numbers_only(value):
+        errors.append(f"{name}: expected a 3x3 matrix of numbers, got {value!r:.60}")
+        return ((0.0,) * 3,) * 3  # type: ignore[return-value]
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         errors.append(f"{name}: expected a 3x3 matrix, got {value!r}")
         return ((0.0,) * 3,) * 3  # type: ignore[return-value]
     if arr.shape != (3, 3):
@@ -62,21 +92,25 @@ def _mat3(value: Any, name: str, errors: list[str]) -> Mat3:
         return ((0.0,) * 3,) * 3  # type: ignore[return-value]
     if not np.all(np.isfinite(arr)):
         errors.append(f"{name}: expected finite numbers, got {arr.tolist()}")
+    elif _too_large(arr):
+        errors.append(f"{name}: expected numbers of magnitude at most {_MAX_MAGNITUDE:g}")
     return tuple(tuple(float(x) for x in row) for row in arr)  # type: ignore[return-value]
 
 
 def _scalar(value: Any, name: str, errors: list[str], *, positive: bool = False,
             nonnegative: bool = False) -> float:
-    if isinstance(value, bool):
-        errors.append(f"{name}: expected a number, got {value!r}")
+    if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
+        errors.append(f"{name}: expected a number, got {value!r:.60}")
         return 0.0
     try:
         x = float(value)
-    except (TypeError, ValueError):
-        errors.append(f"{name}: expected a number, got {value!r}")
+    except (TypeError, ValueError, OverflowError):
+        errors.append(f"{name}: expected a number of magnitude at most {_MAX_MAGNITUDE:g}, got {str(value)[:20]}...")
         return 0.0
     if not math.isfinite(x):
         errors.append(f"{name}: expected a finite number, got {x}")
+    elif abs(x) > _MAX_MAGNITUDE:
+        errors.append(f"{name}: expected a number of magnitude at most {_MAX_MAGNITUDE:g}, got {x!r}")
     elif positive and not x > 0:
         errors.append(f"{name}: expected a positive number, got {x}")
     elif nonnegative and x < 0:
@@ -104,9 +138,15 @@ def _check_inertia(inertia: Mat3, name: str, errors: list[str]) -> None:
                       "inequality (each must be at most the sum of the other two)")
 
 
+def join_errors(errors: Sequence[str], limit: int = 20) -> str:
+    """The problems as one line: the first ``limit`` of them, then how many more."""
+    more = len(errors) - limit
+    return "; ".join(errors[:limit]) + (f"; ... and {more} more" if more > 0 else "")
+
+
 def _raise(errors: list[str], what: str) -> None:
     if errors:
-        raise ValueError(f"invalid {what}: " + "; ".join(errors))
+        raise ValueError(f"invalid {what}: " + join_errors(errors))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -188,8 +228,9 @@ class Link:
 
     def _normalize(self, prefix: str, errors: list[str]) -> None:
         s = object.__setattr__
-        if not isinstance(self.name, str) or not self.name:
-            errors.append(f"{prefix}name: expected a non-empty string, got {self.name!r}")
+        if not _valid_name(self.name):
+            errors.append(f"{prefix}name: expected a non-empty printable string of at most 100 characters, "
+                          f"got {self.name!r:.60}")
         s(self, "mass", _scalar(self.mass, prefix + "mass", errors, positive=True))
         s(self, "com", _vec3(self.com, prefix + "com", errors))
         s(self, "inertia", _mat3(self.inertia, prefix + "inertia", errors))
@@ -236,8 +277,9 @@ class RobotSpec:
     def __post_init__(self) -> None:
         errors: list[str] = []
         s = object.__setattr__
-        if not isinstance(self.name, str) or not self.name:
-            errors.append(f"name: expected a non-empty string, got {self.name!r}")
+        if not _valid_name(self.name):
+            errors.append(f"name: expected a non-empty printable string of at most 100 characters, "
+                          f"got {self.name!r:.60}")
         if not isinstance(self.base, DiffDriveBase):
             errors.append(f"base: expected a DiffDriveBase, got {type(self.base).__name__}")
         links = tuple(self.links) if isinstance(self.links, (list, tuple)) else None
@@ -246,6 +288,8 @@ class RobotSpec:
             links = ()
         elif len(links) < 1:
             errors.append("links: expected at least 1 link (n >= 1), got 0")
+        elif len(links) > MAX_LINKS:
+            errors.append(f"links: expected at most {MAX_LINKS} links, got {len(links)}")
         names = set()
         for i, link in enumerate(links):
             if not isinstance(link, Link):
@@ -340,6 +384,9 @@ class RobotSpec:
         if not isinstance(raw_links, list):
             errors.append(f"links: expected an array of tables, got {type(raw_links).__name__}")
             raw_links = []
+        elif len(raw_links) > MAX_LINKS:
+            errors.append(f"links: expected at most {MAX_LINKS} links, got {len(raw_links)}")
+            raw_links = []
         links = []
         for i, raw in enumerate(raw_links):
             n_err = len(errors)
@@ -353,8 +400,9 @@ class RobotSpec:
                     _vec3(rest[k], k, errors)
             if "gravity" in rest:
                 _scalar(rest["gravity"], "gravity", errors, nonnegative=True)
-            if "name" in rest and (not isinstance(rest["name"], str) or not rest["name"]):
-                errors.append(f"name: expected a non-empty string, got {rest['name']!r}")
+            if "name" in rest and not _valid_name(rest["name"]):
+                errors.append(f"name: expected a non-empty printable string of at most 100 characters, "
+                              f"got {rest['name']!r:.60}")
         _raise(errors, "robot description")
         return cls(base=base_obj, links=tuple(links), **rest)  # type: ignore[arg-type]
 
@@ -367,11 +415,9 @@ class RobotSpec:
     @classmethod
     def from_toml(cls, text: str) -> "RobotSpec":
         """Parse a TOML string into a RobotSpec."""
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"robot description: invalid TOML: {exc}") from None
-        return cls.from_dict(data)
+        from mobman._io import parse_toml
+
+        return cls.from_dict(parse_toml(text, "robot description"))
 
     def save(self, path: str | Path) -> None:
         """Write the description to a TOML file atomically."""
@@ -381,8 +427,20 @@ class RobotSpec:
 
     @classmethod
     def load(cls, path: str | Path) -> "RobotSpec":
-        """Load a description from a TOML file."""
-        return cls.from_toml(Path(path).read_text())
+        """Load a description from a TOML file.
+
+        Raises
+        ------
+        ValueError
+            Naming the file: missing, not a regular file, too large, not UTF-8 or invalid content.
+        """
+        from mobman._io import read_text_file
+
+        text = read_text_file(path, "robot file")
+        try:
+            return cls.from_toml(text)
+        except ValueError as exc:
+            raise ValueError(f"robot file {path}: {exc}") from None
 
     def replace(self, **changes: Any) -> "RobotSpec":
         """Return a copy with some top-level fields changed (validated again)."""

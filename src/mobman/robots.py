@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
+
+import numpy as np
 
 from mobman.robot import DiffDriveBase, Link, RobotSpec
 
@@ -114,8 +117,20 @@ def get(name: str, **overrides: Any) -> RobotSpec:
     ValueError
         If ``name`` is not a preset.
     """
+    if not isinstance(name, str) or name not in PRESETS:
+        raise ValueError(f"robot.preset: expected one of {', '.join(PRESETS)}, got {name!r:.60}")
+    allowed = preset_defaults(name)
+    errors = []
+    for key in sorted(overrides, key=str):
+        value = overrides[key]
+        if key not in allowed:
+            errors.append(f"robot.overrides.{key}: unknown override for {name} "
+                          f"(allowed: {', '.join(allowed) if allowed else 'none, this preset takes no overrides'})")
+        elif not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
+            errors.append(f"robot.overrides.{key}: expected a number, got {value!r:.60}")
+    if errors:
+        raise ValueError("; ".join(errors))
     try:
-        factory = PRESETS[name]
-    except KeyError:
-        raise ValueError(f"robot: unknown preset {name!r} (available: {', '.join(PRESETS)})") from None
-    return factory(**overrides)
+        return PRESETS[name](**overrides)
+    except ValueError as exc:
+        raise ValueError(f"robot.overrides ({name}): {exc}") from None

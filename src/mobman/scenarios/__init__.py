@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import sys
 from dataclasses import dataclass
@@ -18,18 +19,11 @@ else:  # pragma: no cover
 
 __all__ = ["Scenario", "load_scenario", "list_scenarios", "CONTROLLER_KINDS"]
 
-CONTROLLER_KINDS = ("backstepping_adaptive", "backstepping_known", "computed_torque")
-_SECTIONS = {"name", "summary", "robot", "model", "reference", "initial", "controller", "sim",
-             "disturbance", "noise", "actuators", "improved"}
-_CTRL_KEYS = {
-    "backstepping_adaptive": {"kind", "rows", "inverse", "damping", "K", "K1", "Gamma", "parameter_set", "p_hat0"},
-    "backstepping_known": {"kind", "rows", "inverse", "damping", "K", "K1", "mismatch"},
-    "computed_torque": {"kind", "Kp", "Kzeta", "Ki", "mismatch"},
-}
-_SIM_KEYS = {"t_final", "dt", "method", "rtol", "atol", "max_step", "substeps"}
-_IMPROVED_KEYS = {"ee_rows", "K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max",
-                  "objective", "k_objective", "joint_limits", "fd_step", "fd_order", "ramp", "K1", "Gamma", "parameter_set",
-                  "p_hat0", "sigma", "e_modification", "dead_zone", "bounds", "sim", "torque", "nominal"}
+from mobman._io import parse_toml, read_text_file
+from mobman.scenarios.schema import CONTROLLER_KINDS, check_scenario
+
+MAX_SAMPLES = 2_000_000
+"""Largest number of output samples t_final / dt of a run."""
 
 
 def _builtin_dir():
@@ -65,7 +59,7 @@ class Scenario:
         """A copy with dotted keys replaced, e.g. {"controller.K1": 250}."""
         data = copy.deepcopy(dict(self.data))
         for key, value in overrides.items():
-            parts = key.split(".")
+            parts = str(key).split(".")
             node = data
             for p in parts[:-1]:
                 if not isinstance(node.get(p), dict):
@@ -75,7 +69,13 @@ class Scenario:
         return _validated(data, self.source)
 
     def robot(self):
-        """The plant's RobotSpec."""
+        """The plant's RobotSpec.
+
+        Raises
+        ------
+        ValueError
+            Naming ``robot.preset``, ``robot.overrides.*``, ``robot.file`` or ``robot.spec``.
+        """
         from mobman import robots
         from mobman.robot import RobotSpec
 
@@ -83,8 +83,17 @@ class Scenario:
         if "preset" in r:
             return robots.get(r["preset"], **r.get("overrides", {}))
         if "file" in r:
-            return RobotSpec.load(Path(self.source).parent / r["file"])
-        return RobotSpec.from_dict(r["spec"])
+            path = Path(self.source).parent / r["file"] if not str(self.source).startswith("<") else Path(r["file"])
+            text = read_text_file(path, "robot.file")
+            try:
+                return RobotSpec.from_dict(parse_toml(text, f"robot.file {path}"))
+            except ValueError as exc:
+                msg = str(exc)
+                raise ValueError(msg if msg.startswith("robot.file") else f"robot.file {path}: {msg}") from None
+        try:
+            return RobotSpec.from_dict(r["spec"])
+        except ValueError as exc:
+            raise ValueError(f"robot.spec: {exc}") from None
 
     def build(self, controller: str = "seed"):
         """Plant model, controller, reference and simulate() keyword arguments.
@@ -95,6 +104,13 @@ class Scenario:
             "seed": the [controller] table, as the thesis specifies it; "improved": the
             task-priority kinematic level with the (robust) adaptive torque level of the
             [improved] table.
+
+        Raises
+        ------
+        ValueError
+            For content that does not fit the robot (the length of ``initial.q``, a gain's
+            size, a reference that is not finite on the run's span, ...), naming the field;
+            raised before anything runs.
         """
         if controller not in ("seed", "improved"):
             raise ValueError(f"controller: expected 'seed' or 'improved', got {controller!r}")
@@ -102,41 +118,130 @@ class Scenario:
             return self._build_improved()
         from mobman.control import AdaptiveController, BacksteppingKinematic, ComputedTorqueController
         from mobman.control import KnownParameterController
-        from mobman.model import Model
-        from mobman.reference import Reference
 
-        robot = self.robot()
-        vel = self.data.get("model", {}).get("velocities", "wheels")
-        plant = Model(robot, velocities=vel)
+        plant, reference, kwargs = self._common("sim")
         c = dict(self.data["controller"])
         kind = c.pop("kind")
-        mismatch = np.asarray(c.pop("mismatch", 0.0), dtype=float)
-        if mismatch.ndim and mismatch.shape != (plant.n_p,):
-            raise ValueError(f"controller.mismatch: expected a number or {plant.n_p} numbers "
-                             f"(standard parameters {', '.join(plant.param_names)}), got {mismatch.size}")
-        ctrl_model = plant.with_parameters(plant.parameter_vector() * (1.0 + mismatch))
-        if kind in ("backstepping_adaptive", "backstepping_known"):
-            kin = BacksteppingKinematic(ctrl_model, rows=c.pop("rows", ("x_dot", "y_dot", "x", "y", "z")),
-                                        inverse=c.pop("inverse", "dls"), damping=float(c.pop("damping", 0.0)),
-                                        gain=c.pop("K", 1.0))
-            if kind == "backstepping_adaptive":
-                p0 = _p_hat0(c.pop("p_hat0", None))
-                controller = AdaptiveController(ctrl_model, kin, K1=c.pop("K1", 80.0), Gamma=c.pop("Gamma", 10.0),
-                                                parameter_set=c.pop("parameter_set", "minimal"), p_hat0=p0)
+        with _field_errors("controller"):
+            mismatch = np.asarray(c.pop("mismatch", 0.0), dtype=float)
+            if mismatch.ndim and mismatch.shape != (plant.n_p,):
+                raise ValueError(f"controller.mismatch: expected a number or {plant.n_p} numbers "
+                                 f"(standard parameters {', '.join(plant.param_names)}), got {mismatch.size}")
+            ctrl_model = plant.with_parameters(plant.parameter_vector() * (1.0 + mismatch))
+            if kind in ("backstepping_adaptive", "backstepping_known"):
+                kin = BacksteppingKinematic(ctrl_model, rows=c.pop("rows", ("x_dot", "y_dot", "x", "y", "z")),
+                                            inverse=c.pop("inverse", "dls"), damping=float(c.pop("damping", 0.0)),
+                                            gain=c.pop("K", 1.0))
+                if kind == "backstepping_adaptive":
+                    p0 = _p_hat0(c.pop("p_hat0", None))
+                    ctrl = AdaptiveController(ctrl_model, kin, K1=c.pop("K1", 80.0), Gamma=c.pop("Gamma", 10.0),
+                                              parameter_set=c.pop("parameter_set", "minimal"), p_hat0=p0)
+                else:
+                    ctrl = KnownParameterController(ctrl_model, kin, K1=c.pop("K1", 80.0))
             else:
-                controller = KnownParameterController(ctrl_model, kin, K1=c.pop("K1", 80.0))
-        else:
-            controller = ComputedTorqueController(ctrl_model, Kp=c.pop("Kp", 1.0), Kzeta=c.pop("Kzeta", 1.0),
-                                                  Ki=c.pop("Ki", 0.0))
-        reference = Reference.from_dict(self.data["reference"])
-        init = self.data["initial"]
-        sim = dict(self.data.get("sim", {}))
+                ctrl = ComputedTorqueController(ctrl_model, Kp=c.pop("Kp", 1.0), Kzeta=c.pop("Kzeta", 1.0),
+                                                Ki=c.pop("Ki", 0.0))
+        return plant, ctrl, reference, kwargs
+
+    def _common(self, table: str, sim_extra: Mapping[str, Any] | None = None):
+        """(plant, reference, simulate() keyword arguments), checked against the robot."""
+        from mobman.model import Model
+        from mobman.reference import Reference
         from mobman.sim.effects import Effects
 
-        effects = Effects.from_dict(self.data, plant.n_eta)
-        kwargs = dict(q0=np.asarray(init["q"], float), eta0=np.asarray(init.get("eta", np.zeros(plant.n_eta)), float),
-                      effects=effects if effects.active else None, **sim)
-        return plant, controller, reference, kwargs
+        robot = self.robot()
+        plant = Model(robot, velocities=self.data.get("model", {}).get("velocities", "wheels"))
+        reference = Reference.from_dict(self.data["reference"])
+        init = self.data["initial"]
+        sim = {**dict(self.data.get("sim", {})), **dict(sim_extra or {})}
+        t_final = float(sim.get("t_final", 0.0))
+        errors = []
+        q0 = np.asarray(init["q"], float)
+        if q0.shape != (plant.nq,):
+            errors.append(f"initial.q: expected {plant.nq} numbers (x, y, theta_b and {plant.nq - 3} joint "
+                          f"coordinates of robot {robot.name!r}), got {q0.size}")
+        eta0 = np.asarray(init.get("eta", np.zeros(plant.n_eta)), float)
+        if eta0.shape != (plant.n_eta,):
+            errors.append(f"initial.eta: expected {plant.n_eta} numbers, got {eta0.size}")
+        if reference.zeta is not None and len(reference.zeta) != plant.n_eta:
+            errors.append(f"reference.zeta: expected {plant.n_eta} expressions [y, theta_b, theta_1..], "
+                          f"got {len(reference.zeta)}")
+        try:
+            reference.check_span(t_final)
+        except ValueError as exc:
+            errors.append(str(exc))
+        effects = Effects()
+        try:
+            effects = Effects.from_dict(self.data, plant.n_eta)
+            if effects.disturbance is not None:
+                effects.disturbance.check_span(t_final)
+        except ValueError as exc:
+            errors.append(str(exc))
+        if errors:
+            raise ValueError("; ".join(errors))
+        kwargs = dict(q0=q0, eta0=eta0, effects=effects if effects.active else None, **sim)
+        return plant, reference, kwargs
+
+    def _build_improved(self):
+        from mobman.control import AdaptiveController, KnownParameterController
+        from mobman.control.priority import TaskPriorityKinematic
+        from mobman.model import Model
+
+        imp = dict(self.data.get("improved") or {})
+        if not imp:
+            raise ValueError(f"scenario {self.name!r}: no [improved] table; --controller improved needs one")
+        plant, reference, kwargs = self._common("improved", imp.get("sim"))
+        kin_keys = ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max", "objective",
+                    "k_objective", "joint_limits", "fd_step", "fd_order", "ramp")
+        kin_kw = {k: imp[k] for k in kin_keys if k in imp}
+        if "fd_order" in kin_kw:
+            kin_kw["fd_order"] = int(kin_kw["fd_order"])
+        rows = imp.get("ee_rows") or [r for r in ("x", "y", "z") if f"ee_{r}" in self.data["reference"]]
+        with _field_errors("improved"):
+            # the controller's own model: the plant's robot, or a nominal robot (preset overrides)
+            ctrl_model = plant
+            if imp.get("nominal") is not None:
+                rob = self.data["robot"]
+                if "preset" not in rob:
+                    raise ValueError("improved.nominal: needs robot.preset (nominal = the preset with these "
+                                     "overrides)")
+                from mobman import robots
+
+                try:
+                    nominal = robots.get(rob["preset"], **dict(imp["nominal"]))
+                except ValueError as exc:
+                    raise ValueError(f"improved.nominal: {exc}") from None
+                ctrl_model = Model(nominal, velocities=plant.velocities)
+            kin = TaskPriorityKinematic(ctrl_model, reference, ee_rows=rows, **kin_kw)
+            torque = imp.get("torque", "adaptive")
+            if torque == "known":
+                ctrl = KnownParameterController(ctrl_model, kin, K1=imp.get("K1", 80.0))
+            else:
+                ad_keys = ("K1", "Gamma", "parameter_set", "sigma", "e_modification", "dead_zone", "bounds")
+                ad_kw = {k: imp[k] for k in ad_keys if k in imp}
+                p0 = imp.get("p_hat0", "zero")
+                if isinstance(p0, str) and p0 == "nominal":
+                    p0 = ctrl_model.parameter_vector(ad_kw.get("parameter_set", "minimal"))
+                else:
+                    p0 = _p_hat0(p0)
+                ctrl = AdaptiveController(ctrl_model, kin, p_hat0=p0, **ad_kw)
+        return plant, ctrl, reference, kwargs
+
+
+@contextlib.contextmanager
+def _field_errors(table: str):
+    """Name the scenario table in a controller's ValueError (its constructor names the option only)."""
+    try:
+        yield
+    except np.linalg.LinAlgError as exc:
+        raise ValueError(f"{table}: {exc}") from None
+    except ValueError as exc:
+        msg = str(exc)
+        for pre in ("controller.", "improved."):
+            if msg.startswith(pre):
+                msg = msg[len(pre):]
+                break
+        raise ValueError(f"{table}.{msg}") from None
 
 
 def _p_hat0(value):
@@ -148,84 +253,12 @@ def _p_hat0(value):
     return value
 
 
-def _build_improved(self):
-    from mobman.control import AdaptiveController
-    from mobman.control.priority import TaskPriorityKinematic
-    from mobman.model import Model
-    from mobman.reference import Reference
-    from mobman.sim.effects import Effects
-
-    imp = dict(self.data.get("improved") or {})
-    if not imp:
-        raise ValueError(f"scenario {self.name!r}: no [improved] table; --controller improved needs one")
-    robot = self.robot()
-    plant = Model(robot, velocities=self.data.get("model", {}).get("velocities", "wheels"))
-    reference = Reference.from_dict(self.data["reference"])
-    kin_keys = ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max", "objective",
-                "k_objective", "joint_limits", "fd_step", "fd_order", "ramp")
-    kin_kw = {k: imp[k] for k in kin_keys if k in imp}
-    rows = imp.get("ee_rows") or [r for r in ("x", "y", "z") if f"ee_{r}" in self.data["reference"]]
-    kin = TaskPriorityKinematic(plant, reference, ee_rows=rows, **kin_kw)
-    # the controller's own model: the plant's robot, or a nominal robot (preset overrides)
-    ctrl_model = plant
-    if imp.get("nominal") is not None:
-        rob = self.data["robot"]
-        if "preset" not in rob:
-            raise ValueError("improved.nominal: needs robot.preset (nominal = the preset with these overrides)")
-        from mobman import robots
-
-        ctrl_model = Model(robots.get(rob["preset"], **dict(imp["nominal"])), velocities=plant.velocities)
-        kin = TaskPriorityKinematic(ctrl_model, reference, ee_rows=rows, **kin_kw)
-    torque = imp.get("torque", "adaptive")
-    if torque == "known":
-        from mobman.control import KnownParameterController
-
-        controller = KnownParameterController(ctrl_model, kin, K1=imp.get("K1", 80.0))
-    elif torque == "adaptive":
-        ad_keys = ("K1", "Gamma", "parameter_set", "sigma", "e_modification", "dead_zone", "bounds")
-        ad_kw = {k: imp[k] for k in ad_keys if k in imp}
-        p0 = imp.get("p_hat0", "zero")
-        if isinstance(p0, str) and p0 == "nominal":
-            p0 = ctrl_model.parameter_vector(ad_kw.get("parameter_set", "minimal"))
-        else:
-            p0 = _p_hat0(p0)
-        controller = AdaptiveController(ctrl_model, kin, p_hat0=p0, **ad_kw)
-    else:
-        raise ValueError(f"improved.torque: expected 'adaptive' or 'known', got {torque!r}")
-    init = self.data["initial"]
-    sim = {**dict(self.data.get("sim", {})), **dict(imp.get("sim", {}))}
-    effects = Effects.from_dict(self.data, plant.n_eta)
-    kwargs = dict(q0=np.asarray(init["q"], float), eta0=np.asarray(init.get("eta", np.zeros(plant.n_eta)), float),
-                  effects=effects if effects.active else None, **sim)
-    return plant, controller, reference, kwargs
-
-
-Scenario._build_improved = _build_improved  # type: ignore[attr-defined]
-
-
 def _validated(data: dict, source: str) -> Scenario:
-    errors = []
-    unknown = sorted(set(data) - _SECTIONS)
-    errors += [f"{k}: unknown key (allowed: {', '.join(sorted(_SECTIONS))})" for k in unknown]
-    for req in ("name", "robot", "reference", "initial", "controller"):
-        if req not in data:
-            errors.append(f"{req}: missing")
-    ctrl = data.get("controller", {})
-    kind = ctrl.get("kind")
-    if kind not in CONTROLLER_KINDS:
-        errors.append(f"controller.kind: expected one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
-    else:
-        errors += [f"controller.{k}: unknown key for {kind} (allowed: {', '.join(sorted(_CTRL_KEYS[kind]))})"
-                   for k in sorted(set(ctrl) - _CTRL_KEYS[kind])]
-    errors += [f"sim.{k}: unknown key (allowed: {', '.join(sorted(_SIM_KEYS))})"
-               for k in sorted(set(data.get("sim", {})) - _SIM_KEYS)]
-    errors += [f"improved.{k}: unknown key (allowed: {', '.join(sorted(_IMPROVED_KEYS))})"
-               for k in sorted(set(data.get("improved") or {}) - _IMPROVED_KEYS)]
-    rob = data.get("robot", {})
-    if isinstance(rob, dict) and not ({"preset", "file", "spec"} & set(rob)):
-        errors.append("robot: expected one of preset, file or spec")
+    errors = check_scenario(data, max_samples=MAX_SAMPLES)
     if errors:
-        raise ValueError(f"scenario {source}: " + "; ".join(errors))
+        from mobman.robot import join_errors
+
+        raise ValueError(f"scenario {source}: " + join_errors(errors))
     return Scenario(data=data, source=source)
 
 
@@ -237,22 +270,16 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     ValueError
         Unknown name, unreadable file, or invalid content (every problem named).
     """
-    text = None
     source = str(name_or_path)
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ValueError(f"scenario: file not found: {path}")
-        text = path.read_text()
+    if path.suffix == ".toml" or path.exists() or "/" in source or "\\" in source:
+        text = read_text_file(path, "scenario")
     else:
         entry = _builtin_dir() / f"{name_or_path}.toml"
         if not entry.is_file():
-            raise ValueError(f"scenario: unknown name {str(name_or_path)!r} "
+            raise ValueError(f"scenario: unknown name {str(name_or_path)[:80]!r} "
                              f"(available: {', '.join(list_scenarios())}; or give a .toml path)")
         text = entry.read_text()
         source = f"<builtin {name_or_path}>"
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"scenario {source}: invalid TOML: {exc}") from None
-    return _validated(data, source if text is None or path.exists() else source)
+    data = parse_toml(text, f"scenario {source}")
+    return _validated(data, source)
