@@ -182,14 +182,15 @@ def test_rk45_divergence_with_restarts_matches_reference():
     _assert_same_run(a, b, 10 * kw["rtol"])
 
 
-def test_initial_divergence_raises_like_reference():
+def test_initial_divergence_is_a_result_like_reference():
+    # an initial state beyond the bound: status "diverged" at t = 0 (Diverged never escapes)
     plant, ctrl, ref, kw = _case("mbc")
     kw["q0"] = np.array(kw["q0"]) * 1e7
-    with pytest.raises(Diverged) as e_ref:
-        simulate(plant, ctrl, ref, backend="reference", **kw)
-    with pytest.raises(Diverged) as e_fast:
-        fast.try_simulate(plant, ctrl, ref, **kw)
-    assert str(e_fast.value) == str(e_ref.value)
+    b = simulate(plant, ctrl, ref, backend="reference", **kw)
+    a = fast.try_simulate(plant, ctrl, ref, **kw)
+    assert b.status == "diverged" and b.message.startswith("diverged at t = 0 s: q[")
+    assert b.t.size == 1 and np.array_equal(b.q[0], kw["q0"]) and np.array_equal(a.q, b.q)
+    _assert_same_run(a, b, 1e-6, nfev_tol=0.0)     # the outputs at q ~ 4e7: trig of huge angles
 
 
 def test_progress_calls_match_reference():

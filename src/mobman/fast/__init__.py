@@ -187,10 +187,11 @@ class FastLoop:
         W = self.work()
         grid = np.array([0.0, 1e-3])
         xs = np.zeros((2, self.nx))
-        info = np.zeros(5)
-        kn.rk4_run(self.rhs_c, grid, 0, 0, 1, 1e6, self.P, W, xs, info)
+        info = np.zeros(kn.N_INFO)
+        kn.rk4_run(self.rhs_c, grid, 0, 0, 1, 1e6, self.P, W, xs, info, 1.0)
         kn.rk45_run(self.rhs_c, grid, 1e-3, np.ones(self.nx), 1e6, self.P, W, xs, info,
-                    np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0]), x.copy(), x.copy(), 0, np.zeros(3))
+                    np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0, 0.0]), x.copy(), x.copy(), 0, np.zeros(3),
+                    np.array([1.0, 1e-12, np.inf]))
         z2 = np.zeros((2, self.plan.ne))
         z3 = np.zeros((2, 3))
         zz = np.zeros((2, self.plan.nzeta))
@@ -208,24 +209,47 @@ def _names(plan, idx: int) -> str:
 
 
 def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray | None = None):
+    from mobman.fast import kernels as kn
     from mobman.sim.simulate import Diverged
 
-    if st == 1:
+    if st == kn.ST_DIVERGED:
         raise Diverged(a, f"{_names(loop.plan, int(b))} = {c:.6g}")
-    if st == 2:
+    if st == kn.ST_ZETA_SINGULAR:
         raise ValueError(f"computed torque: zeta map singular at theta_b = {a:.6g} (sin theta_b = 0)")
-    if st == 3:
+    if st == kn.ST_SINGULAR:
         raise np.linalg.LinAlgError("Singular matrix")
-    if st == 5:
+    if st == kn.ST_REF_MISSING:
         raise ValueError(f"reference: the task rows {list(loop.plan.rows)} need a reference for each row")
-    if st == 8:
+    if st == kn.ST_REF_EE_MISSING:
         raise ValueError(f"reference: the task rows {list(loop.plan.rows)} need ee references")
-    if st == 7:
+    if st == kn.ST_EXACT_SINGULAR:
         m = loop.plan.m
         off = loop._W["slots"]["J"][0]
         rank = np.linalg.matrix_rank(W[off:off + m * m].reshape(m, m)) if W is not None else "?"
         raise ValueError(f"inverse: 'exact' inverse of a singular task Jacobian (rank {rank} < {m}); use 'dls' or 'pinv'")
     raise RuntimeError(f"fast path: unexpected status {st}")  # pragma: no cover
+
+
+def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: str, max_nfev: int) -> str:
+    """The message of a run the kernels stopped (info[1] non-zero), as simulate() words it;
+    the controller's input errors (a missing reference row, ...) are raised as ValueError."""
+    from mobman.fast import kernels as kn
+    from mobman.sim.simulate import numeric_failure
+
+    st, t = int(info[1]), float(info[5])
+    if st == kn.ST_DIVERGED:
+        return f"diverged at t = {info[2]:.6g} s: {_names(loop.plan, int(info[3]))} = {info[4]:.6g}"
+    if st == kn.ST_STEP_TOO_SMALL:
+        return f"failed at t = {t:.6g} s: {method}: Required step size is less than spacing between numbers."
+    if st == kn.ST_MAX_NFEV:
+        return f"failed at t = {t:.6g} s: {max_nfev:,} right-hand-side evaluations (max_nfev) reached"
+    if st == kn.ST_MIN_STEP:
+        return (f"failed at t = {t:.6g} s: step size {info[2]:.3g} s below the smallest step "
+                f"{info[3]:.3g} s (min_step)")
+    if st == kn.ST_SINGULAR:
+        return f"failed at t = {t:.6g} s: {numeric_failure(np.linalg.LinAlgError('Singular matrix'))}"
+    _raise(loop, st, info[2], info[3], info[4], W)
+    raise AssertionError  # pragma: no cover (_raise raises)
 
 
 def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: float = 1e6,
@@ -275,19 +299,29 @@ def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: f
     return loop
 
 
+#: RHS calls between two looks at the clock when a wall-time limit is set (a few ms to tens of
+#: ms of compiled work, far more than the cost of returning to Python).
+WALL_CHUNK = 10_000
+
+
 def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_final: float, dt: float = 0.01,
                  method: str = "RK45", rtol: float = 1e-6, atol: Any = 1e-9, max_step: float = np.inf,
                  substeps: int = 1, plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None,
                  effects=None, progress: Callable[[float], None] | None = None, backend: str = "auto",
-                 require: bool = False):
+                 require: bool = False, max_nfev: int | None = None, max_wall_time: float | None = None,
+                 min_step: float = 1e-12):
     """:func:`mobman.sim.simulate` on the compiled fast path; None where it does not apply.
 
-    Takes the arguments of simulate() (``backend`` is ignored). With ``require`` a
+    Takes the arguments of simulate() (``backend`` is ignored), with the same budget
+    (``max_nfev`` and ``min_step`` checked inside the compiled loops; with
+    ``max_wall_time`` the kernels return to Python every :data:`WALL_CHUNK` RHS calls,
+    and for RK4 between output samples, to read the clock). With ``require`` a
     ValueError naming the reason replaces None.
 
     Returns
     -------
     SimResult or None
+        None also for arguments simulate() rejects (so that simulate() reports them).
     """
     def no(reason: str):
         if require:
@@ -299,30 +333,19 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
         return no("disabled by MOBMAN_FAST=0")
     if effects is not None and not getattr(effects, "active", True):
         effects = None
-    if method not in ("RK45", "RK4"):
+    if not isinstance(method, str) or method not in ("RK45", "RK4"):
         return no(f"method {method!r} (fast path: RK45, RK4)")
+    from mobman.sim.simulate import budget_of, check_arguments, run_metadata
+
     # arguments simulate() rejects: let it report them
     try:
-        if not (np.isfinite(t_final) and t_final > 0) or not (np.isfinite(dt) and 0 < dt <= t_final):
-            return no("invalid t_final or dt")
-        if int(substeps) < 1:
-            return no("invalid substeps")
-        nq, ne = plant.nq, plant.n_eta
-        q0 = plant._vec(q0, "q0", nq)
-        eta0 = np.zeros(ne) if eta0 is None else plant._vec(eta0, "eta0", ne)
-        p_plant = (plant.parameter_vector() if plant_params is None
-                   else plant._vec(plant_params, "plant_params", plant.n_p))
-        z0 = np.asarray(controller.initial_state(), float)
-        if method == "RK45":
-            rtol_ = float(rtol)
-            atol_ = np.asarray(atol, dtype=float)
-            nx = nq + ne + z0.size
-            if (not max_step > 0 or np.any(atol_ < 0) or not np.isfinite(rtol_)
-                    or (atol_.ndim > 0 and atol_.shape != (nx,))):
-                return no("invalid tolerances or max_step")
+        a = check_arguments(plant, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method, rtol=rtol,
+                            atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params, bound=bound,
+                            max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
+                            progress=progress)
     except (ValueError, TypeError, AttributeError) as exc:
         return no(f"invalid arguments ({exc})")
-    loop = get_loop(plant, controller, reference, plant_params=p_plant, bound=bound, effects=effects)
+    loop = get_loop(plant, controller, reference, plant_params=a["p_plant"], bound=a["bound"], effects=effects)
     if loop is None:
         kin = getattr(controller, "kinematic", None)
         return no(f"unsupported combination {type(plant).__name__}, {type(controller).__name__}"
@@ -330,80 +353,96 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
                   f"{'' if effects is None else ', effects'}")
     from mobman.fast import kernels as kn
 
-    plan, f = loop.plan, loop.rhs_c
-    x0 = np.concatenate([q0, eta0, z0])
+    f = loop.rhs_c
+    x0 = a["x0"]
     if x0.size != loop.nx:
         return no("controller state size")
-    n_steps = int(round(t_final / dt))
-    grid = np.linspace(0.0, n_steps * dt, n_steps + 1)
-    n = grid.size
+    n = a["n_samples"]
+    grid = np.linspace(0.0, (n - 1) * a["dt"], n)
     xs = np.empty((n, loop.nx))
     xs[0] = x0
-    info = np.zeros(5)
+    info = np.zeros(kn.N_INFO)
     P = loop.P
     W = loop.work()
-    bound_ = float(bound)
-    t_start = time.perf_counter()
-    if method == "RK4":
-        sub = int(substeps)
-        if progress is None:
-            n_ok = kn.rk4_run(f, grid, 0, n - 1, sub, bound_, P, W, xs, info)
+    bound_ = a["bound"]
+    max_nfev_ = a["max_nfev"]
+    wall_max = a["max_wall_time"]
+    clock = time.perf_counter
+    t_start = clock()
+    out_of_time = False
+    with np.errstate(all="ignore"):
+        if method == "RK4":
+            sub = a["substeps"]
+            nfev_cap = float(max_nfev_)
+            if progress is None and wall_max is None:
+                n_ok = kn.rk4_run(f, grid, 0, n - 1, sub, bound_, P, W, xs, info, nfev_cap)
+            else:
+                per_chunk = max(1, WALL_CHUNK // (4 * sub))
+                k = 0
+                n_ok = 1
+                while k < n - 1:
+                    if wall_max is not None and clock() - t_start > wall_max:
+                        out_of_time, t_reached = True, float(grid[k])
+                        break
+                    kend = n - 1
+                    if progress is not None:
+                        kstop = k if k % 50 == 0 else (k // 50 + 1) * 50
+                        kend = min(kstop + 1, kend)
+                    if wall_max is not None:
+                        kend = min(k + per_chunk, kend)
+                    n_ok = kn.rk4_run(f, grid, k, kend, sub, bound_, P, W, xs, info, nfev_cap)
+                    if info[1] != 0:
+                        break
+                    if progress is not None and (kend - 1) % 50 == 0:
+                        progress(grid[kend])
+                    k = kend
         else:
-            k = 0
-            n_ok = 1
-            while k < n - 1:
-                kstop = k if k % 50 == 0 else (k // 50 + 1) * 50
-                kend = min(kstop + 1, n - 1)
-                n_ok = kn.rk4_run(f, grid, k, kend, sub, bound_, P, W, xs, info)
-                if info[1] != 0:
-                    break
-                if (kend - 1) % 50 == 0:
-                    progress(grid[kend])
-                k = kend
+            rtol_ = a["rtol"]
+            if rtol_ < 100 * _EPS:
+                warnings.warn("At least one element of `rtol` is too small. "
+                              f"Setting `rtol = np.maximum(rtol, {100 * _EPS})`.", stacklevel=2)
+                rtol_ = max(rtol_, 100 * _EPS)
+            atol_v = np.ascontiguousarray(np.broadcast_to(a["atol"], (loop.nx,)), dtype=float)
+            S = np.zeros(kn.N_S)
+            S[:4] = [grid[0], 0.0, a["max_step"], 1.0]
+            lim = np.array([float(max_nfev_), a["min_step"], np.inf])
+            y = x0.copy()
+            fbuf = np.empty(loop.nx)
+            prog = np.empty(n + 1)
+            if progress is None and wall_max is None:
+                kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf, n, prog, lim)
+            else:
+                step = max(1, n // 100) if progress is not None else n
+                while True:
+                    if wall_max is not None:
+                        if clock() - t_start > wall_max:
+                            out_of_time, t_reached = True, float(S[0])
+                            break
+                        lim[2] = info[0] + WALL_CHUNK
+                    kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf,
+                                min(n, int(S[3]) + step), prog, lim)
+                    if progress is not None:
+                        for i in range(int(S[4])):
+                            progress(float(prog[i]))
+                    S[4] = 0.0
+                    if info[1] != 0 or int(S[3]) >= n:
+                        break
+            n_ok = int(S[3])
+    wall = clock() - t_start
+    if out_of_time:
+        msg = f"failed at t = {t_reached:.6g} s: wall time {wall_max:g} s (max_wall_time) exceeded"
+    elif info[1] != 0:
+        msg = _stop_message(loop, info, W, method=method, max_nfev=max_nfev_)
     else:
-        if rtol_ < 100 * _EPS:
-            warnings.warn("At least one element of `rtol` is too small. "
-                          f"Setting `rtol = np.maximum(rtol, {100 * _EPS})`.", stacklevel=2)
-            rtol_ = max(rtol_, 100 * _EPS)
-        atol_v = np.ascontiguousarray(np.broadcast_to(atol_, (loop.nx,)), dtype=float)
-        S = np.array([grid[0], 0.0, float(max_step), 1.0, 0.0, 0.0])
-        y = x0.copy()
-        fbuf = np.empty(loop.nx)
-        prog = np.empty(n + 1)
-        if progress is None:
-            kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf, n, prog)
-        else:
-            step = max(1, n // 100)
-            while True:
-                kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf,
-                            min(n, int(S[3]) + step), prog)
-                for i in range(int(S[4])):
-                    progress(float(prog[i]))
-                S[4] = 0.0
-                if info[1] != 0 or int(S[3]) >= n:
-                    break
-        n_ok = int(S[3])
-    wall = time.perf_counter() - t_start
-    st = int(info[1])
-    msg = ""
-    if st == 1:
-        msg = f"diverged at t = {info[2]:.6g} s: {_names(plan, int(info[3]))} = {info[4]:.6g}"
-    elif st == 4:
-        msg = f"integrator failed at t = {info[2]:.6g} s: Required step size is less than spacing between numbers."
-    elif st == 6:
-        _raise(loop, 1, info[2], info[3], info[4], W)
-    elif st:
-        _raise(loop, st, info[2], info[3], info[4], W)
+        msg = ""
     status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
     if msg:
         _sim_log.warning("simulation stopped: %s", msg)
     res = _assemble(loop, grid[:n_ok], xs[:n_ok], P, W)
     res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
     res.nfev, res.wall_time = int(info[0]), wall
-    from mobman.sim.simulate import run_metadata
-
     res.metadata = run_metadata(controller, effects, metadata, method=method, rtol=rtol, atol=atol, dt=dt,
-                                substeps=substeps, max_step=max_step, t_final=t_final)
+                                substeps=substeps, max_step=max_step, t_final=t_final, budget=budget_of(a))
     return res
 
 

@@ -1,12 +1,36 @@
 """Spec-independent compiled kernels: linear algebra, integrators, result assembly.
 
 The integrators take the closed loop's right-hand side as a first-class function
-``rhs(t, x, P, W, out) -> status`` (a numba cfunc of signature :data:`RHS_SIG`; status 0
-ok, 1 diverged with W[0:3] = t, index, value, 2 computed torque's zeta map singular,
-3 singular matrix, 5 reference missing), so they are compiled once for every loop and
-cached by numba. Semantics follow :mod:`mobman.sim.simulate` step by step: its RK4, and
-its hand-stepped scipy RK45 (scipy's error norm, step-size controller, initial step
-selection and dense output; grid sampling, state checks and restarts as simulate).
+``rhs(t, x, P, W, out) -> status`` (a numba cfunc of signature :data:`RHS_SIG`; a status
+code of the table below, with W[0:3] = t, index, value for a divergence), so they are
+compiled once for every loop and cached by numba. Semantics follow
+:mod:`mobman.sim.simulate` step by step: its RK4, and its hand-stepped scipy RK45
+(scipy's error norm, step-size controller, initial step selection and dense output; grid
+sampling, state checks, restarts and the budget as simulate).
+
+Status codes (``info[1]`` of the integrators; 0-8 also returned by the generated
+right-hand side and controller):
+
+=====================  ====  ==================================================================
+name                   code  meaning
+=====================  ====  ==================================================================
+``ST_OK``              0     running, paused or done
+``ST_DIVERGED``        1     a state entry non-finite or beyond the bound (info[2:5] = t, index,
+                             value), also while (re)initialising
+``ST_ZETA_SINGULAR``   2     computed torque: zeta map singular (info[2] = theta_b)
+``ST_SINGULAR``        3     a singular matrix in the controller or plant
+``ST_STEP_TOO_SMALL``  4     RK45: step below 10 spacings of t (scipy's own limit)
+``ST_REF_MISSING``     5     a task row without a reference
+``ST_EXACT_SINGULAR``  7     the 'exact' inverse of a singular task Jacobian
+``ST_REF_EE_MISSING``  8     ee rows without ee references
+``ST_MAX_NFEV``        9     the budget of right-hand-side evaluations (max_nfev) is used up
+``ST_MIN_STEP``        10    RK45: an accepted step below the smallest step (info[2] = step,
+                             info[3] = smallest step)
+=====================  ====  ==================================================================
+
+(6, "diverged while initialising", is retired: that is ``ST_DIVERGED`` now.) For every
+status but ``ST_DIVERGED``, info[5] is the time: of the failing right-hand-side call for
+2-8, of the state reached for 4, 9 and 10.
 """
 
 import math
@@ -15,7 +39,28 @@ import numpy as np
 from numba import njit, types
 from scipy.integrate._ivp.rk import RK45 as _RK45
 
-__all__ = ["RHS_SIG", "lu_factor", "lu_solve", "jacobi_svd", "check_state", "rk4_run", "rk45_run", "assemble", "bench_rhs"]
+__all__ = ["RHS_SIG", "lu_factor", "lu_solve", "jacobi_svd", "check_state", "rk4_run", "rk45_run", "assemble",
+           "bench_rhs", "ST_OK", "ST_DIVERGED", "ST_ZETA_SINGULAR", "ST_SINGULAR", "ST_STEP_TOO_SMALL",
+           "ST_REF_MISSING", "ST_EXACT_SINGULAR", "ST_REF_EE_MISSING", "ST_MAX_NFEV", "ST_MIN_STEP", "N_INFO",
+           "N_S", "N_LIM"]
+
+ST_OK = 0
+ST_DIVERGED = 1
+ST_ZETA_SINGULAR = 2
+ST_SINGULAR = 3
+ST_STEP_TOO_SMALL = 4
+ST_REF_MISSING = 5
+ST_EXACT_SINGULAR = 7
+ST_REF_EE_MISSING = 8
+ST_MAX_NFEV = 9
+ST_MIN_STEP = 10
+
+#: Length of ``info`` = [nfev, status, a, b, c, t_stop].
+N_INFO = 6
+#: Length of rk45_run's solver state S.
+N_S = 7
+#: Length of rk45_run's limits [max_nfev, min_step (relative), nfev at which to pause].
+N_LIM = 3
 
 _arr = types.float64[::1]
 RHS_SIG = types.int64(types.float64, _arr, _arr, _arr, _arr)
@@ -152,21 +197,31 @@ def check_state(t, x, bound, W):
 
 
 @njit(cache=True)
-def _stop(st, W, info, n_ok):
+def _stop(st, t, W, info, n_ok):
     info[1] = st
     info[2] = W[0]
     info[3] = W[1]
     info[4] = W[2]
+    info[5] = t
+    return n_ok
+
+
+@njit(cache=True)
+def _out_of_nfev(t, info, n_ok):
+    info[1] = ST_MAX_NFEV
+    info[5] = t
     return n_ok
 
 
 # ---------------------------------------------------------------- RK4 (simulate._rk4)
 @njit(cache=True)
-def rk4_run(rhs, grid, k0, k1, substeps, bound, P, W, xs, info):
+def rk4_run(rhs, grid, k0, k1, substeps, bound, P, W, xs, info, max_nfev):
     """Intervals k0 <= k < k1 of the grid; xs[k0] is the state at grid[k0].
 
-    info: [nfev, status, t, index, value]. Returns the number of grid points done
-    (k + 1 when interval k diverges: the bad state is not stored).
+    info: [nfev, status, t, index, value, t_stop] (see the status table). No call is made
+    once info[0] reaches ``max_nfev`` (status ST_MAX_NFEV at the substep's start time).
+    Returns the number of grid points done (k + 1 when interval k stops: its end state
+    is not stored).
     """
     nx = xs.shape[1]
     x = xs[k0].copy()
@@ -179,33 +234,41 @@ def rk4_run(rhs, grid, k0, k1, substeps, bound, P, W, xs, info):
         h = (grid[k + 1] - grid[k]) / substeps
         t = grid[k]
         for _ in range(substeps):
+            if info[0] >= max_nfev:
+                return _out_of_nfev(t, info, k + 1)
             info[0] += 1
             st = rhs(t, x, P, W, k1_)
             if st != 0:
-                return _stop(st, W, info, k + 1)
+                return _stop(st, t, W, info, k + 1)
             for i in range(nx):
                 xt[i] = x[i] + h / 2 * k1_[i]
+            if info[0] >= max_nfev:
+                return _out_of_nfev(t, info, k + 1)
             info[0] += 1
             st = rhs(t + h / 2, xt, P, W, k2_)
             if st != 0:
-                return _stop(st, W, info, k + 1)
+                return _stop(st, t + h / 2, W, info, k + 1)
             for i in range(nx):
                 xt[i] = x[i] + h / 2 * k2_[i]
+            if info[0] >= max_nfev:
+                return _out_of_nfev(t, info, k + 1)
             info[0] += 1
             st = rhs(t + h / 2, xt, P, W, k3_)
             if st != 0:
-                return _stop(st, W, info, k + 1)
+                return _stop(st, t + h / 2, W, info, k + 1)
             for i in range(nx):
                 xt[i] = x[i] + h * k3_[i]
+            if info[0] >= max_nfev:
+                return _out_of_nfev(t, info, k + 1)
             info[0] += 1
             st = rhs(t + h, xt, P, W, k4_)
             if st != 0:
-                return _stop(st, W, info, k + 1)
+                return _stop(st, t + h, W, info, k + 1)
             for i in range(nx):
                 x[i] = x[i] + h / 6 * (k1_[i] + 2 * k2_[i] + 2 * k3_[i] + k4_[i])
             t += h
             if not check_state(t, x, bound, W):
-                return _stop(1, W, info, k + 1)
+                return _stop(1, t, W, info, k + 1)
         for i in range(nx):
             xs[k + 1, i] = x[i]
     return k1 + 1
@@ -221,10 +284,14 @@ def _rms(v, n):
 
 
 @njit(cache=True)
-def _rk45_init(rhs, t0, y, tb, rtol, atol, max_step, P, W, f, tmp, f1, info):
-    """RK45.__init__: f = rhs(t0, y) and select_initial_step; returns (status, h_abs)."""
+def _rk45_init(rhs, t0, y, tb, rtol, atol, max_step, P, W, f, tmp, f1, info, max_nfev):
+    """RK45.__init__: f = rhs(t0, y) and select_initial_step; returns (status, h_abs)
+    (info[5] = time of a failing call; ST_MAX_NFEV before a call beyond max_nfev)."""
     nx = y.size
+    if info[0] >= max_nfev:
+        return ST_MAX_NFEV, 0.0
     info[0] += 1
+    info[5] = t0
     st = rhs(t0, y, P, W, f)
     if st != 0:
         return st, 0.0
@@ -246,7 +313,10 @@ def _rk45_init(rhs, t0, y, tb, rtol, atol, max_step, P, W, f, tmp, f1, info):
     h0 = min(h0, interval)
     for i in range(nx):
         tmp[i] = y[i] + h0 * 1.0 * f[i]
+    if info[0] >= max_nfev:
+        return ST_MAX_NFEV, 0.0
     info[0] += 1
+    info[5] = t0 + h0 * 1.0
     st = rhs(t0 + h0 * 1.0, tmp, P, W, f1)
     if st != 0:
         return st, 0.0
@@ -263,23 +333,50 @@ def _rk45_init(rhs, t0, y, tb, rtol, atol, max_step, P, W, f, tmp, f1, info):
 
 
 @njit(cache=True)
-def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog):
+def _halt(st, t, W, info, S, k, npg):
+    """Stop rk45_run with status st. For the integrator's own stops (ST_MAX_NFEV,
+    ST_STEP_TOO_SMALL, ST_MIN_STEP) info[5] = t, the solver's time; otherwise info[2:5] =
+    W[0:3] (divergence: t, index, value; controller data) and info[5] is the failing
+    call's time, recorded at the call."""
+    info[1] = st
+    if st == ST_MAX_NFEV or st == ST_STEP_TOO_SMALL or st == ST_MIN_STEP:
+        info[5] = t
+    else:
+        info[2] = W[0]
+        info[3] = W[1]
+        info[4] = W[2]
+    S[3] = k
+    S[4] = npg
+
+
+@njit(cache=True)
+def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog, lim):
     """scipy's RK45 from grid[0] to grid[-1], stepped and sampled as simulate._scipy.
 
     After each accepted step the grid points up to t_new (+ 1e-12 relative) are taken
     from the dense output and checked; a divergence (in a stage or at a grid point)
     restarts the solver from the last accepted state with max_step = max(span/4, dt/4)
-    while the span to the divergence exceeds dt, else stops. Resumable: the solver
-    state is S = [t, h_abs, max_step, next grid index, number of progress times,
-    initialised], y and f; it returns when the next grid index reaches k_stop.
-    info = [nfev, status, t, index, value], status 0 running or done, 1 diverged,
-    4 step too small (t = solver time), 6 diverged while (re)initialising (simulate
-    raises). prog receives t_new of every step that produced grid points.
+    while the span to the divergence exceeds dt, else stops.
+
+    Budget (``lim`` = [max_nfev, min_step, nfev_pause]): no right-hand-side call is made
+    once info[0] reaches max_nfev (ST_MAX_NFEV at the solver's time); an accepted step
+    shorter than min_step * max(1, |t_new|), other than the first after a (re)start and
+    one ending at grid[-1], stops with ST_MIN_STEP after its grid points are stored.
+
+    Resumable: the solver state is S = [t, h_abs, max_step, next grid index, number of
+    progress times, initialised, accepted steps since the last (re)start], y and f; it
+    returns (status ST_OK) when the next grid index reaches k_stop or, between steps,
+    when info[0] >= nfev_pause, and a call with the same arrays continues bit for bit.
+    info = [nfev, status, t, index, value, t_stop] (see the status table). prog
+    receives t_new of every step that produced grid points.
     """
     n = grid.size
     nx = y.size
     dt = grid[1] - grid[0] if n > 1 else 1.0
     tb = grid[n - 1]
+    max_nfev = lim[0]
+    min_step_rel = lim[1]
+    pause = lim[2]
     A = RK_A
     B = RK_B
     C = RK_C
@@ -297,20 +394,21 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
     cap = S[2]
     k = int(S[3])
     npg = int(S[4])
+    n_acc = S[6]
     if S[5] == 0.0:
-        st, h_abs = _rk45_init(rhs, t, y, tb, rtol, atol, cap, P, W, f, yt, K[1], info)
+        st, h_abs = _rk45_init(rhs, t, y, tb, rtol, atol, cap, P, W, f, yt, K[1], info, max_nfev)
         if st != 0:
-            info[1] = 6 if st == 1 else st
-            info[2] = W[0]
-            info[3] = W[1]
-            info[4] = W[2]
+            _halt(st, t, W, info, S, k, npg)
             return
         S[5] = 1.0
+        n_acc = 0.0
     while k < n and k < k_stop:
+        if info[0] >= pause:
+            break
         t_old = t
         for i in range(nx):
             y_old[i] = y[i]
-        diverged = False
+        stopped = False
         st = 1
         # ---- RungeKutta._step_impl
         min_step = 10 * abs(np.nextafter(t, np.inf) - t)
@@ -326,10 +424,8 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
         h = 0.0
         while not accepted:
             if ha < min_step:
-                info[1] = 4
-                info[2] = t
                 S[0] = t
-                S[3] = k
+                _halt(ST_STEP_TOO_SMALL, t, W, info, S, k, npg)
                 return
             h = ha
             t_new = t + h
@@ -345,22 +441,33 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
                     for j in range(s):
                         acc += K[j, i] * A[s, j]
                     yt[i] = y[i] + acc * h
-                info[0] += 1
-                st = rhs(t + C[s] * h, yt, P, W, K[s])
-                if st != 0:
-                    diverged = True
+                if info[0] >= max_nfev:
+                    st = ST_MAX_NFEV
+                    stopped = True
                     break
-            if diverged:
+                info[0] += 1
+                tc = t + C[s] * h
+                st = rhs(tc, yt, P, W, K[s])
+                if st != 0:
+                    info[5] = tc
+                    stopped = True
+                    break
+            if stopped:
                 break
             for i in range(nx):
                 acc = 0.0
                 for j in range(6):
                     acc += K[j, i] * B[j]
                 y_new[i] = y[i] + h * acc
+            if info[0] >= max_nfev:
+                st = ST_MAX_NFEV
+                stopped = True
+                break
             info[0] += 1
             st = rhs(t + h, y_new, P, W, K[6])
             if st != 0:
-                diverged = True
+                info[5] = t + h
+                stopped = True
                 break
             for i in range(nx):
                 acc = 0.0
@@ -380,7 +487,7 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
             else:
                 ha *= max(0.2, 0.9 * error_norm ** (-1 / 5))
                 rejected = True
-        if not diverged:
+        if not stopped:
             t = t_new
             for i in range(nx):
                 y[i] = y_new[i]
@@ -404,23 +511,28 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
                     for i in range(nx):
                         xk[i] = hh * (Q[i, 0] * p1 + Q[i, 1] * p2 + Q[i, 2] * p3 + Q[i, 3] * p4) + y_old[i]
                     if not check_state(grid[k], xk, bound, W):
-                        diverged = True
+                        stopped = True
                         st = 1
                         break
                     for i in range(nx):
                         xs[k, i] = xk[i]
                     k += 1
-                if not diverged:
+                if not stopped:
                     prog[npg] = t_new
                     npg += 1
-        if diverged and st != 1:     # the controller raised: simulate raises
-            info[1] = st
-            info[2] = W[0]
-            info[3] = W[1]
-            info[4] = W[2]
-            S[3] = k
+            if not stopped:
+                smallest = min_step_rel * max(1.0, abs(t_new))
+                if n_acc > 0 and t_new != tb and t_new - t_old < smallest:
+                    info[2] = t_new - t_old
+                    info[3] = smallest
+                    S[0] = t
+                    _halt(ST_MIN_STEP, t_new, W, info, S, k, npg)
+                    return
+                n_acc += 1.0
+        if stopped and st != 1:     # the budget, or the controller failed
+            _halt(st, t_old, W, info, S, k, npg)
             return
-        if diverged:
+        if stopped:
             exc_t = W[0]
             span = exc_t - t_old
             if span > dt and math.isfinite(span):
@@ -428,27 +540,20 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
                 t = t_old
                 for i in range(nx):
                     y[i] = y_old[i]
-                st, h_abs = _rk45_init(rhs, t, y, tb, rtol, atol, cap, P, W, f, yt, K[1], info)
+                st, h_abs = _rk45_init(rhs, t, y, tb, rtol, atol, cap, P, W, f, yt, K[1], info, max_nfev)
                 if st != 0:
-                    info[1] = 6 if st == 1 else st
-                    info[2] = W[0]
-                    info[3] = W[1]
-                    info[4] = W[2]
-                    S[3] = k
+                    _halt(st, t, W, info, S, k, npg)
                     return
+                n_acc = 0.0
                 continue
-            info[1] = 1
-            info[2] = W[0]
-            info[3] = W[1]
-            info[4] = W[2]
-            S[3] = k
-            S[4] = npg
+            _halt(ST_DIVERGED, t_old, W, info, S, k, npg)
             return
     S[0] = t
     S[1] = h_abs
     S[2] = cap
     S[3] = k
     S[4] = npg
+    S[6] = n_acc
 
 
 # ---------------------------------------------------------------- result assembly

@@ -5,11 +5,20 @@ integrates Mbar(q) eta_dot = tau_bar - Cbar eta - Gbar with its own parameters; 
 controller is called with (t, q, eta, z, reference(t)) only. Output is on a uniform
 grid. A run that produces a non-finite or out-of-bounds state stops with status
 "diverged", the time and the quantity, and keeps what it had computed.
+
+Every run has a budget: at most ``max_nfev`` right-hand-side evaluations (default
+:func:`default_max_nfev`), no accepted adaptive step shorter than ``min_step * max(1, |t|)``
+and, optionally, at most ``max_wall_time`` seconds. A run that exhausts its budget, or
+whose right-hand side meets a singular matrix or an arithmetic error, stops with status
+"failed" and a message naming the cause and the time, keeping every output sample
+computed before it. The number of output samples is at most :data:`MAX_SAMPLES`.
 """
 
 from __future__ import annotations
 
 import logging
+import math
+import numbers
 import time
 from typing import Any, Callable
 
@@ -21,7 +30,8 @@ from mobman.reference import Reference
 from mobman.sim.effects import Effects
 from mobman.sim.result import SimResult
 
-__all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged"]
+__all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged", "MAX_SAMPLES", "MIN_STEP",
+           "default_max_nfev", "check_arguments", "numeric_failure"]
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +41,33 @@ INTEGRATORS = {
     "LSODA": "scipy solve_ivp LSODA (Adams/BDF switching)",
     "RK4": "classical fixed-step Runge-Kutta 4, step = dt / substeps",
 }
+
+#: Most output samples (t_final / dt + 1) a run may have; checked before anything is
+#: allocated (2,000,000 samples of case 1's 23 states and outputs take about 1 GB).
+MAX_SAMPLES = 2_000_000
+
+#: Default smallest accepted step of the adaptive methods, relative to max(1, |t|) (s).
+MIN_STEP = 1e-12
+
+
+def default_max_nfev(n_samples: int) -> int:
+    """The default budget of right-hand-side evaluations of a run.
+
+    ``max(2,000,000, 2000 * n_samples)``: case 1 (10 s, 1001 samples) takes about 15
+    evaluations per output sample on RK45, so this is over 100 times what the built-in
+    scenarios need, and RK4 may use up to 500 substeps. On the compiled path 2,000,000
+    evaluations take about 1 s (0.3-3 us each); on the Python path about 10 minutes.
+
+    Parameters
+    ----------
+    n_samples : int
+        Number of output samples of the run.
+
+    Returns
+    -------
+    int
+    """
+    return max(2_000_000, 2000 * int(n_samples))
 
 
 class Diverged(Exception):
@@ -91,6 +128,65 @@ def state_check(nq: int, ne: int, bound: float) -> Callable[[float, np.ndarray],
     return check
 
 
+class _Stop(Exception):
+    """Raised by the guarded right-hand side (:func:`_guarded`): a budget is exhausted or the
+    closed loop met a singular matrix or an arithmetic error. ``t`` is the time of the
+    failing call (None: the integrator reports the time it had reached)."""
+
+    def __init__(self, what: str, t: float | None = None) -> None:
+        super().__init__(what)
+        self.what = what
+        self.t = t
+
+    def message(self, t_now: float) -> str:
+        t = t_now if self.t is None else self.t
+        return f"failed at t = {t:.6g} s: {self.what}"
+
+
+def numeric_failure(exc: BaseException) -> str:
+    """What a LinAlgError or ArithmeticError raised in the closed loop means, one phrase
+    naming the exception (the message of a failed run).
+
+    Parameters
+    ----------
+    exc : BaseException
+        A :class:`numpy.linalg.LinAlgError` or an :class:`ArithmeticError`.
+
+    Returns
+    -------
+    str
+    """
+    name = type(exc).__name__
+    if isinstance(exc, np.linalg.LinAlgError):
+        what = "singular matrix" if "singular" in str(exc).lower() else "linear algebra failure"
+        return f"{what} in the controller or plant (numpy.linalg.LinAlgError: {exc})"
+    what = {"ZeroDivisionError": "division by zero", "OverflowError": "overflow",
+            "FloatingPointError": "floating-point error"}.get(name, "arithmetic error")
+    return f"{what} in the closed loop ({name}: {exc})"
+
+
+def _guarded(rhs: Callable, counter: list[int], max_nfev: int, max_wall_time: float | None,
+             t_start: float) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``rhs`` under the run's budget: before each call, stop (:class:`_Stop`) when
+    ``max_nfev`` calls were made or ``max_wall_time`` seconds passed since ``t_start``;
+    a LinAlgError or ArithmeticError of the call becomes a :class:`_Stop` at its time."""
+    nfev_msg = f"{max_nfev:,} right-hand-side evaluations (max_nfev) reached"
+    wall_msg = f"wall time {max_wall_time:g} s (max_wall_time) exceeded" if max_wall_time is not None else ""
+    clock = time.perf_counter
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        if counter[0] >= max_nfev:
+            raise _Stop(nfev_msg)
+        if max_wall_time is not None and clock() - t_start > max_wall_time:
+            raise _Stop(wall_msg)
+        try:
+            return rhs(t, x)
+        except (np.linalg.LinAlgError, ArithmeticError) as exc:
+            raise _Stop(numeric_failure(exc), float(t)) from None
+
+    return f
+
+
 def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress, check
          ) -> tuple[np.ndarray, int, str]:
     xs = np.empty((grid.size, x0.size))
@@ -110,31 +206,45 @@ def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress, check
                 check(t, x)
         except Diverged as exc:
             return xs[:k + 1], k + 1, str(exc)
+        except _Stop as exc:
+            return xs[:k + 1], k + 1, exc.message(t)
         xs[k + 1] = x
         if progress is not None and k % 50 == 0:
             progress(grid[k + 1])
     return xs, grid.size, ""
 
 
-def _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check
+def _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check, min_step: float = MIN_STEP
            ) -> tuple[np.ndarray, int, str]:
     """Step scipy's solver by hand, filling the grid from its dense output as it goes, so
-    that a divergence keeps every grid sample reached before it."""
+    that a divergence or a budget stop keeps every grid sample reached before it.
+
+    An accepted step shorter than ``min_step * max(1, |t|)`` stops the run, except the
+    first step after a (re)start (the initial step is a guess, not the error control's
+    choice) and a step ending at the final time.
+    """
     from scipy.integrate import DOP853, LSODA, RK45  # noqa: I001
 
     solver_cls = {"RK45": RK45, "DOP853": DOP853, "LSODA": LSODA}[method]
     xs = np.empty((grid.size, x0.size))
     xs[0] = x0
     dt = float(grid[1] - grid[0]) if grid.size > 1 else 1.0
+    t_end = float(grid[-1])
     k = 1
-    solver = solver_cls(rhs, grid[0], x0, grid[-1], rtol=rtol, atol=atol, max_step=max_step)
+    try:
+        solver = solver_cls(rhs, grid[0], x0, t_end, rtol=rtol, atol=atol, max_step=max_step)
+    except Diverged as exc:
+        return xs[:1], 1, str(exc)
+    except _Stop as exc:
+        return xs[:1], 1, exc.message(float(grid[0]))
     cap = max_step
+    n_acc = 0                      # accepted steps since the last (re)start
     while k < grid.size:
         t_old, y_old = solver.t, solver.y.copy()
         try:
             msg = solver.step()
             if solver.status == "failed":
-                return xs[:k], k, f"integrator failed at t = {solver.t:.6g} s: {msg}"
+                return xs[:k], k, f"failed at t = {solver.t:.6g} s: {method}: {msg}"
             t_new = solver.t
             if grid[k] <= t_new:
                 dense = solver.dense_output()
@@ -145,24 +255,174 @@ def _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check
                     k += 1
                 if progress is not None:
                     progress(float(t_new))
+            h, smallest = t_new - t_old, min_step * max(1.0, abs(t_new))
+            if n_acc > 0 and t_new != t_end and h < smallest:
+                return xs[:k], k, (f"failed at t = {t_new:.6g} s: step size {h:.3g} s below the smallest "
+                                   f"step {smallest:.3g} s (min_step)")
+            n_acc += 1
         except Diverged as exc:
             # a trial step hit the divergence: retry from the last accepted state with
             # shorter steps until the divergence is located within one output interval
             span = exc.t - t_old
             if span > dt and np.isfinite(span):
                 cap = min(cap, max(span / 4, dt / 4))
-                solver = solver_cls(rhs, t_old, y_old, grid[-1], rtol=rtol, atol=atol, max_step=cap)
+                try:
+                    solver = solver_cls(rhs, t_old, y_old, t_end, rtol=rtol, atol=atol, max_step=cap)
+                except Diverged as exc2:
+                    return xs[:k], k, str(exc2)
+                except _Stop as exc2:
+                    return xs[:k], k, exc2.message(float(t_old))
+                n_acc = 0
                 continue
             return xs[:k], k, str(exc)
+        except _Stop as exc:
+            return xs[:k], k, exc.message(float(t_old))
     return xs, grid.size, ""
+
+
+# ------------------------------------------------------------------ arguments
+def _short(x: Any, n: int = 60) -> str:
+    """``repr(x)`` on one line, cut to about ``n`` characters."""
+    r = " ".join(repr(x).split())
+    return r if len(r) <= n else r[:n - 3] + "..."
+
+
+def _real(name: str, x: Any, what: str = "a number") -> float:
+    """``x`` as a float if it is a real number (not a bool, string or array), else ValueError."""
+    if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iuf":
+        x = x.item()
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
+        raise ValueError(f"{name}: expected {what}, got {_short(x)}")
+    try:
+        return float(x)
+    except (OverflowError, ValueError):
+        raise ValueError(f"{name}: expected {what} of float range, got {_short(x)}") from None
+
+
+def _count(name: str, x: Any, low: int = 1) -> int:
+    """``x`` as an int >= low if it is a whole number (2 or 2.0; not a bool or string)."""
+    what = f"an integer >= {low}"
+    v = _real(name, x, what)
+    if not (math.isfinite(v) and v.is_integer() and v >= low):
+        raise ValueError(f"{name}: expected {what}, got {_short(x)}")
+    return int(x) if isinstance(x, numbers.Integral) else int(v)
+
+
+def _numeric_array(name: str, x: Any) -> np.ndarray:
+    """``x`` as a float array if it holds numbers only (no bools, strings or ragged lists)."""
+    try:
+        arr = np.asarray(x)
+    except (ValueError, TypeError):
+        raise ValueError(f"{name}: expected numbers, got {_short(x)}") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected numbers, got {_short(x)}")
+    try:
+        return arr.astype(float)
+    except OverflowError:  # pragma: no cover (integers beyond float range)
+        raise ValueError(f"{name}: expected numbers of float range, got {_short(x)}") from None
+
+
+def budget_of(checked: dict[str, Any]) -> dict[str, Any]:
+    """The budget entries of the run metadata from :func:`check_arguments`' result."""
+    return {"max_nfev": checked["max_nfev"], "max_wall_time": checked["max_wall_time"],
+            "min_step": checked["min_step"]}
+
+
+def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any, t_final: Any, dt: Any,
+                    method: Any, rtol: Any, atol: Any, max_step: Any, substeps: Any, plant_params: Any,
+                    bound: Any, max_nfev: Any, max_wall_time: Any, min_step: Any, metadata: Any = None,
+                    progress: Any = None) -> dict[str, Any]:
+    """Check the arguments of :func:`simulate` before anything runs or is allocated.
+
+    Parameters
+    ----------
+    plant : Model
+    controller : Controller
+    q0, eta0, t_final, dt, method, rtol, atol, max_step, substeps, plant_params, bound : Any
+        As :func:`simulate` takes them.
+    max_nfev, max_wall_time, min_step, metadata, progress : Any
+        As :func:`simulate` takes them.
+
+    Returns
+    -------
+    dict
+        The checked values: ``q0``, ``eta0``, ``p_plant``, ``z0``, ``x0`` (arrays),
+        ``t_final``, ``dt``, ``rtol``, ``max_step``, ``bound``, ``min_step`` (floats),
+        ``atol`` (float or (nx,) array), ``substeps``, ``n_samples``, ``max_nfev`` (ints),
+        ``max_wall_time`` (float or None), ``method``.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument: "name: expected X, got Y".
+    """
+    if not isinstance(method, str) or method not in INTEGRATORS:
+        raise ValueError(f"method: expected one of {', '.join(INTEGRATORS)}, got {_short(method)}")
+    t_final_ = _real("t_final", t_final)
+    if not (math.isfinite(t_final_) and t_final_ > 0):
+        raise ValueError(f"t_final: expected a positive number, got {_short(t_final)}")
+    dt_ = _real("dt", dt)
+    if not (math.isfinite(dt_) and 0 < dt_ <= t_final_):
+        raise ValueError(f"dt: expected a number in (0, t_final], got {_short(dt)}")
+    ratio = t_final_ / dt_            # inf, not an OverflowError, for t_final = 1e308, dt = 1e-300
+    n_samples = int(round(ratio)) + 1 if ratio < 1e15 else None
+    if n_samples is None or n_samples > MAX_SAMPLES:
+        count = (f"{n_samples:,}" if n_samples is not None else
+                 f"about {ratio:.3g}" if math.isfinite(ratio) else "more than 1e308")
+        raise ValueError(f"t_final, dt: {count} output samples, at most {MAX_SAMPLES:,} "
+                         f"(raise dt or shorten t_final)")
+    rtol_ = _real("rtol", rtol)
+    if not (math.isfinite(rtol_) and rtol_ >= 0):
+        raise ValueError(f"rtol: expected a finite number >= 0, got {_short(rtol)}")
+    max_step_ = _real("max_step", max_step)
+    if not max_step_ > 0:
+        raise ValueError(f"max_step: expected a number > 0, got {_short(max_step)}")
+    substeps_ = _count("substeps", substeps)
+    bound_ = _real("bound", bound)
+    if not bound_ > 0:
+        raise ValueError(f"bound: expected a number > 0, got {_short(bound)}")
+    max_nfev_ = default_max_nfev(n_samples) if max_nfev is None else _count("max_nfev", max_nfev)
+    wall = None if max_wall_time is None else _real("max_wall_time", max_wall_time)
+    if wall is not None and not wall >= 0:
+        raise ValueError(f"max_wall_time: expected a number >= 0 or None, got {_short(max_wall_time)}")
+    if wall is not None and math.isinf(wall):
+        wall = None
+    min_step_ = _real("min_step", min_step)
+    if not (math.isfinite(min_step_) and min_step_ >= 0):
+        raise ValueError(f"min_step: expected a finite number >= 0, got {_short(min_step)}")
+    if metadata is not None and not isinstance(metadata, dict):
+        raise ValueError(f"metadata: expected a dict or None, got {type(metadata).__name__}")
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress: expected a callable or None, got {_short(progress)}")
+    nq, ne = plant.nq, plant.n_eta
+    q0_ = plant._vec(_numeric_array("q0", q0), "q0", nq)
+    eta0_ = np.zeros(ne) if eta0 is None else plant._vec(_numeric_array("eta0", eta0), "eta0", ne)
+    p_plant = (plant.parameter_vector() if plant_params is None
+               else plant._vec(_numeric_array("plant_params", plant_params), "plant_params", plant.n_p))
+    z0 = np.asarray(controller.initial_state(), float)
+    x0 = np.concatenate([q0_, eta0_, z0])
+    atol_ = _numeric_array("atol", atol)
+    if atol_.ndim == 0:
+        atol_ = float(atol_)
+        bad = not (math.isfinite(atol_) and atol_ >= 0)
+    else:
+        bad = atol_.shape != x0.shape or not np.all(np.isfinite(atol_) & (atol_ >= 0))
+    if bad:
+        raise ValueError(f"atol: expected a finite number >= 0 or {x0.size} of them (the state size), "
+                         f"got {_short(atol)}")
+    return {"q0": q0_, "eta0": eta0_, "p_plant": p_plant, "z0": z0, "x0": x0, "t_final": t_final_, "dt": dt_,
+            "method": method, "rtol": rtol_, "atol": atol_, "max_step": max_step_, "substeps": substeps_,
+            "bound": bound_, "n_samples": n_samples, "max_nfev": max_nfev_, "max_wall_time": wall,
+            "min_step": min_step_}
 
 
 def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: Any, eta0: Any = None,
              t_final: float, dt: float = 0.01, method: str = "RK45", rtol: float = 1e-6,
-             atol: float = 1e-9, max_step: float = np.inf, substeps: int = 1,
+             atol: Any = 1e-9, max_step: float = np.inf, substeps: int = 1,
              plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None,
              effects: Effects | None = None, progress: Callable[[float], None] | None = None,
-             backend: str = "auto") -> SimResult:
+             backend: str = "auto", max_nfev: int | None = None, max_wall_time: float | None = None,
+             min_step: float = MIN_STEP) -> SimResult:
     """Simulate the closed loop.
 
     Parameters
@@ -175,10 +435,16 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     q0, eta0 : array_like
         Initial coordinates (nq,) and reduced velocities (n_eta,; default zero).
     t_final, dt : float
-        Final time and output grid spacing (s).
+        Final time and output grid spacing (s); ``t_final / dt + 1`` output samples, at
+        most :data:`MAX_SAMPLES` (2,000,000).
     method : {"RK45", "DOP853", "LSODA", "RK4"}
-    rtol, atol, max_step : float
-        solve_ivp tolerances and maximum step (adaptive methods).
+    rtol : float
+        solve_ivp relative tolerance (adaptive methods).
+    atol : float or array_like
+        solve_ivp absolute tolerance, one number or one per state entry (nq + n_eta + the
+        controller's state size).
+    max_step : float
+        Largest step of the adaptive methods (s).
     substeps : int
         RK4 steps per output interval.
     plant_params : array_like, optional
@@ -196,70 +462,111 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
         supports the controller, integrator and options, and this Python path otherwise;
         "fast" requires the fast path; "reference" forces this path. ``MOBMAN_FAST=0``
         in the environment disables the fast path.
+    max_nfev : int, optional
+        Budget of right-hand-side evaluations; the run stops with status "failed" before
+        making evaluation ``max_nfev + 1``. Default :func:`default_max_nfev`:
+        ``max(2,000,000, 2000 * output samples)``.
+    max_wall_time : float, optional
+        Budget of wall-clock seconds for the integration (default None: no limit),
+        checked before every right-hand-side evaluation on this path and about every
+        10,000 evaluations on the compiled path (RK4: at output samples only).
+    min_step : float
+        Smallest step of the adaptive methods, relative to ``max(1, |t|)`` (default
+        1e-12): an accepted step shorter than ``min_step * max(1, |t|)`` s stops the run
+        with status "failed" (not the first step after a start or restart, which is the
+        initial-step heuristic's guess, nor a last step ending at the final time). 0
+        leaves only the integrator's own limit (10 spacings of t for RK45).
 
     Returns
     -------
     SimResult
+        Status "success"; "diverged" (a state entry non-finite or beyond ``bound``,
+        also at t = 0, or :class:`Diverged` raised by the controller, reference or
+        effects); or "failed" (a budget exhausted, the integrator's own failure, or a
+        singular matrix or arithmetic error in the closed loop). The message names the
+        time and the cause; the samples computed before the stop are kept.
+
+    Raises
+    ------
+    ValueError
+        For invalid arguments, naming the argument (before anything is allocated or
+        run), and for what the controller or the reference reject as input during the
+        run (e.g. a task row without a reference).
     """
-    if method not in INTEGRATORS:
-        raise ValueError(f"method: expected one of {', '.join(INTEGRATORS)}, got {method!r}")
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise ValueError(f"t_final: expected a positive number, got {t_final}")
-    if not (np.isfinite(dt) and 0 < dt <= t_final):
-        raise ValueError(f"dt: expected a number in (0, t_final], got {dt}")
-    if int(substeps) < 1:
-        raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
     if backend not in ("auto", "fast", "reference"):
-        raise ValueError(f"backend: expected 'auto', 'fast' or 'reference', got {backend!r}")
+        raise ValueError(f"backend: expected 'auto', 'fast' or 'reference', got {_short(backend)}")
+    a = check_arguments(plant, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method, rtol=rtol,
+                        atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params, bound=bound,
+                        max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
+                        progress=progress)
     if backend != "reference":
         from mobman.fast import try_simulate
 
         res = try_simulate(plant, controller, reference, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method,
                            rtol=rtol, atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params,
                            bound=bound, metadata=metadata, effects=effects, progress=progress,
-                           require=backend == "fast")
+                           require=backend == "fast", max_nfev=max_nfev, max_wall_time=max_wall_time,
+                           min_step=min_step)
         if res is not None:
             res.metadata["backend"] = "fast"
             return res
     nq, ne = plant.nq, plant.n_eta
-    q0 = plant._vec(q0, "q0", nq)
-    eta0 = np.zeros(ne) if eta0 is None else plant._vec(eta0, "eta0", ne)
-    p_plant = plant.parameter_vector() if plant_params is None else plant._vec(plant_params, "plant_params", plant.n_p)
-    z0 = np.asarray(controller.initial_state(), float)
-    x0 = np.concatenate([q0, eta0, z0])
-    n_steps = int(round(t_final / dt))
-    grid = np.linspace(0.0, n_steps * dt, n_steps + 1)
+    x0, n_steps = a["x0"], a["n_samples"] - 1
+    grid = np.linspace(0.0, n_steps * a["dt"], n_steps + 1)
     counter = [0]
     if effects is not None and not effects.active:
         effects = None
-    rhs = closed_loop_rhs(plant, controller, reference, plant_params=p_plant, bound=bound, counter=counter,
-                          effects=effects)
+    rhs = closed_loop_rhs(plant, controller, reference, plant_params=a["p_plant"], bound=a["bound"],
+                          counter=counter, effects=effects)
     t0 = time.perf_counter()
-    check = state_check(nq, ne, bound)
-    if method == "RK4":
-        xs, n_ok, msg = _rk4(rhs, x0, grid, int(substeps), progress, check)
-    else:
-        xs, n_ok, msg = _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check)
-    wall = time.perf_counter() - t0
+    rhs = _guarded(rhs, counter, a["max_nfev"], a["max_wall_time"], t0)
+    check = state_check(nq, ne, a["bound"])
+    with np.errstate(all="ignore"):   # overflow and the like show as a non-finite state
+        if method == "RK4":
+            xs, n_ok, msg = _rk4(rhs, x0, grid, a["substeps"], progress, check)
+        else:
+            xs, n_ok, msg = _scipy(rhs, x0, grid, method, a["rtol"], a["atol"], a["max_step"], progress, check,
+                                   a["min_step"])
+        wall = time.perf_counter() - t0
+        res, msg_a = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], effects)
+    msg = msg or msg_a
     status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
     if msg:
         log.warning("simulation stopped: %s", msg)
-    res = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], effects)
-    res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
+    res.status = status
+    res.message = msg or f"reached t = {grid[n_ok - 1]:.6g} s"
     res.nfev, res.wall_time = counter[0], wall
     res.metadata = run_metadata(controller, effects, metadata, method=method, rtol=rtol, atol=atol, dt=dt,
-                                substeps=substeps, max_step=max_step, t_final=t_final)
+                                substeps=substeps, max_step=max_step, t_final=t_final, budget=budget_of(a))
     res.metadata["backend"] = "reference"
     return res
 
 
 def run_metadata(controller: Any, effects: Effects | None, metadata: dict | None, *, method: str, rtol: Any,
-                 atol: Any, dt: float, substeps: int, max_step: float, t_final: float) -> dict:
+                 atol: Any, dt: float, substeps: int, max_step: float, t_final: float,
+                 budget: dict | None = None) -> dict:
     """The metadata of a run (integrator, controller, effects, the caller's ``metadata``), the
-    same for both backends."""
-    out = {"integrator": {"method": method, "rtol": rtol, "atol": atol, "dt": dt, "substeps": int(substeps),
-                          "max_step": None if np.isinf(max_step) else max_step},
-           "controller": controller.describe(), "t_final": t_final,
+    same for both backends.
+
+    Parameters
+    ----------
+    controller : Controller
+    effects : Effects or None
+    metadata : dict or None
+        The caller's extra metadata (merged last).
+    method, rtol, atol, dt, substeps, max_step, t_final
+        The integrator's settings.
+    budget : dict, optional
+        ``max_nfev``, ``max_wall_time`` and ``min_step`` of the run, stored under
+        ``integrator``.
+
+    Returns
+    -------
+    dict
+    """
+    integ = {"method": method, "rtol": rtol, "atol": atol, "dt": dt, "substeps": int(substeps),
+             "max_step": None if np.isinf(max_step) else max_step, **(budget or {})}
+    out = {"integrator": integ, "controller": controller.describe(), "t_final": t_final,
            "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
     if hasattr(controller, "parameter_names"):
         out["parameter_names"] = controller.parameter_names()
@@ -267,10 +574,16 @@ def run_metadata(controller: Any, effects: Effects | None, metadata: dict | None
 
 
 def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.ndarray, xs: np.ndarray,
-              effects: Effects | None) -> SimResult:
+              effects: Effects | None) -> tuple[SimResult, str]:
+    """The result's arrays on the samples (t, xs), and "" or the message of a stop.
+
+    A controller that raises ValueError, LinAlgError or an ArithmeticError at a sample
+    leaves that sample's controller outputs zero (e.g. a singular map at the last state);
+    :class:`Diverged`, a LinAlgError or an ArithmeticError elsewhere (reference, effects,
+    plant) ends the result before that sample, with a "diverged" or "failed" message.
+    """
     nq, ne = plant.nq, plant.n_eta
     N = t.size
-    q, eta, z = xs[:, :nq], xs[:, nq:nq + ne], xs[:, nq + ne:]
     eta_c = np.zeros((N, ne))
     eta_c_dot = np.zeros((N, ne))
     tau_bar = np.zeros((N, ne))
@@ -280,32 +593,48 @@ def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.
     bv = np.zeros((N, 2))
     bv_d = np.full((N, 2), np.nan)
     zeta, zeta_d = [], []
+    msg = ""
     for k in range(N):
-        ref = reference(t[k])
-        qm, em = (q[k], eta[k]) if effects is None else effects.measure(t[k], q[k], eta[k])
         try:
-            out = controller(t[k], qm, em, z[k], ref)
-        except (ValueError, np.linalg.LinAlgError):  # e.g. a singular map at the last state
-            out = None
+            ref = reference(t[k])
+            qm, em = (xs[k, :nq], xs[k, nq:nq + ne]) if effects is None else effects.measure(
+                t[k], xs[k, :nq], xs[k, nq:nq + ne])
+            try:
+                out = controller(t[k], qm, em, xs[k, nq + ne:], ref)
+            except (ValueError, np.linalg.LinAlgError, ArithmeticError):  # e.g. a singular map at the last state
+                out = None
+            q_k, eta_k = xs[k, :nq], xs[k, nq:nq + ne]
+            hb = plant.input_matrix(q_k)
+            h = plant.constraint_basis(q_k)
+            tb_k = out.tau_bar if out is not None else np.zeros(ne)
+            tau_k = np.linalg.solve(h.T @ hb, tb_k)
+            if effects is not None:
+                tau_k = effects.actuate(t[k], tau_k)[0]
+                tb_k = h.T @ hb @ tau_k
+            ee_k = plant.ee_position(q_k)
+        except Diverged as exc:
+            N, msg = k, str(exc)
+            break
+        except (np.linalg.LinAlgError, ArithmeticError) as exc:
+            N, msg = k, f"failed at t = {t[k]:.6g} s: {numeric_failure(exc)}"
+            break
         if out is not None:
-            eta_c[k], eta_c_dot[k], tau_bar[k] = out.eta_c, out.eta_c_dot, out.tau_bar
+            eta_c[k], eta_c_dot[k] = out.eta_c, out.eta_c_dot
             zeta.append(out.zeta)
             zeta_d.append(out.zeta_d)
-        hb = plant.input_matrix(q[k])
-        h = plant.constraint_basis(q[k])
-        tau[k] = np.linalg.solve(h.T @ hb, tau_bar[k])
-        if effects is not None:
-            tau[k] = effects.actuate(t[k], tau[k])[0]
-            tau_bar[k] = h.T @ hb @ tau[k]
-        ee[k] = plant.ee_position(q[k])
-        ee_d[k] = ref.ee
-        bv[k] = h[:2] @ eta[k]
+        tau_bar[k], tau[k], ee[k], ee_d[k] = tb_k, tau_k, ee_k, ref.ee
+        bv[k] = h[:2] @ eta_k
         bv_d[k] = ref.base_vel
+    t, xs = t[:N], xs[:N]
+    eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d = (a[:N] for a in (eta_c, eta_c_dot, tau_bar, tau, ee, ee_d,
+                                                                          bv, bv_d))
+    q, eta, z = xs[:, :nq], xs[:, nq:nq + ne], xs[:, nq + ne:]
     width = max((zz.size for zz in zeta), default=0)
     zeta_arr = np.full((N, width), np.nan)
     zeta_d_arr = np.full((N, width), np.nan)
-    for k, (zz, zd) in enumerate(zip(zeta, zeta_d)):
+    for k, (zz, zd) in enumerate(zip(zeta[:N], zeta_d[:N])):
         if zz.size == width:
             zeta_arr[k], zeta_d_arr[k] = zz, zd
-    return SimResult(t=t, q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
-                     ee=ee, ee_d=ee_d, base_vel=bv, base_vel_d=bv_d, zeta=zeta_arr, zeta_d=zeta_d_arr)
+    res = SimResult(t=t, q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
+                    ee=ee, ee_d=ee_d, base_vel=bv, base_vel_d=bv_d, zeta=zeta_arr, zeta_d=zeta_d_arr)
+    return res, msg
