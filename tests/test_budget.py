@@ -298,6 +298,7 @@ def test_sample_limit_is_checked_before_allocation():
     ({"max_wall_time": "60"}, "max_wall_time"), ({"min_step": -1e-12}, "min_step"),
     ({"q0": "abc"}, "q0"), ({"q0": [True] * 5}, "q0"), ({"eta0": ["0"] * 4}, "eta0"),
     ({"metadata": [1]}, "metadata"), ({"progress": 5}, "progress"), ({"backend": ["fast"]}, "backend"),
+    ({"effects": "noise"}, "effects"),
 ])
 def test_wrong_arguments_name_the_argument(over, field):
     from mobman import fast

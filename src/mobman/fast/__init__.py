@@ -312,11 +312,19 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
                  min_step: float = 1e-12):
     """:func:`mobman.sim.simulate` on the compiled fast path; None where it does not apply.
 
-    Takes the arguments of simulate() (``backend`` is ignored), with the same budget
-    (``max_nfev`` and ``min_step`` checked inside the compiled loops; with
-    ``max_wall_time`` the kernels return to Python every :data:`WALL_CHUNK` RHS calls,
-    and for RK4 between output samples, to read the clock). With ``require`` a
-    ValueError naming the reason replaces None.
+    Parameters
+    ----------
+    plant, controller, reference, q0, eta0, t_final, dt, method, rtol, atol, max_step, substeps : Any
+        As :func:`mobman.sim.simulate` takes them.
+    plant_params, bound, metadata, effects, progress, max_nfev, max_wall_time, min_step : Any
+        As :func:`mobman.sim.simulate` takes them: the same budget, ``max_nfev`` and
+        ``min_step`` checked inside the compiled loops; with ``max_wall_time`` the kernels
+        return to Python about every :data:`WALL_CHUNK` RHS calls (RK4: at the first output
+        sample after that many) to read the clock, without it they run uninterrupted.
+    backend : str
+        Ignored.
+    require : bool
+        Raise a ValueError naming the reason instead of returning None.
 
     Returns
     -------
@@ -331,8 +339,6 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
 
     if os.environ.get("MOBMAN_FAST", "1") == "0":
         return no("disabled by MOBMAN_FAST=0")
-    if effects is not None and not getattr(effects, "active", True):
-        effects = None
     if not isinstance(method, str) or method not in ("RK45", "RK4"):
         return no(f"method {method!r} (fast path: RK45, RK4)")
     from mobman.sim.simulate import budget_of, check_arguments, run_metadata
@@ -342,9 +348,11 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
         a = check_arguments(plant, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method, rtol=rtol,
                             atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params, bound=bound,
                             max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
-                            progress=progress)
+                            progress=progress, effects=effects)
     except (ValueError, TypeError, AttributeError) as exc:
         return no(f"invalid arguments ({exc})")
+    if effects is not None and not effects.active:
+        effects = None
     loop = get_loop(plant, controller, reference, plant_params=a["p_plant"], bound=a["bound"], effects=effects)
     if loop is None:
         kin = getattr(controller, "kinematic", None)

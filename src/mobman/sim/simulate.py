@@ -331,7 +331,7 @@ def budget_of(checked: dict[str, Any]) -> dict[str, Any]:
 def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any, t_final: Any, dt: Any,
                     method: Any, rtol: Any, atol: Any, max_step: Any, substeps: Any, plant_params: Any,
                     bound: Any, max_nfev: Any, max_wall_time: Any, min_step: Any, metadata: Any = None,
-                    progress: Any = None) -> dict[str, Any]:
+                    progress: Any = None, effects: Any = None) -> dict[str, Any]:
     """Check the arguments of :func:`simulate` before anything runs or is allocated.
 
     Parameters
@@ -340,7 +340,7 @@ def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any,
     controller : Controller
     q0, eta0, t_final, dt, method, rtol, atol, max_step, substeps, plant_params, bound : Any
         As :func:`simulate` takes them.
-    max_nfev, max_wall_time, min_step, metadata, progress : Any
+    max_nfev, max_wall_time, min_step, metadata, progress, effects : Any
         As :func:`simulate` takes them.
 
     Returns
@@ -394,6 +394,8 @@ def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any,
         raise ValueError(f"metadata: expected a dict or None, got {type(metadata).__name__}")
     if progress is not None and not callable(progress):
         raise ValueError(f"progress: expected a callable or None, got {_short(progress)}")
+    if effects is not None and not isinstance(effects, Effects):
+        raise ValueError(f"effects: expected an Effects or None, got {type(effects).__name__}")
     nq, ne = plant.nq, plant.n_eta
     q0_ = plant._vec(_numeric_array("q0", q0), "q0", nq)
     eta0_ = np.zeros(ne) if eta0 is None else plant._vec(_numeric_array("eta0", eta0), "eta0", ne)
@@ -498,7 +500,7 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     a = check_arguments(plant, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method, rtol=rtol,
                         atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params, bound=bound,
                         max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
-                        progress=progress)
+                        progress=progress, effects=effects)
     if backend != "reference":
         from mobman.fast import try_simulate
 
