@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     import importlib
 
     for module, register in (("mobman.cli_run", "add_run_commands"), ("mobman.cli_bench", "add_bench_command"),
-                             ("mobman.cli_sweep", "add_sweep_command"), ("mobman.cli_view", "add_view_commands")):
+                             ("mobman.cli_sweep", "add_sweep_command"), ("mobman.cli_view", "add_view_commands"),
+                             ("mobman.cli_robot", "add_robot_command")):
         try:
             mod = importlib.import_module(module)
         except ImportError:  # pragma: no cover - during development

@@ -1,4 +1,7 @@
-"""Preset robots: the thesis's chapter-5 robot and the chapter-4 robot of Li, Ge and Ming (2007)."""
+"""Preset robots: the thesis's chapter-5 robot and the chapter-4 robot of Li, Ge and Ming (2007).
+
+Robots from a URDF: :func:`from_urdf` (re-exported from :mod:`mobman.urdf_import`).
+"""
 
 from __future__ import annotations
 
@@ -8,8 +11,9 @@ from typing import Any
 import numpy as np
 
 from mobman.robot import DiffDriveBase, Link, RobotSpec
+from mobman.urdf_import import from_urdf
 
-__all__ = ["thesis_5dof", "li_ge_ming_2007", "PRESETS", "get", "preset_defaults"]
+__all__ = ["thesis_5dof", "li_ge_ming_2007", "PRESETS", "get", "preset_defaults", "from_urdf"]
 
 _THESIS_DEFAULTS: dict[str, float] = {
     "m_b": 32.0, "m1": 3.0, "m2": 3.0, "I_b": 1.0, "I1": 1.0, "I2": 1.0,

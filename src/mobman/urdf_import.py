@@ -1,0 +1,854 @@
+"""URDF import: a mobile manipulator (or an arm on a given base) as a :class:`~mobman.robot.RobotSpec`.
+
+What :func:`from_urdf` does with a URDF
+---------------------------------------
+- **Reads it as data from someone else.** A regular UTF-8 file of at most
+  :data:`MAX_URDF_BYTES`; DOCTYPE and ENTITY declarations are refused before the XML is
+  parsed (a URDF needs none, and entity expansion is how a small file becomes a huge
+  one); only the direct ``<link>`` and ``<joint>`` children of ``<robot>`` are read
+  (``<transmission>`` and ``ros2_control`` blocks also name joints). Every problem is one
+  ``ValueError`` line naming the element: ``joint 'arm_3_joint': origin xyz: expected 3
+  finite numbers, got 'nan 0 0'``.
+- **Checks the tree.** One root link, one parent joint per link, no loop, every joint's
+  links present.
+- **Keeps the chain** of joints from ``base_link`` (default: the root link) to ``ee_link``:
+  its revolute and continuous joints become the arm's links, in chain order, and fixed
+  joints on it fold into the next link's joint origin. A chain joint named in ``lock``
+  becomes fixed at that value (TIAGo's prismatic ``torso_lift_joint``); a prismatic chain
+  joint that is not locked is refused, as are floating and planar joints and mimic joints
+  on the chain.
+- **Finds the differential drive** (when ``base`` is not given): two continuous (or
+  revolute without limits) joints off the chain, attached rigidly to the root link, with
+  parallel horizontal axes lying on one line, one left (+y of the root) and one right. The
+  wheel radius R comes from each wheel link's collision cylinder (along the axle) or
+  sphere, unless ``wheel_radius`` is given; the half track D is half the distance between
+  the two joint origins; the spin inertia Iw is the wheel body's moment about its axle
+  (parallel-axis theorem included; the mean of the two wheels).
+- **Locks every other joint** (casters, TIAGo's head, grippers) at its value in ``lock``
+  (default 0) and **merges** each rigid group of links into one body: the base (root
+  link, everything fixed or locked to it, and the wheels' mass and inertia) or the arm
+  link it hangs on (TIAGo's ``arm_tool_link`` and force-torque links fold into
+  ``arm_7_link``), with the composite mass, CoM and inertia (parallel-axis theorem,
+  rotations respected). Links without ``<inertial>`` have no mass. Merged bodies are
+  validated, not each URDF link (TIAGo's antenna links have slightly negative inertia
+  eigenvalues at 1e-6 kg).
+
+Frames
+------
+mobman's base frame has x forward, y to the left wheel, z up, and its origin on the ground
+under the wheel-axle midpoint: ``q = [x, y, theta, chain joints]`` with (x, y) that point
+and world z = 0 the ground on which the robot stands (the axle is at height R). The root
+link's z axis is taken as up; TIAGo's ``base_footprint`` is that frame already. The arm's
+mount frame (``mount_xyz``, ``mount_rpy``) is the ``base_link`` frame placed in the base
+frame, and the end effector is the origin of ``ee_link`` (``RobotSpec.ee_xyz`` in the last
+link's frame). Only the end-effector and joint heights depend on where z = 0 is (the base
+moves in the plane, so M and G do not): mobman's URDF export and ``docs/theory.md`` put z =
+0 at the axle plane, the MJCF export and this import at the ground.
+
+Masses
+------
+``DiffDriveBase.mass`` is the base body *with* the wheels, ``com`` their joint CoM and
+``yaw_inertia`` their joint moment about the vertical through that CoM; the wheels' spin
+about the axle is ``wheel_inertia`` (see :mod:`mobman.model.derive`). The wheels are
+merged at spin angle 0; for axisymmetric wheels this is exact at every angle. For an arm
+URDF mounted on ``base=``, mass fixed at the arm's root (a UR5's ``base_link``) belongs to
+the base and is added to it.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+import stat as _stat
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mobman.robot import (MAX_LINKS, DiffDriveBase, Link, RobotSpec, _check_inertia, _valid_name,
+                          rpy_from_matrix)
+
+__all__ = ["from_urdf", "import_urdf", "UrdfImport", "MAX_URDF_BYTES", "MAX_URDF_ELEMENTS"]
+
+MAX_URDF_BYTES = 4 << 20
+"""Largest URDF file read (4 MiB; TIAGo's is 52 kB)."""
+
+MAX_URDF_ELEMENTS = 10_000
+"""Most links plus joints in a URDF."""
+
+_MAX_MAGNITUDE = 1e9
+_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+_PARALLEL_TOL = 1e-6     # rad: axes parallel, horizontal, collinear
+_DECL = re.compile(r"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
+
+
+# ------------------------------------------------------------------ result
+@dataclass(frozen=True, kw_only=True)
+class UrdfImport:
+    """What :func:`import_urdf` made of a URDF, and how.
+
+    Parameters
+    ----------
+    spec : RobotSpec
+        The robot.
+    chain : tuple of str
+        The chain's moving joints in order (the arm links' joints), then q[3:].
+    locked : dict of str to float
+        Every non-fixed joint that was locked, with its value (chain joints made fixed and
+        joints off the chain: casters, head, grippers).
+    merged : dict of str to tuple of str
+        For ``"base"`` and each arm link: the URDF links merged into it.
+    wheels : tuple of 2 str or None
+        The (right, left) wheel joints, or None for an arm mounted on a given base.
+    wheel_signs : tuple of 2 float
+        +1 if a positive rate of the URDF wheel joint rolls the base forward, else -1
+        (right, left); (1, 1) without wheels.
+    wheel_radius_source : str
+        Where R came from: ``"collision cylinder"``, ``"collision sphere"``, ``"given"`` or
+        ``"base"``.
+    base_pose : tuple of (3,) tuple and (3, 3) tuple
+        Position and rotation of mobman's base frame in the root link's frame.
+    limits : dict of str to dict
+        For each chain joint, its URDF ``lower``, ``upper``, ``velocity`` and ``effort``
+        (None when absent). The RobotSpec does not hold joint limits.
+    """
+
+    spec: RobotSpec
+    chain: tuple[str, ...]
+    locked: Mapping[str, float]
+    merged: Mapping[str, tuple[str, ...]]
+    wheels: tuple[str, str] | None
+    wheel_signs: tuple[float, float] = (1.0, 1.0)
+    wheel_radius_source: str = "base"
+    base_pose: tuple[tuple[float, ...], tuple[tuple[float, ...], ...]] = (
+        (0.0, 0.0, 0.0), ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))
+    limits: Mapping[str, Mapping[str, float | None]] = field(default_factory=dict)
+
+    def summary(self) -> str:
+        """A few lines saying what the import did: chain, wheels, base, locked and merged joints."""
+        s, b = self.spec, self.spec.base
+        lines = [f"robot {s.name}: {s.n_links} arm link(s), q = [x, y, theta, {', '.join(self.chain)}]"]
+        if self.wheels is not None:
+            lines.append(f"wheels: {self.wheels[0]} (right), {self.wheels[1]} (left); R = {b.wheel_radius:.6g} m "
+                         f"({self.wheel_radius_source}), D = {b.half_track:.6g} m, Iw = {b.wheel_inertia:.6g} kg m^2")
+        else:
+            lines.append(f"base: given (R = {b.wheel_radius:.6g} m, D = {b.half_track:.6g} m)")
+        lines.append(f"base: mass {b.mass:.6g} kg, CoM ({', '.join(f'{c:.6g}' for c in b.com)}) m, "
+                     f"yaw inertia {b.yaw_inertia:.6g} kg m^2; merged: {', '.join(self.merged.get('base', ())) or '-'}")
+        if self.locked:
+            lines.append("locked: " + ", ".join(f"{k} = {v:g}" for k, v in self.locked.items()))
+        for link in s.links:
+            extra = [n for n in self.merged.get(link.name, ()) if n != link.name]
+            if extra:
+                lines.append(f"merged into {link.name}: {', '.join(extra)}")
+        lines.append(f"end effector: ({', '.join(f'{c:.6g}' for c in s.ee_xyz)}) m in {s.links[-1].name}")
+        return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ parsing
+@dataclass
+class _Link:
+    name: str
+    mass: float = 0.0
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))   # about the CoM, link frame
+    collisions: list = field(default_factory=list)     # (kind, radius, 4x4 pose in the link frame)
+
+
+@dataclass
+class _Joint:
+    name: str
+    type: str
+    parent: str
+    child: str
+    origin: np.ndarray                 # 4x4
+    rpy: tuple[float, float, float]
+    xyz: tuple[float, float, float]
+    axis: np.ndarray
+    limits: dict
+    mimic: tuple[str, float, float] | None
+
+
+def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _axis_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = axis
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+
+
+def _pose(rot: np.ndarray | None = None, pos: Sequence[float] | None = None) -> np.ndarray:
+    t = np.eye(4)
+    if rot is not None:
+        t[:3, :3] = rot
+    if pos is not None:
+        t[:3, 3] = pos
+    return t
+
+
+def _inv(t: np.ndarray) -> np.ndarray:
+    r = t[:3, :3]
+    return _pose(r.T, -r.T @ t[:3, 3])
+
+
+def _floats(text: str | None, n: int, what: str, default: float | None = 0.0) -> tuple[float, ...]:
+    if text is None:
+        if default is None:
+            raise ValueError(f"{what}: missing")
+        return (float(default),) * n
+    parts = text.split()
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"{what}: expected {n} finite number{'s' if n > 1 else ''}, got {text[:60]!r}")
+    if any(abs(v) > _MAX_MAGNITUDE for v in vals):
+        raise ValueError(f"{what}: expected numbers of magnitude at most {_MAX_MAGNITUDE:g}, got {text[:60]!r}")
+    return vals
+
+
+def _origin(elem: ET.Element | None, what: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    if elem is None:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    return _floats(elem.get("xyz"), 3, f"{what} origin xyz"), _floats(elem.get("rpy"), 3, f"{what} origin rpy")
+
+
+def _read_urdf(path: str | Path) -> ET.Element:
+    path = Path(path)
+    what = f"urdf {str(path)[:200]}"
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise ValueError(f"{what}: file not found" if isinstance(exc, FileNotFoundError)
+                         else f"{what}: cannot read: {exc.strerror or exc}") from None
+    if not _stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{what}: expected a regular file, got a "
+                         f"{'directory' if _stat.S_ISDIR(st.st_mode) else 'special file'}")
+    if st.st_size > MAX_URDF_BYTES:
+        raise ValueError(f"{what}: file has {st.st_size:,} bytes, at most {MAX_URDF_BYTES:,}")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_URDF_BYTES + 1)
+    except OSError as exc:
+        raise ValueError(f"{what}: cannot read: {exc.strerror or exc}") from None
+    if len(raw) > MAX_URDF_BYTES:
+        raise ValueError(f"{what}: file has more than {MAX_URDF_BYTES:,} bytes")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{what}: not UTF-8 text (byte {exc.start})") from None
+    if "\x00" in text:
+        raise ValueError(f"{what}: not a text file (it holds NUL bytes)")
+    m = _DECL.search(text)
+    if m:
+        raise ValueError(f"{what}: {m.group(1).upper()} declarations are not accepted (a URDF needs none, "
+                         "and entity expansion can blow up a small file)")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ValueError(f"{what}: not well-formed XML: {exc}") from None
+    if root.tag != "robot":
+        raise ValueError(f"{what}: expected a <robot> root element, got <{str(root.tag)[:40]}>")
+    return root
+
+
+def _parse_link(elem: ET.Element) -> _Link:
+    name = elem.get("name")
+    link = _Link(name=name)
+    where = f"link {name!r}"
+    inertial = elem.find("inertial")
+    if inertial is not None:
+        xyz, rpy = _origin(inertial.find("origin"), f"{where}: inertial")
+        m_elem = inertial.find("mass")
+        if m_elem is None:
+            raise ValueError(f"{where}: inertial: missing <mass>")
+        (mass,) = _floats(m_elem.get("value"), 1, f"{where}: inertial mass", default=None)
+        if mass < 0:
+            raise ValueError(f"{where}: inertial mass: expected a non-negative number, got {mass:g}")
+        i_elem = inertial.find("inertia")
+        if i_elem is None:
+            raise ValueError(f"{where}: inertial: missing <inertia>")
+        v = {k: _floats(i_elem.get(k), 1, f"{where}: inertia {k}", default=None)[0]
+             for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                           [v["ixz"], v["iyz"], v["izz"]]])
+        rot = _rpy_matrix(rpy)
+        link.mass, link.com, link.inertia = mass, np.array(xyz), rot @ tensor @ rot.T
+    for col in elem.findall("collision"):
+        geom = col.find("geometry")
+        if geom is None:
+            continue
+        xyz, rpy = _origin(col.find("origin"), f"{where}: collision")
+        for kind in ("cylinder", "sphere"):
+            g = geom.find(kind)
+            if g is not None:
+                (radius,) = _floats(g.get("radius"), 1, f"{where}: collision {kind} radius", default=None)
+                link.collisions.append((kind, radius, _pose(_rpy_matrix(rpy), xyz)))
+    return link
+
+
+def _parse_joint(elem: ET.Element, links: Mapping[str, _Link]) -> _Joint:
+    name = elem.get("name")
+    where = f"joint {name!r}"
+    kind = elem.get("type")
+    if kind not in _JOINT_TYPES:
+        raise ValueError(f"{where}: type: expected one of {', '.join(_JOINT_TYPES)}, got {str(kind)[:40]!r}")
+    ends = {}
+    for tag in ("parent", "child"):
+        e = elem.find(tag)
+        lk = e.get("link") if e is not None else None
+        if lk is None:
+            raise ValueError(f"{where}: missing <{tag} link=...>")
+        if lk not in links:
+            raise ValueError(f"{where}: {tag}: no link {lk[:100]!r} in the URDF")
+        ends[tag] = lk
+    if ends["parent"] == ends["child"]:
+        raise ValueError(f"{where}: parent and child are the same link {ends['child']!r} (a loop)")
+    xyz, rpy = _origin(elem.find("origin"), where)
+    axis = np.array([1.0, 0.0, 0.0])
+    a_elem = elem.find("axis")
+    if kind != "fixed":
+        if a_elem is not None:
+            axis = np.array(_floats(a_elem.get("xyz"), 3, f"{where}: axis xyz", default=None))
+        norm = float(np.linalg.norm(axis))
+        if norm < 1e-12:
+            raise ValueError(f"{where}: axis: expected a non-zero vector, got {axis.tolist()}")
+        axis = axis / norm
+    limits: dict[str, float | None] = {"lower": None, "upper": None, "velocity": None, "effort": None}
+    l_elem = elem.find("limit")
+    if l_elem is not None:
+        for key in limits:
+            if l_elem.get(key) is not None:
+                limits[key] = _floats(l_elem.get(key), 1, f"{where}: limit {key}")[0]
+        if limits["lower"] is not None and limits["upper"] is not None and limits["lower"] > limits["upper"]:
+            raise ValueError(f"{where}: limit: lower {limits['lower']:g} is above upper {limits['upper']:g}")
+    mimic = None
+    m_elem = elem.find("mimic")
+    if m_elem is not None:
+        master = m_elem.get("joint")
+        if not master:
+            raise ValueError(f"{where}: mimic: missing joint=")
+        mimic = (master, _floats(m_elem.get("multiplier"), 1, f"{where}: mimic multiplier", 1.0)[0],
+                 _floats(m_elem.get("offset"), 1, f"{where}: mimic offset", 0.0)[0])
+    return _Joint(name=name, type=kind, parent=ends["parent"], child=ends["child"],
+                  origin=_pose(_rpy_matrix(rpy), xyz), rpy=rpy, xyz=xyz, axis=axis, limits=limits, mimic=mimic)
+
+
+def _names(items: Sequence[str], limit: int = 12) -> str:
+    items = list(items)
+    more = len(items) - limit
+    return ", ".join(items[:limit]) + (f", ... ({more} more)" if more > 0 else "")
+
+
+def _element_name(elem: ET.Element, tag: str) -> str:
+    name = elem.get("name")
+    if not name:
+        raise ValueError(f"urdf: a <{tag}> has no name")
+    if len(name) > 200 or not name.isprintable():
+        raise ValueError(f"{tag} {name[:60]!r}: name: expected a printable string of at most 200 characters")
+    return name
+
+
+def _parse(root: ET.Element) -> tuple[str | None, dict[str, _Link], dict[str, _Joint]]:
+    link_elems, joint_elems = root.findall("link"), root.findall("joint")
+    if len(link_elems) + len(joint_elems) > MAX_URDF_ELEMENTS:
+        raise ValueError(f"urdf: {len(link_elems)} links and {len(joint_elems)} joints, "
+                         f"at most {MAX_URDF_ELEMENTS} in all")
+    links: dict[str, _Link] = {}
+    for e in link_elems:
+        name = _element_name(e, "link")
+        if name in links:
+            raise ValueError(f"link {name[:100]!r}: defined twice")
+        links[name] = _parse_link(e)
+    if not links:
+        raise ValueError("urdf: no <link> in the URDF")
+    joints: dict[str, _Joint] = {}
+    for e in joint_elems:
+        name = _element_name(e, "joint")
+        if name in joints:
+            raise ValueError(f"joint {name[:100]!r}: defined twice")
+        joints[name] = _parse_joint(e, links)
+    return root.get("name"), links, joints
+
+
+# ------------------------------------------------------------------ the tree
+class _Tree:
+    def __init__(self, links: dict[str, _Link], joints: dict[str, _Joint]) -> None:
+        self.links, self.joints = links, joints
+        self.parent_joint: dict[str, str] = {}
+        self.children: dict[str, list[str]] = {name: [] for name in links}
+        for j in joints.values():
+            if j.child in self.parent_joint:
+                raise ValueError(f"link {j.child!r}: two parent joints ({self.parent_joint[j.child]!r} and "
+                                 f"{j.name!r}); a URDF is a tree")
+            self.parent_joint[j.child] = j.name
+            self.children[j.parent].append(j.name)
+        roots = [name for name in links if name not in self.parent_joint]
+        if not roots:
+            raise ValueError("urdf: no root link (every link has a parent joint: the joints form a loop)")
+        if len(roots) > 1:
+            raise ValueError(f"urdf: {len(roots)} root links ({_names(roots)}); expected one tree "
+                             "(every link but one has a parent joint)")
+        self.root = roots[0]
+        self.order = [self.root]            # breadth first from the root
+        for name in self.order:
+            self.order += [joints[j].child for j in self.children[name]]
+        if len(self.order) != len(links):
+            lost = sorted(set(links) - set(self.order))
+            raise ValueError(f"urdf: the joints form a loop through link(s) {_names(lost)} "
+                             "(not reachable from the root)")
+
+    def path(self, top: str, bottom: str) -> list[str] | None:
+        """Joints from ``top`` down to ``bottom`` (None if ``bottom`` is not below ``top``)."""
+        out, link = [], bottom
+        while link != top:
+            j = self.parent_joint.get(link)
+            if j is None:
+                return None
+            out.append(j)
+            link = self.joints[j].parent
+        return out[::-1]
+
+
+def _motion(j: _Joint, value: float) -> np.ndarray:
+    if j.type == "prismatic":
+        return _pose(None, j.axis * value)
+    if j.type in ("revolute", "continuous"):
+        return _pose(_axis_matrix(j.axis, value))
+    return np.eye(4)
+
+
+def _composite(parts: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> tuple[float, np.ndarray, np.ndarray]:
+    """Total mass, CoM and inertia about the CoM of (mass, com, inertia about own com) in one frame."""
+    mass = float(sum(m for m, _, _ in parts))
+    if mass <= 0:
+        return 0.0, np.zeros(3), sum((i for _, _, i in parts), np.zeros((3, 3)))
+    com = sum(m * c for m, c, _ in parts) / mass
+    inertia = np.zeros((3, 3))
+    for m, c, i in parts:
+        d = c - com
+        inertia += i + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+    return mass, com, 0.5 * (inertia + inertia.T)
+
+
+def _in_frame(link: _Link, t: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    r = t[:3, :3]
+    return link.mass, r @ link.com + t[:3, 3], r @ link.inertia @ r.T
+
+
+def _is_unlimited(j: _Joint) -> bool:
+    return j.type == "continuous" or (j.type == "revolute" and j.limits["lower"] is None
+                                      and j.limits["upper"] is None)
+
+
+def _tuple3(v: np.ndarray) -> tuple[float, float, float]:
+    return tuple(float(x) + 0.0 for x in v)  # type: ignore[return-value]
+
+
+def _vec_arg(value: Any, what: str) -> tuple[float, float, float]:
+    ok = isinstance(value, (list, tuple, np.ndarray)) and len(value) == 3 and all(
+        isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in value)
+    if not ok or not all(math.isfinite(float(v)) and abs(float(v)) <= _MAX_MAGNITUDE for v in value):
+        raise ValueError(f"{what}: expected 3 finite numbers, got {value!r:.60}")
+    return tuple(float(v) + 0.0 for v in value)  # type: ignore[return-value]
+
+
+def _check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, _Joint]) -> dict[str, float]:
+    if lock is None:
+        return {}
+    if not isinstance(lock, Mapping):
+        raise ValueError(f"lock: expected a mapping of joint names to values, got {type(lock).__name__}")
+    out = {}
+    for name, value in lock.items():
+        if name not in joints:
+            raise ValueError(f"lock: no joint {str(name)[:100]!r} in the URDF (joints: {_names(sorted(joints))})")
+        j = joints[name]
+        if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)) or not math.isfinite(value):
+            raise ValueError(f"lock[{name!r}]: expected a finite number, got {value!r:.60}")
+        if j.type in ("fixed", "floating", "planar"):
+            raise ValueError(f"lock[{name!r}]: joint {name!r} is {j.type}; only revolute, continuous and "
+                             "prismatic joints can be locked")
+        lo, hi = j.limits["lower"], j.limits["upper"]
+        if j.type != "continuous" and lo is not None and hi is not None and not (lo - 1e-12 <= value <= hi + 1e-12):
+            raise ValueError(f"lock[{name!r}]: expected a value within the joint limits [{lo:g}, {hi:g}], "
+                             f"got {value:g}")
+        out[name] = float(value)
+    return out
+
+
+def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
+                lock: Mapping[str, float] | None = None, base: DiffDriveBase | None = None,
+                mount_xyz: Sequence[float] = (0.0, 0.0, 0.0), mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
+                name: str | None = None, wheel_radius: float | None = None) -> UrdfImport:
+    """Import a URDF and say what was done: :func:`from_urdf` with its record.
+
+    Parameters are those of :func:`from_urdf`.
+
+    Returns
+    -------
+    UrdfImport
+        The RobotSpec with the chain, wheels, locked and merged joints and joint limits.
+
+    Raises
+    ------
+    ValueError
+        One line naming the element for every problem of the file or the arguments.
+    """
+    root_elem = _read_urdf(path)
+    urdf_name, links, joints = _parse(root_elem)
+    tree = _Tree(links, joints)
+    locks = _check_lock(lock, joints)
+
+    if not isinstance(ee_link, str) or ee_link not in links:
+        raise ValueError(f"ee_link: no link {str(ee_link)[:100]!r} in the URDF (links: {_names(sorted(links))})")
+    if base_link is None:
+        base_link = tree.root
+    elif not isinstance(base_link, str) or base_link not in links:
+        raise ValueError(f"base_link: no link {str(base_link)[:100]!r} in the URDF (links: {_names(sorted(links))})")
+    if base is not None and not isinstance(base, DiffDriveBase):
+        raise ValueError(f"base: expected a DiffDriveBase, got {type(base).__name__}")
+    if wheel_radius is not None and (not isinstance(wheel_radius, numbers.Real) or isinstance(wheel_radius, bool)
+                                     or not math.isfinite(wheel_radius) or not wheel_radius > 0):
+        raise ValueError(f"wheel_radius: expected a positive number, got {wheel_radius!r:.60}")
+
+    m_xyz_arg, m_rpy_arg = _vec_arg(mount_xyz, "mount_xyz"), _vec_arg(mount_rpy, "mount_rpy")
+    if base is None and any(m_xyz_arg + m_rpy_arg):
+        raise ValueError("mount_xyz, mount_rpy: only with base= (an arm URDF); a mobile URDF's mount comes from "
+                         "its wheels")
+
+    # ----------------------------------------------------------- the chain
+    for jn in tree.path(tree.root, base_link) or []:
+        j = joints[jn]
+        if j.type != "fixed" and jn not in locks:
+            raise ValueError(f"base_link: joint {jn!r} ({j.type}) lies between the root link {tree.root!r} and "
+                             f"{base_link!r}; lock it or choose a base_link nearer the root")
+    chain_path = tree.path(base_link, ee_link)
+    if chain_path is None:
+        raise ValueError(f"ee_link: link {ee_link!r} is not below base_link {base_link!r}")
+    on_chain = set(chain_path)
+    moving: list[str] = []
+    for jn in chain_path:
+        j = joints[jn]
+        if jn in locks or j.type == "fixed":
+            continue
+        if j.mimic is not None:
+            raise ValueError(f"joint {jn!r}: a mimic joint (of {j.mimic[0]!r}) on the chain is not supported; lock it")
+        if j.type == "prismatic":
+            lo = j.limits["lower"] if j.limits["lower"] is not None else 0.0
+            raise ValueError(f"{jn}: prismatic joints are not supported yet; lock it, e.g. lock={{'{jn}': {lo:g}}}")
+        if j.type in ("floating", "planar"):
+            raise ValueError(f"joint {jn!r}: {j.type} joints are not supported on the chain")
+        moving.append(jn)
+    if not moving:
+        raise ValueError(f"ee_link: no revolute or continuous joint between base_link {base_link!r} and {ee_link!r}")
+    if len(moving) > MAX_LINKS:
+        raise ValueError(f"ee_link: the chain to {ee_link!r} has {len(moving)} moving joints, at most {MAX_LINKS}")
+
+    # -------------------------------------------------- rigid with the root
+    def rigid_to_root(link: str, rigid: set[str]) -> bool:
+        jn = tree.parent_joint.get(link)
+        while jn is not None:
+            if jn not in rigid:
+                return False
+            jn = tree.parent_joint.get(joints[jn].parent)
+        return True
+
+    # ----------------------------------------------------------- the wheels
+    declared_rigid = {jn for jn, j in joints.items() if j.type == "fixed" or jn in locks}
+    t_root: dict[str, np.ndarray] = {tree.root: np.eye(4)}        # link poses at the locked/zero values
+    values: dict[str, float] = {}
+
+    def value_of(jn: str, stack: tuple[str, ...] = ()) -> float:
+        if jn in locks:
+            return locks[jn]
+        j = joints[jn]
+        if j.mimic is not None:
+            master, mult, off = j.mimic
+            if master not in joints:
+                raise ValueError(f"joint {jn!r}: mimic: no joint {master[:100]!r} in the URDF")
+            if master in moving:
+                raise ValueError(f"joint {jn!r}: mimics the chain joint {master!r}; mimic joints are not supported")
+            if master in stack or len(stack) > 50:
+                raise ValueError(f"joint {jn!r}: mimic joints form a loop ({' -> '.join(stack + (master,))})")
+            return mult * value_of(master, stack + (jn,)) + off
+        return 0.0
+
+    for link in tree.order[1:]:
+        jn = tree.parent_joint[link]
+        j = joints[jn]
+        if j.type in ("floating", "planar") and jn not in on_chain:
+            raise ValueError(f"joint {jn!r}: {j.type} joints are not supported")
+        v = 0.0 if (j.type == "fixed" or jn in moving) else value_of(jn)
+        if j.type not in ("fixed",) and jn not in moving:
+            values[jn] = v
+        t_root[link] = t_root[j.parent] @ j.origin @ _motion(j, v)
+
+    wheel_pair: tuple[str, str] | None = None
+    radius_src = "base"
+    signs = (1.0, 1.0)
+    up = np.array([0.0, 0.0, 1.0])
+    cands = [jn for jn, j in joints.items() if jn not in on_chain and jn not in locks and _is_unlimited(j)
+             and j.mimic is None and rigid_to_root(j.parent, declared_rigid)]
+    info = {}
+    for jn in cands:
+        j = joints[jn]
+        tj = t_root[j.parent] @ j.origin
+        a = tj[:3, :3] @ j.axis
+        if abs(a[2]) < _PARALLEL_TOL:
+            info[jn] = (tj[:3, 3], a)
+    pairs = []
+    names = sorted(info)
+    for i, ja in enumerate(names):
+        for jb in names[i + 1:]:
+            (pa, aa), (pb, ab) = info[ja], info[jb]
+            d = pb - pa
+            dn = float(np.linalg.norm(d))
+            if (dn > 1e-6 and np.linalg.norm(np.cross(aa, ab)) < _PARALLEL_TOL
+                    and np.linalg.norm(np.cross(d / dn, aa)) < _PARALLEL_TOL):
+                pairs.append((ja, jb))
+    if base is not None and pairs:
+        raise ValueError(f"base: the URDF has drive wheels ({' and '.join(pairs[0])}); base= is for arm URDFs "
+                         "without wheels (lock the wheel joints to mount the robot on another base)")
+    if base is None:
+        if not pairs:
+            if cands:
+                raise ValueError(f"urdf: no differential drive: no two of the unlimited joints on the base "
+                                 f"({_names(cands)}) have parallel horizontal axes on one line; for an arm URDF "
+                                 "pass base=DiffDriveBase(...)")
+            raise ValueError("base: the URDF has no wheel joints (continuous joints on the base); for an arm URDF "
+                             "pass base=DiffDriveBase(...) (CLI: --base PRESET_OR_TOML)")
+        if len(pairs) > 1:
+            raise ValueError(f"urdf: several possible wheel pairs ({'; '.join(' and '.join(p) for p in pairs)}); "
+                             "lock the joints that are not drive wheels")
+        ja, jb = pairs[0]
+        (pa, aa), (pb, ab) = info[ja], info[jb]
+        # the axle direction, horizontal, pointing from the right wheel to the left one
+        y_dir = np.array([aa[0], aa[1], 0.0])
+        y_dir /= np.linalg.norm(y_dir)
+        if float((pb - pa) @ y_dir) < 0:
+            y_dir = -y_dir
+        if abs(y_dir[1]) < math.sqrt(0.5):
+            raise ValueError(f"urdf: the wheel axle ({ja}, {jb}) runs along the root link's x axis; expected the "
+                             "wheels left and right of the base (along y, with x forward)")
+        if y_dir[1] < 0:
+            y_dir = -y_dir
+        right, left = (ja, jb) if float((pb - pa) @ y_dir) > 0 else (jb, ja)
+        wheel_pair = (right, left)
+        p_r, p_l = info[right][0], info[left][0]
+        # radius
+        radii = []
+        for jn in wheel_pair:
+            j = joints[jn]
+            axle_pt, axle_dir = info[jn]
+            if wheel_radius is not None:
+                radii.append((float(wheel_radius), "given"))
+                continue
+            found = None
+            for kind, rad, pose in links[j.child].collisions:
+                tc = t_root[j.child] @ pose
+                c = tc[:3, 3] - axle_pt
+                off_axle = float(np.linalg.norm(c - (c @ axle_dir) * axle_dir))
+                if off_axle > 1e-6 * max(1.0, rad):
+                    continue
+                if kind == "cylinder" and np.linalg.norm(np.cross(tc[:3, :3][:, 2], axle_dir)) > _PARALLEL_TOL:
+                    continue
+                found = (rad, f"collision {kind}")
+                break
+            if found is None:
+                raise ValueError(f"joint {jn!r}: the wheel link {j.child!r} has no collision cylinder along the "
+                                 "axle or sphere on it; give wheel_radius")
+            radii.append(found)
+        if abs(radii[0][0] - radii[1][0]) > 1e-9 * max(radii[0][0], radii[1][0]):
+            raise ValueError(f"wheels: radii differ ({right}: {radii[0][0]:g}, {left}: {radii[1][0]:g}); "
+                             "give wheel_radius")
+        R = 0.5 * (radii[0][0] + radii[1][0])
+        radius_src = radii[0][1]
+        mid = 0.5 * (p_r + p_l)
+        half_track = 0.5 * float(np.linalg.norm(p_l - p_r))
+        x_dir = np.cross(y_dir, up)
+        t_base = _pose(np.column_stack([x_dir, y_dir, up]), [mid[0], mid[1], mid[2] - R])
+        signs = tuple(1.0 if float(info[jn][1] @ y_dir) > 0 else -1.0 for jn in wheel_pair)  # type: ignore[assignment]
+    else:
+        R = base.wheel_radius
+        half_track = base.half_track
+        mount = _pose(_rpy_matrix(m_rpy_arg), m_xyz_arg)
+        # the base frame in the root frame: base_link sits at the mount pose
+        t_base = t_root[base_link] @ _inv(mount)
+
+    # ------------------------------------------------------- rigid bodies
+    wheel_set = set(wheel_pair or ())
+    breaks = set(moving) | wheel_set
+    body_of: dict[str, str] = {tree.root: "base"}
+    for link in tree.order[1:]:
+        jn = tree.parent_joint[link]
+        body_of[link] = link if jn in breaks else body_of[joints[jn].parent]
+    members: dict[str, list[str]] = {}
+    for link in tree.order:
+        members.setdefault(body_of[link], []).append(link)
+
+    # each link's pose in its body's frame (the child frame of the joint that moves the body; the root
+    # link's frame for the base), composed within the body only so that no round-off enters
+    t_body: dict[str, np.ndarray] = {}
+    for link in tree.order:
+        if body_of[link] == link or link == tree.root:
+            t_body[link] = np.eye(4)
+        else:
+            j = joints[tree.parent_joint[link]]
+            t_body[link] = t_body[j.parent] @ j.origin @ _motion(j, values.get(j.name, 0.0))
+
+    t_inv_base = _inv(t_base)
+    # the base: root group plus the wheel groups at spin angle 0, in the base frame
+    base_parts, base_members = [], list(members["base"])
+    for link in members["base"]:
+        base_parts.append(_in_frame(links[link], t_inv_base @ t_body[link]))
+    wheel_iw = []
+    for jn in wheel_pair or ():
+        j = joints[jn]
+        # in the wheel's own frame: the axle is j.axis through the origin
+        m_w, c_w, i_w = _composite([_in_frame(links[lk], t_body[lk]) for lk in members[j.child]])
+        d_perp = c_w - (c_w @ j.axis) * j.axis
+        wheel_iw.append(float(j.axis @ i_w @ j.axis) + m_w * float(d_perp @ d_perp))
+        t_w = t_inv_base @ t_root[j.parent] @ j.origin
+        base_parts += [_in_frame(links[lk], t_w @ t_body[lk]) for lk in members[j.child]]
+        base_members += members[j.child]
+    m_b, c_b, i_b = _composite(base_parts)
+    if base is None:
+        if m_b <= 0:
+            raise ValueError(f"base: the base body ({_names(base_members)}) has no mass")
+        errors: list[str] = []
+        _check_inertia(tuple(map(tuple, i_b)), f"base (merged {_names(base_members)}): inertia", errors)
+        if errors:
+            raise ValueError(errors[0])
+        iw = 0.5 * (wheel_iw[0] + wheel_iw[1])
+        if abs(wheel_iw[0] - wheel_iw[1]) > 1e-6 * max(abs(iw), 1e-300):
+            right, left = wheel_pair  # type: ignore[misc]
+            raise ValueError(f"wheels: spin inertias differ ({right}: {wheel_iw[0]:g}, {left}: {wheel_iw[1]:g} "
+                             "kg m^2); mobman's two wheels are alike")
+        try:
+            the_base = DiffDriveBase(wheel_radius=R, half_track=half_track, mass=m_b, yaw_inertia=float(i_b[2, 2]),
+                                     com=_tuple3(c_b), wheel_inertia=iw)
+        except ValueError as exc:
+            raise ValueError(f"base (merged {_names(base_members)}): {exc}") from None
+    elif m_b > 0:
+        # mass fixed at the arm's root belongs to the base it is mounted on
+        m0, c0 = base.mass, np.asarray(base.com, dtype=float)
+        i0 = np.diag([0.0, 0.0, base.yaw_inertia])
+        m_t, c_t, i_t = _composite([(m0, c0, i0), (m_b, c_b, i_b)])
+        the_base = DiffDriveBase(wheel_radius=base.wheel_radius, half_track=base.half_track, mass=m_t,
+                                 yaw_inertia=float(i_t[2, 2]), com=_tuple3(c_t), wheel_inertia=base.wheel_inertia)
+    else:
+        the_base = base
+
+    # -------------------------------------------------------- the arm links
+    t_mount = t_inv_base @ t_body[base_link]
+    if base is None:
+        m_xyz, m_rpy = _tuple3(t_mount[:3, 3]), _tuple3(rpy_from_matrix(t_mount[:3, :3]))
+    else:
+        m_xyz, m_rpy = m_xyz_arg, m_rpy_arg
+    arm: list[Link] = []
+    frame_link = base_link                 # the link whose frame is the previous arm frame
+    merged: dict[str, tuple[str, ...]] = {"base": tuple(base_members)}
+    for jn in moving:
+        j = joints[jn]
+        if frame_link == base_link and j.parent != base_link:
+            prefix = _inv(t_body[base_link]) @ t_body[j.parent]
+        else:
+            prefix = t_body[j.parent]
+        if j.parent == frame_link:
+            o_xyz, o_rpy = tuple(j.xyz), tuple(j.rpy)
+        else:
+            t = prefix @ j.origin
+            o_xyz, o_rpy = _tuple3(t[:3, 3]), _tuple3(rpy_from_matrix(t[:3, :3]))
+        body = members[j.child]
+        mass, com, inertia = _composite([_in_frame(links[lk], t_body[lk]) for lk in body])
+        if mass <= 0:
+            raise ValueError(f"joint {jn!r}: its link {j.child!r} (with {_names(body[1:]) or 'nothing'} fixed to it) "
+                             "has no mass; mobman needs a positive mass on every moving link")
+        if not _valid_name(j.child):
+            raise ValueError(f"joint {jn!r}: child link name: expected a printable string of at most 100 "
+                             f"characters, got {j.child[:60]!r}")
+        try:
+            arm.append(Link(name=j.child, mass=mass, com=_tuple3(com), inertia=tuple(map(tuple, inertia)),
+                            origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis)))
+        except ValueError as exc:
+            raise ValueError(f"joint {jn!r} (link {j.child!r}, merged {_names(body)}): {exc}") from None
+        merged[j.child] = tuple(body)
+        frame_link = j.child
+    ee_xyz = _tuple3(t_body[ee_link][:3, 3])
+
+    robot_name = name if name is not None else (urdf_name or Path(path).stem)
+    if not _valid_name(robot_name):
+        raise ValueError(f"name: expected a non-empty printable string of at most 100 characters, "
+                         f"got {str(robot_name)[:60]!r}")
+    spec = RobotSpec(name=robot_name, base=the_base, links=tuple(arm), mount_xyz=m_xyz, mount_rpy=m_rpy,
+                     ee_xyz=ee_xyz)
+    locked = {jn: v for jn, v in values.items() if jn not in wheel_set}
+    locked.update({jn: v for jn, v in locks.items() if jn in on_chain})
+    limits = {jn: dict(joints[jn].limits) for jn in moving}
+    return UrdfImport(spec=spec, chain=tuple(moving), locked=locked, merged=merged, wheels=wheel_pair,
+                      wheel_signs=signs, wheel_radius_source=radius_src,
+                      base_pose=(_tuple3(t_base[:3, 3]), tuple(map(_tuple3, t_base[:3, :3]))), limits=limits)
+
+
+def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
+              lock: Mapping[str, float] | None = None, base: DiffDriveBase | None = None,
+              mount_xyz: Sequence[float] = (0.0, 0.0, 0.0), mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
+              name: str | None = None, wheel_radius: float | None = None) -> RobotSpec:
+    """A robot from a URDF: a mobile manipulator, or an arm mounted on a given base.
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file (UTF-8, at most :data:`MAX_URDF_BYTES`, no DOCTYPE or ENTITY).
+    ee_link : str
+        The end-effector link; its origin is the end-effector point.
+    base_link : str, optional
+        Where the chain starts (default: the root link). Joints between the root and it
+        must be fixed or locked. Its frame is the arm's mount frame.
+    lock : mapping of str to float, optional
+        Joint values to lock at (rad or m). Every joint off the chain is locked, at 0
+        unless given here; a chain joint given here becomes fixed at that value (a
+        prismatic chain joint must be). Values must lie within the joint's limits.
+    base : DiffDriveBase, optional
+        For an arm URDF without wheels (required then; refused when the URDF has a drive,
+        unless its wheel joints are locked). Mass fixed at the arm's root is added to it.
+    mount_xyz, mount_rpy : 3 floats
+        With ``base``: the pose of ``base_link``'s frame in mobman's base frame (origin on
+        the ground under the axle midpoint). Ignored for a mobile URDF, whose mount comes
+        from the wheels.
+    name : str, optional
+        Robot name (default: the URDF's robot name, else the file stem).
+    wheel_radius : float, optional
+        Wheel radius R in m, instead of the wheels' collision cylinders or spheres.
+
+    Returns
+    -------
+    RobotSpec
+        ``q = [x, y, theta, chain joints]``; :func:`import_urdf` also says what was done.
+
+    Raises
+    ------
+    ValueError
+        One line naming the element: the file (size, encoding, DOCTYPE/ENTITY, XML), a
+        link or joint (numbers, masses, inertias, types, tree), the arguments (``ee_link:
+        no link 'foo' in the URDF (links: ...)``), or what mobman cannot represent (a
+        prismatic, mimic, floating or planar joint on the chain, no wheels and no ``base``).
+
+    Examples
+    --------
+    >>> robot = from_urdf("tiago_no_hand.urdf", ee_link="arm_tool_link",
+    ...                   lock={"torso_lift_joint": 0.15})           # doctest: +SKIP
+    """
+    return import_urdf(path, ee_link=ee_link, base_link=base_link, lock=lock, base=base, mount_xyz=mount_xyz,
+                       mount_rpy=mount_rpy, name=name, wheel_radius=wheel_radius).spec
