@@ -59,30 +59,21 @@ from __future__ import annotations
 
 import math
 import numbers
-import re
-import stat as _stat
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from mobman._urdf_xml import (MAX_URDF_BYTES, MAX_URDF_ELEMENTS, UrdfJoint, UrdfLink, UrdfTree, axis_matrix,
+                              inverse, names_list, parse_urdf, pose, read_urdf, rpy_matrix)
 from mobman.robot import (MAX_LINKS, DiffDriveBase, Link, RobotSpec, _check_inertia, _valid_name,
                           rpy_from_matrix)
 
 __all__ = ["from_urdf", "import_urdf", "UrdfImport", "MAX_URDF_BYTES", "MAX_URDF_ELEMENTS"]
 
-MAX_URDF_BYTES = 4 << 20
-"""Largest URDF file read (4 MiB; TIAGo's is 52 kB)."""
-
-MAX_URDF_ELEMENTS = 10_000
-"""Most links plus joints in a URDF."""
-
-_MAX_MAGNITUDE = 1e9
-_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 _PARALLEL_TOL = 1e-6     # rad: axes parallel, horizontal, collinear
-_DECL = re.compile(r"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
+_MAX_MAGNITUDE = 1e9
 
 
 # ------------------------------------------------------------------ result
@@ -148,284 +139,11 @@ class UrdfImport:
         return "\n".join(lines)
 
 
-# ------------------------------------------------------------------ parsing
-@dataclass
-class _Link:
-    name: str
-    mass: float = 0.0
-    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))   # about the CoM, link frame
-    collisions: list = field(default_factory=list)     # (kind, radius, 4x4 pose in the link frame)
-
-
-@dataclass
-class _Joint:
-    name: str
-    type: str
-    parent: str
-    child: str
-    origin: np.ndarray                 # 4x4
-    rpy: tuple[float, float, float]
-    xyz: tuple[float, float, float]
-    axis: np.ndarray
-    limits: dict
-    mimic: tuple[str, float, float] | None
-
-
-def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def _axis_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
-    k = axis
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
-
-
-def _pose(rot: np.ndarray | None = None, pos: Sequence[float] | None = None) -> np.ndarray:
-    t = np.eye(4)
-    if rot is not None:
-        t[:3, :3] = rot
-    if pos is not None:
-        t[:3, 3] = pos
-    return t
-
-
-def _inv(t: np.ndarray) -> np.ndarray:
-    r = t[:3, :3]
-    return _pose(r.T, -r.T @ t[:3, 3])
-
-
-def _floats(text: str | None, n: int, what: str, default: float | None = 0.0) -> tuple[float, ...]:
-    if text is None:
-        if default is None:
-            raise ValueError(f"{what}: missing")
-        return (float(default),) * n
-    parts = text.split()
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        vals = ()
-    if len(vals) != n or not all(math.isfinite(v) for v in vals):
-        raise ValueError(f"{what}: expected {n} finite number{'s' if n > 1 else ''}, got {text[:60]!r}")
-    if any(abs(v) > _MAX_MAGNITUDE for v in vals):
-        raise ValueError(f"{what}: expected numbers of magnitude at most {_MAX_MAGNITUDE:g}, got {text[:60]!r}")
-    return vals
-
-
-def _origin(elem: ET.Element | None, what: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    if elem is None:
-        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    return _floats(elem.get("xyz"), 3, f"{what} origin xyz"), _floats(elem.get("rpy"), 3, f"{what} origin rpy")
-
-
-def _read_urdf(path: str | Path) -> ET.Element:
-    path = Path(path)
-    what = f"urdf {str(path)[:200]}"
-    try:
-        st = path.stat()
-    except OSError as exc:
-        raise ValueError(f"{what}: file not found" if isinstance(exc, FileNotFoundError)
-                         else f"{what}: cannot read: {exc.strerror or exc}") from None
-    if not _stat.S_ISREG(st.st_mode):
-        raise ValueError(f"{what}: expected a regular file, got a "
-                         f"{'directory' if _stat.S_ISDIR(st.st_mode) else 'special file'}")
-    if st.st_size > MAX_URDF_BYTES:
-        raise ValueError(f"{what}: file has {st.st_size:,} bytes, at most {MAX_URDF_BYTES:,}")
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_URDF_BYTES + 1)
-    except OSError as exc:
-        raise ValueError(f"{what}: cannot read: {exc.strerror or exc}") from None
-    if len(raw) > MAX_URDF_BYTES:
-        raise ValueError(f"{what}: file has more than {MAX_URDF_BYTES:,} bytes")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{what}: not UTF-8 text (byte {exc.start})") from None
-    if "\x00" in text:
-        raise ValueError(f"{what}: not a text file (it holds NUL bytes)")
-    m = _DECL.search(text)
-    if m:
-        raise ValueError(f"{what}: {m.group(1).upper()} declarations are not accepted (a URDF needs none, "
-                         "and entity expansion can blow up a small file)")
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise ValueError(f"{what}: not well-formed XML: {exc}") from None
-    if root.tag != "robot":
-        raise ValueError(f"{what}: expected a <robot> root element, got <{str(root.tag)[:40]}>")
-    return root
-
-
-def _parse_link(elem: ET.Element) -> _Link:
-    name = elem.get("name")
-    link = _Link(name=name)
-    where = f"link {name!r}"
-    inertial = elem.find("inertial")
-    if inertial is not None:
-        xyz, rpy = _origin(inertial.find("origin"), f"{where}: inertial")
-        m_elem = inertial.find("mass")
-        if m_elem is None:
-            raise ValueError(f"{where}: inertial: missing <mass>")
-        (mass,) = _floats(m_elem.get("value"), 1, f"{where}: inertial mass", default=None)
-        if mass < 0:
-            raise ValueError(f"{where}: inertial mass: expected a non-negative number, got {mass:g}")
-        i_elem = inertial.find("inertia")
-        if i_elem is None:
-            raise ValueError(f"{where}: inertial: missing <inertia>")
-        v = {k: _floats(i_elem.get(k), 1, f"{where}: inertia {k}", default=None)[0]
-             for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-        tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
-                           [v["ixz"], v["iyz"], v["izz"]]])
-        rot = _rpy_matrix(rpy)
-        link.mass, link.com, link.inertia = mass, np.array(xyz), rot @ tensor @ rot.T
-    for col in elem.findall("collision"):
-        geom = col.find("geometry")
-        if geom is None:
-            continue
-        xyz, rpy = _origin(col.find("origin"), f"{where}: collision")
-        for kind in ("cylinder", "sphere"):
-            g = geom.find(kind)
-            if g is not None:
-                (radius,) = _floats(g.get("radius"), 1, f"{where}: collision {kind} radius", default=None)
-                link.collisions.append((kind, radius, _pose(_rpy_matrix(rpy), xyz)))
-    return link
-
-
-def _parse_joint(elem: ET.Element, links: Mapping[str, _Link]) -> _Joint:
-    name = elem.get("name")
-    where = f"joint {name!r}"
-    kind = elem.get("type")
-    if kind not in _JOINT_TYPES:
-        raise ValueError(f"{where}: type: expected one of {', '.join(_JOINT_TYPES)}, got {str(kind)[:40]!r}")
-    ends = {}
-    for tag in ("parent", "child"):
-        e = elem.find(tag)
-        lk = e.get("link") if e is not None else None
-        if lk is None:
-            raise ValueError(f"{where}: missing <{tag} link=...>")
-        if lk not in links:
-            raise ValueError(f"{where}: {tag}: no link {lk[:100]!r} in the URDF")
-        ends[tag] = lk
-    if ends["parent"] == ends["child"]:
-        raise ValueError(f"{where}: parent and child are the same link {ends['child']!r} (a loop)")
-    xyz, rpy = _origin(elem.find("origin"), where)
-    axis = np.array([1.0, 0.0, 0.0])
-    a_elem = elem.find("axis")
-    if kind != "fixed":
-        if a_elem is not None:
-            axis = np.array(_floats(a_elem.get("xyz"), 3, f"{where}: axis xyz", default=None))
-        norm = float(np.linalg.norm(axis))
-        if norm < 1e-12:
-            raise ValueError(f"{where}: axis: expected a non-zero vector, got {axis.tolist()}")
-        axis = axis / norm
-    limits: dict[str, float | None] = {"lower": None, "upper": None, "velocity": None, "effort": None}
-    l_elem = elem.find("limit")
-    if l_elem is not None:
-        for key in limits:
-            if l_elem.get(key) is not None:
-                limits[key] = _floats(l_elem.get(key), 1, f"{where}: limit {key}")[0]
-        if limits["lower"] is not None and limits["upper"] is not None and limits["lower"] > limits["upper"]:
-            raise ValueError(f"{where}: limit: lower {limits['lower']:g} is above upper {limits['upper']:g}")
-    mimic = None
-    m_elem = elem.find("mimic")
-    if m_elem is not None:
-        master = m_elem.get("joint")
-        if not master:
-            raise ValueError(f"{where}: mimic: missing joint=")
-        mimic = (master, _floats(m_elem.get("multiplier"), 1, f"{where}: mimic multiplier", 1.0)[0],
-                 _floats(m_elem.get("offset"), 1, f"{where}: mimic offset", 0.0)[0])
-    return _Joint(name=name, type=kind, parent=ends["parent"], child=ends["child"],
-                  origin=_pose(_rpy_matrix(rpy), xyz), rpy=rpy, xyz=xyz, axis=axis, limits=limits, mimic=mimic)
-
-
-def _names(items: Sequence[str], limit: int = 12) -> str:
-    items = list(items)
-    more = len(items) - limit
-    return ", ".join(items[:limit]) + (f", ... ({more} more)" if more > 0 else "")
-
-
-def _element_name(elem: ET.Element, tag: str) -> str:
-    name = elem.get("name")
-    if not name:
-        raise ValueError(f"urdf: a <{tag}> has no name")
-    if len(name) > 200 or not name.isprintable():
-        raise ValueError(f"{tag} {name[:60]!r}: name: expected a printable string of at most 200 characters")
-    return name
-
-
-def _parse(root: ET.Element) -> tuple[str | None, dict[str, _Link], dict[str, _Joint]]:
-    link_elems, joint_elems = root.findall("link"), root.findall("joint")
-    if len(link_elems) + len(joint_elems) > MAX_URDF_ELEMENTS:
-        raise ValueError(f"urdf: {len(link_elems)} links and {len(joint_elems)} joints, "
-                         f"at most {MAX_URDF_ELEMENTS} in all")
-    links: dict[str, _Link] = {}
-    for e in link_elems:
-        name = _element_name(e, "link")
-        if name in links:
-            raise ValueError(f"link {name[:100]!r}: defined twice")
-        links[name] = _parse_link(e)
-    if not links:
-        raise ValueError("urdf: no <link> in the URDF")
-    joints: dict[str, _Joint] = {}
-    for e in joint_elems:
-        name = _element_name(e, "joint")
-        if name in joints:
-            raise ValueError(f"joint {name[:100]!r}: defined twice")
-        joints[name] = _parse_joint(e, links)
-    return root.get("name"), links, joints
-
-
-# ------------------------------------------------------------------ the tree
-class _Tree:
-    def __init__(self, links: dict[str, _Link], joints: dict[str, _Joint]) -> None:
-        self.links, self.joints = links, joints
-        self.parent_joint: dict[str, str] = {}
-        self.children: dict[str, list[str]] = {name: [] for name in links}
-        for j in joints.values():
-            if j.child in self.parent_joint:
-                raise ValueError(f"link {j.child!r}: two parent joints ({self.parent_joint[j.child]!r} and "
-                                 f"{j.name!r}); a URDF is a tree")
-            self.parent_joint[j.child] = j.name
-            self.children[j.parent].append(j.name)
-        roots = [name for name in links if name not in self.parent_joint]
-        if not roots:
-            raise ValueError("urdf: no root link (every link has a parent joint: the joints form a loop)")
-        if len(roots) > 1:
-            raise ValueError(f"urdf: {len(roots)} root links ({_names(roots)}); expected one tree "
-                             "(every link but one has a parent joint)")
-        self.root = roots[0]
-        self.order = [self.root]            # breadth first from the root
-        for name in self.order:
-            self.order += [joints[j].child for j in self.children[name]]
-        if len(self.order) != len(links):
-            lost = sorted(set(links) - set(self.order))
-            raise ValueError(f"urdf: the joints form a loop through link(s) {_names(lost)} "
-                             "(not reachable from the root)")
-
-    def path(self, top: str, bottom: str) -> list[str] | None:
-        """Joints from ``top`` down to ``bottom`` (None if ``bottom`` is not below ``top``)."""
-        out, link = [], bottom
-        while link != top:
-            j = self.parent_joint.get(link)
-            if j is None:
-                return None
-            out.append(j)
-            link = self.joints[j].parent
-        return out[::-1]
-
-
-def _motion(j: _Joint, value: float) -> np.ndarray:
+def _motion(j: UrdfJoint, value: float) -> np.ndarray:
     if j.type == "prismatic":
-        return _pose(None, j.axis * value)
+        return pose(None, j.axis * value)
     if j.type in ("revolute", "continuous"):
-        return _pose(_axis_matrix(j.axis, value))
+        return pose(axis_matrix(j.axis, value))
     return np.eye(4)
 
 
@@ -442,12 +160,12 @@ def _composite(parts: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> tuple[f
     return mass, com, 0.5 * (inertia + inertia.T)
 
 
-def _in_frame(link: _Link, t: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+def _in_frame(link: UrdfLink, t: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     r = t[:3, :3]
     return link.mass, r @ link.com + t[:3, 3], r @ link.inertia @ r.T
 
 
-def _is_unlimited(j: _Joint) -> bool:
+def _is_unlimited(j: UrdfJoint) -> bool:
     return j.type == "continuous" or (j.type == "revolute" and j.limits["lower"] is None
                                       and j.limits["upper"] is None)
 
@@ -464,7 +182,7 @@ def _vec_arg(value: Any, what: str) -> tuple[float, float, float]:
     return tuple(float(v) + 0.0 for v in value)  # type: ignore[return-value]
 
 
-def _check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, _Joint]) -> dict[str, float]:
+def _check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, UrdfJoint]) -> dict[str, float]:
     if lock is None:
         return {}
     if not isinstance(lock, Mapping):
@@ -472,7 +190,7 @@ def _check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, _Joint]) 
     out = {}
     for name, value in lock.items():
         if name not in joints:
-            raise ValueError(f"lock: no joint {str(name)[:100]!r} in the URDF (joints: {_names(sorted(joints))})")
+            raise ValueError(f"lock: no joint {str(name)[:100]!r} in the URDF (joints: {names_list(sorted(joints))})")
         j = joints[name]
         if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)) or not math.isfinite(value):
             raise ValueError(f"lock[{name!r}]: expected a finite number, got {value!r:.60}")
@@ -505,17 +223,18 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     ValueError
         One line naming the element for every problem of the file or the arguments.
     """
-    root_elem = _read_urdf(path)
-    urdf_name, links, joints = _parse(root_elem)
-    tree = _Tree(links, joints)
+    root_elem = read_urdf(path)
+    urdf_name, links, joints = parse_urdf(root_elem)
+    tree = UrdfTree(links, joints)
     locks = _check_lock(lock, joints)
 
     if not isinstance(ee_link, str) or ee_link not in links:
-        raise ValueError(f"ee_link: no link {str(ee_link)[:100]!r} in the URDF (links: {_names(sorted(links))})")
+        raise ValueError(f"ee_link: no link {str(ee_link)[:100]!r} in the URDF (links: {names_list(sorted(links))})")
     if base_link is None:
         base_link = tree.root
     elif not isinstance(base_link, str) or base_link not in links:
-        raise ValueError(f"base_link: no link {str(base_link)[:100]!r} in the URDF (links: {_names(sorted(links))})")
+        raise ValueError(f"base_link: no link {str(base_link)[:100]!r} in the URDF "
+                         f"(links: {names_list(sorted(links))})")
     if base is not None and not isinstance(base, DiffDriveBase):
         raise ValueError(f"base: expected a DiffDriveBase, got {type(base).__name__}")
     if wheel_radius is not None and (not isinstance(wheel_radius, numbers.Real) or isinstance(wheel_radius, bool)
@@ -624,7 +343,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         if not pairs:
             if cands:
                 raise ValueError(f"urdf: no differential drive: no two of the unlimited joints on the base "
-                                 f"({_names(cands)}) have parallel horizontal axes on one line; for an arm URDF "
+                                 f"({names_list(cands)}) have parallel horizontal axes on one line; for an arm URDF "
                                  "pass base=DiffDriveBase(...)")
             raise ValueError("base: the URDF has no wheel joints (continuous joints on the base); for an arm URDF "
                              "pass base=DiffDriveBase(...) (CLI: --base PRESET_OR_TOML)")
@@ -655,8 +374,8 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
                 radii.append((float(wheel_radius), "given"))
                 continue
             found = None
-            for kind, rad, pose in links[j.child].collisions:
-                tc = t_root[j.child] @ pose
+            for kind, rad, c_pose in links[j.child].collisions:
+                tc = t_root[j.child] @ c_pose
                 c = tc[:3, 3] - axle_pt
                 off_axle = float(np.linalg.norm(c - (c @ axle_dir) * axle_dir))
                 if off_axle > 1e-6 * max(1.0, rad):
@@ -677,14 +396,14 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         mid = 0.5 * (p_r + p_l)
         half_track = 0.5 * float(np.linalg.norm(p_l - p_r))
         x_dir = np.cross(y_dir, up)
-        t_base = _pose(np.column_stack([x_dir, y_dir, up]), [mid[0], mid[1], mid[2] - R])
+        t_base = pose(np.column_stack([x_dir, y_dir, up]), [mid[0], mid[1], mid[2] - R])
         signs = tuple(1.0 if float(info[jn][1] @ y_dir) > 0 else -1.0 for jn in wheel_pair)  # type: ignore[assignment]
     else:
         R = base.wheel_radius
         half_track = base.half_track
-        mount = _pose(_rpy_matrix(m_rpy_arg), m_xyz_arg)
+        mount = pose(rpy_matrix(m_rpy_arg), m_xyz_arg)
         # the base frame in the root frame: base_link sits at the mount pose
-        t_base = t_root[base_link] @ _inv(mount)
+        t_base = t_root[base_link] @ inverse(mount)
 
     # ------------------------------------------------------- rigid bodies
     wheel_set = set(wheel_pair or ())
@@ -707,7 +426,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             j = joints[tree.parent_joint[link]]
             t_body[link] = t_body[j.parent] @ j.origin @ _motion(j, values.get(j.name, 0.0))
 
-    t_inv_base = _inv(t_base)
+    t_inv_base = inverse(t_base)
     # the base: root group plus the wheel groups at spin angle 0, in the base frame
     base_parts, base_members = [], list(members["base"])
     for link in members["base"]:
@@ -725,9 +444,9 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     m_b, c_b, i_b = _composite(base_parts)
     if base is None:
         if m_b <= 0:
-            raise ValueError(f"base: the base body ({_names(base_members)}) has no mass")
+            raise ValueError(f"base: the base body ({names_list(base_members)}) has no mass")
         errors: list[str] = []
-        _check_inertia(tuple(map(tuple, i_b)), f"base (merged {_names(base_members)}): inertia", errors)
+        _check_inertia(tuple(map(tuple, i_b)), f"base (merged {names_list(base_members)}): inertia", errors)
         if errors:
             raise ValueError(errors[0])
         iw = 0.5 * (wheel_iw[0] + wheel_iw[1])
@@ -739,7 +458,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             the_base = DiffDriveBase(wheel_radius=R, half_track=half_track, mass=m_b, yaw_inertia=float(i_b[2, 2]),
                                      com=_tuple3(c_b), wheel_inertia=iw)
         except ValueError as exc:
-            raise ValueError(f"base (merged {_names(base_members)}): {exc}") from None
+            raise ValueError(f"base (merged {names_list(base_members)}): {exc}") from None
     elif m_b > 0:
         # mass fixed at the arm's root belongs to the base it is mounted on
         m0, c0 = base.mass, np.asarray(base.com, dtype=float)
@@ -762,7 +481,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     for jn in moving:
         j = joints[jn]
         if frame_link == base_link and j.parent != base_link:
-            prefix = _inv(t_body[base_link]) @ t_body[j.parent]
+            prefix = inverse(t_body[base_link]) @ t_body[j.parent]
         else:
             prefix = t_body[j.parent]
         if j.parent == frame_link:
@@ -773,8 +492,8 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         body = members[j.child]
         mass, com, inertia = _composite([_in_frame(links[lk], t_body[lk]) for lk in body])
         if mass <= 0:
-            raise ValueError(f"joint {jn!r}: its link {j.child!r} (with {_names(body[1:]) or 'nothing'} fixed to it) "
-                             "has no mass; mobman needs a positive mass on every moving link")
+            raise ValueError(f"joint {jn!r}: its link {j.child!r} (with {names_list(body[1:]) or 'nothing'} fixed "
+                             "to it) has no mass; mobman needs a positive mass on every moving link")
         if not _valid_name(j.child):
             raise ValueError(f"joint {jn!r}: child link name: expected a printable string of at most 100 "
                              f"characters, got {j.child[:60]!r}")
@@ -782,7 +501,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             arm.append(Link(name=j.child, mass=mass, com=_tuple3(com), inertia=tuple(map(tuple, inertia)),
                             origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis)))
         except ValueError as exc:
-            raise ValueError(f"joint {jn!r} (link {j.child!r}, merged {_names(body)}): {exc}") from None
+            raise ValueError(f"joint {jn!r} (link {j.child!r}, merged {names_list(body)}): {exc}") from None
         merged[j.child] = tuple(body)
         frame_link = j.child
     ee_xyz = _tuple3(t_body[ee_link][:3, 3])
