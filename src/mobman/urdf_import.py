@@ -408,7 +408,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     # ------------------------------------------------------- rigid bodies
     wheel_set = set(wheel_pair or ())
     breaks = set(moving) | wheel_set
-    body_of: dict[str, str] = {tree.root: "base"}
+    body_of: dict[str, str] = {tree.root: ""}          # "" is the base body (no URDF name is empty)
     for link in tree.order[1:]:
         jn = tree.parent_joint[link]
         body_of[link] = link if jn in breaks else body_of[joints[jn].parent]
@@ -428,8 +428,8 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
 
     t_inv_base = inverse(t_base)
     # the base: root group plus the wheel groups at spin angle 0, in the base frame
-    base_parts, base_members = [], list(members["base"])
-    for link in members["base"]:
+    base_parts, base_members = [], list(members[""])
+    for link in members[""]:
         base_parts.append(_in_frame(links[link], t_inv_base @ t_body[link]))
     wheel_iw = []
     for jn in wheel_pair or ():
