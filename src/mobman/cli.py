@@ -149,6 +149,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     warnings.showwarning = _one_line_warning
+    if getattr(args, "quiet", False):   # --quiet: nothing on stderr but an error
+        logging.getLogger().setLevel(logging.ERROR)
+        warnings.simplefilter("ignore")
     try:
         return int(args.func(args) or 0)
     except CLIError as exc:

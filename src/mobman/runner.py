@@ -8,6 +8,8 @@ import platform
 import time
 from pathlib import Path
 
+import numpy as np
+
 from mobman._io import atomic_write_text
 from mobman.scenarios import Scenario
 from mobman.sim import SimResult, simulate
@@ -65,7 +67,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
     t0 = time.perf_counter()
     plant, ctrl, reference, kwargs = scenario.build(controller)
     build_time = time.perf_counter() - t0
-    feas = check_reference(plant, reference, kwargs["q0"], kwargs.get("t_final", 0.0))
+    with np.errstate(all="ignore"):   # a far-off reference may overflow in the check: it reports, not warns
+        feas = check_reference(plant, reference, kwargs["q0"], kwargs.get("t_final", 0.0))
     meta = {"scenario": scenario.name, "scenario_data": scenario.data, "robot": plant.robot.to_dict(),
             "velocities": plant.velocities, "controller_choice": controller, "versions": _versions(),
             "model_build_s": build_time}

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import io
 import math
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -425,7 +426,9 @@ def plot_result(result: SimResult, out_dir: str | Path, formats: Sequence[str] =
     :func:`plot_case`. Returns the files written.
     """
     plot = plot_mbc if is_model_based(result) else plot_case
-    return plot(result, out_dir, formats=formats, prefix=prefix)
+    with warnings.catch_warnings():   # flat or one-sample data (a run that stopped at once): no noise
+        warnings.filterwarnings("ignore", category=UserWarning, module="matplotlib")
+        return plot(result, out_dir, formats=formats, prefix=prefix)
 
 
 def _write_all(builders: dict[str, Any], out_dir: Path, formats: tuple[str, ...],
