@@ -315,3 +315,17 @@ def test_atol_per_state_entry_is_accepted():
     nx = plant.nq + plant.n_eta + ctrl.initial_state().size
     r = simulate(plant, ctrl, ref, backend="reference", **{**kw, "atol": np.full(nx, 1e-9), "substeps": 2.0})
     assert r.status == "success"
+
+
+@pytest.mark.parametrize("backend", ["reference", "fast"])
+def test_controller_value_error_during_run_is_a_failed_run(backend):
+    """The computed-torque zeta map is singular at theta_b = 0: the run fails with the message,
+    on both backends alike, keeping the samples before."""
+    scn = load_scenario("mbc").with_overrides({"sim.t_final": 0.2})
+    plant, ctrl, ref, kw = scn.build()
+    kw["q0"] = np.array(kw["q0"], float)
+    kw["q0"][2] = 0.0
+    res = simulate(plant, ctrl, ref, backend=backend, **kw)
+    assert res.status == "failed"
+    assert res.message == "failed at t = 0 s: computed torque: zeta map singular at theta_b = 0 (sin theta_b = 0)"
+    assert res.t.size >= 1

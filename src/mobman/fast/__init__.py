@@ -231,8 +231,9 @@ def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray 
 
 
 def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: str, max_nfev: int) -> str:
-    """The message of a run the kernels stopped (info[1] non-zero), as simulate() words it;
-    the controller's input errors (a missing reference row, ...) are raised as ValueError."""
+    """The message of a run the kernels stopped (info[1] non-zero), as simulate() words it
+    (the controller's errors during the run, a singular map or a missing reference row, are
+    a failed run there too)."""
     from mobman.fast import kernels as kn
     from mobman.sim.simulate import numeric_failure
 
@@ -248,7 +249,10 @@ def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: st
                 f"{info[3]:.3g} s (min_step)")
     if st == kn.ST_SINGULAR:
         return f"failed at t = {t:.6g} s: {numeric_failure(np.linalg.LinAlgError('Singular matrix'))}"
-    _raise(loop, st, info[2], info[3], info[4], W)
+    try:
+        _raise(loop, st, info[2], info[3], info[4], W)
+    except ValueError as exc:   # as simulate() words the controller's ValueError during a run
+        return f"failed at t = {t:.6g} s: {exc}"
     raise AssertionError  # pragma: no cover (_raise raises)
 
 

@@ -122,6 +122,16 @@ class Scenario:
         plant, reference, kwargs = self._common("sim")
         c = dict(self.data["controller"])
         kind = c.pop("kind")
+        ref = self.data["reference"]
+        if kind == "computed_torque":
+            if "zeta" not in ref:
+                raise ValueError("reference.zeta: missing (computed_torque tracks zeta = [y, theta_b, theta_1..])")
+        else:
+            need = {"x_dot": "x_dot", "y_dot": "y_dot", "x": "ee_x", "y": "ee_y", "z": "ee_z"}
+            missing = [need[r] for r in c.get("rows", tuple(need)) if need[r] not in ref]
+            if missing:
+                raise ValueError(f"reference.{missing[0]}: missing (controller.rows needs "
+                                 f"{', '.join('reference.' + m for m in missing)})")
         with _field_errors("controller"):
             mismatch = np.asarray(c.pop("mismatch", 0.0), dtype=float)
             if mismatch.ndim and mismatch.shape != (plant.n_p,):
@@ -197,6 +207,10 @@ class Scenario:
         if "fd_order" in kin_kw:
             kin_kw["fd_order"] = int(kin_kw["fd_order"])
         rows = imp.get("ee_rows") or [r for r in ("x", "y", "z") if f"ee_{r}" in self.data["reference"]]
+        missing = [f"ee_{r}" for r in rows if f"ee_{r}" not in self.data["reference"]]
+        if missing or not rows:
+            raise ValueError(f"reference.{missing[0] if missing else 'ee_x'}: missing (the improved controller "
+                             "tracks an end-effector reference: improved.ee_rows, or ee_x/ee_y/ee_z)")
         with _field_errors("improved"):
             # the controller's own model: the plant's robot, or a nominal robot (preset overrides)
             ctrl_model = plant

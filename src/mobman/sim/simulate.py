@@ -169,7 +169,9 @@ def _guarded(rhs: Callable, counter: list[int], max_nfev: int, max_wall_time: fl
              t_start: float) -> Callable[[float, np.ndarray], np.ndarray]:
     """``rhs`` under the run's budget: before each call, stop (:class:`_Stop`) when
     ``max_nfev`` calls were made or ``max_wall_time`` seconds passed since ``t_start``;
-    a LinAlgError or ArithmeticError of the call becomes a :class:`_Stop` at its time."""
+    a LinAlgError, ArithmeticError or ValueError of the call (the controller at a state it
+    cannot handle: a singular zeta map or exact inverse, a missing reference row) becomes a
+    :class:`_Stop` at its time: a failed run, with its message, not an exception."""
     nfev_msg = f"{max_nfev:,} right-hand-side evaluations (max_nfev) reached"
     wall_msg = f"wall time {max_wall_time:g} s (max_wall_time) exceeded" if max_wall_time is not None else ""
     clock = time.perf_counter
@@ -183,6 +185,8 @@ def _guarded(rhs: Callable, counter: list[int], max_nfev: int, max_wall_time: fl
             return rhs(t, x)
         except (np.linalg.LinAlgError, ArithmeticError) as exc:
             raise _Stop(numeric_failure(exc), float(t)) from None
+        except ValueError as exc:   # the controller at a state it cannot handle (a singular map, ...)
+            raise _Stop(str(exc).strip().splitlines()[0] if str(exc).strip() else "ValueError", float(t)) from None
 
     return f
 
