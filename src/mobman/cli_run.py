@@ -24,6 +24,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     try:
         scn = load_scenario(args.scenario)
+        if args.max_wall_time is not None:
+            scn = scn.with_overrides({"sim.max_wall_time": args.max_wall_time})
     except ValueError as exc:  # unknown name, missing file, invalid content: a bad argument
         raise CLIError(str(exc).strip().splitlines()[0]) from None
     formats = ("png", "pdf") if args.pdf else ("png",)
@@ -55,6 +57,9 @@ def add_run_commands(sub) -> None:
     run.add_argument("--pdf", action="store_true", help="also write PDF figures")
     run.add_argument("--report", action="store_true", help="also write the HTML report (report.html)")
     run.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")
+    run.add_argument("--max-wall-time", type=float, metavar="SECONDS",
+                     help="stop the integration after this wall time (status failed, exit 3; "
+                          "the scenario's sim.max_wall_time otherwise, default no limit)")
     run.set_defaults(func=_cmd_run)
     lst = sub.add_parser("list", help="list the built-in scenarios")
     lst.set_defaults(func=_cmd_list)

@@ -213,7 +213,7 @@ _SIM = Table(keys={
     "rtol": number(gt=0, hi=1), "atol": either(number(gt=0), array(number(gt=0), min_len=1, max_len=4096),
                                                what="a positive number or an array of them"),
     "max_step": number(gt=0, allow_inf=True), "substeps": number(lo=1, hi=100_000, integer=True),
-    "max_nfev": number(lo=1, integer=True), "max_wall_time": number(gt=0),
+    "max_nfev": number(lo=1, integer=True), "max_wall_time": number(gt=0), "min_step": number(lo=0),
 })
 
 _ROBOT = Table(keys={
