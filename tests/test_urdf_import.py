@@ -654,7 +654,7 @@ def test_bad_files(tmp_path):
         fh.write("</robot>")
     one_line_error(huge, r"has [\d,]+ bytes, at most 4,194,304")
     one_line_error(tmp_path / "missing.urdf", "file not found")
-    one_line_error(tmp_path, "expected a regular file, got a directory")
+    one_line_error(tmp_path, "expected a file, got a directory")
     one_line_error(_write(tmp_path / "bad.urdf", "<robot name='x'><link name='a'></robot>"), "not well-formed XML")
     one_line_error(_write(tmp_path / "sdf.urdf", "<sdf/>"), "expected a <robot> root element, got <sdf>")
     (tmp_path / "latin.urdf").write_bytes(b"<robot name='\xe9'/>")

@@ -46,8 +46,9 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def read_text_file(path: str | Path, what: str) -> str:
-    """The UTF-8 text of a regular file of at most :data:`MAX_FILE_BYTES`.
+def read_text_file(path: str | Path, what: str, *, max_bytes: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text (a byte-order mark allowed) of a regular file of at most ``max_bytes``
+    (:data:`MAX_FILE_BYTES` by default).
 
     Raises
     ------
@@ -65,17 +66,17 @@ def read_text_file(path: str | Path, what: str) -> str:
         raise ValueError(f"{what}: expected a file, got a directory: {path}")
     if not _stat.S_ISREG(st.st_mode):
         raise ValueError(f"{what}: expected a regular file, got a special file (FIFO or device): {path}")
-    if st.st_size > MAX_FILE_BYTES:
-        raise ValueError(f"{what}: file {path} has {st.st_size:,} bytes, at most {MAX_FILE_BYTES:,}")
+    if st.st_size > max_bytes:
+        raise ValueError(f"{what}: file {path} has {st.st_size:,} bytes, at most {max_bytes:,}")
     try:
         with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
+            raw = fh.read(max_bytes + 1)
     except OSError as exc:
         raise ValueError(f"{what}: cannot read {path}: {exc.strerror or exc}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ValueError(f"{what}: file {path} has more than {MAX_FILE_BYTES:,} bytes")
+    if len(raw) > max_bytes:
+        raise ValueError(f"{what}: file {path} has more than {max_bytes:,} bytes")
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{what}: file {path} is not UTF-8 text (byte {exc.start})") from None
     if "\x00" in text:

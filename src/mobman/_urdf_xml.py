@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import math
 import re
-import stat as _stat
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
+
+from mobman._io import read_text_file
 
 __all__ = ["MAX_URDF_BYTES", "MAX_URDF_ELEMENTS", "UrdfLink", "UrdfJoint", "UrdfTree", "read_urdf", "parse_urdf",
            "rpy_matrix", "axis_matrix", "pose", "inverse", "names_list"]
@@ -111,29 +112,7 @@ def _origin(elem: ET.Element | None, what: str) -> tuple[tuple[float, ...], tupl
 def read_urdf(path: str | Path) -> ET.Element:
     path = Path(path)
     what = f"urdf {str(path)[:200]}"
-    try:
-        st = path.stat()
-    except OSError as exc:
-        raise ValueError(f"{what}: file not found" if isinstance(exc, FileNotFoundError)
-                         else f"{what}: cannot read: {exc.strerror or exc}") from None
-    if not _stat.S_ISREG(st.st_mode):
-        raise ValueError(f"{what}: expected a regular file, got a "
-                         f"{'directory' if _stat.S_ISDIR(st.st_mode) else 'special file'}")
-    if st.st_size > MAX_URDF_BYTES:
-        raise ValueError(f"{what}: file has {st.st_size:,} bytes, at most {MAX_URDF_BYTES:,}")
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_URDF_BYTES + 1)
-    except OSError as exc:
-        raise ValueError(f"{what}: cannot read: {exc.strerror or exc}") from None
-    if len(raw) > MAX_URDF_BYTES:
-        raise ValueError(f"{what}: file has more than {MAX_URDF_BYTES:,} bytes")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{what}: not UTF-8 text (byte {exc.start})") from None
-    if "\x00" in text:
-        raise ValueError(f"{what}: not a text file (it holds NUL bytes)")
+    text = read_text_file(path, "urdf", max_bytes=MAX_URDF_BYTES)
     m = _DECL.search(text)
     if m:
         raise ValueError(f"{what}: {m.group(1).upper()} declarations are not accepted (a URDF needs none, "

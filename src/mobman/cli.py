@@ -43,20 +43,24 @@ def _cmd_model_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_urdf(args: argparse.Namespace) -> int:
-    from mobman._io import atomic_write_text
     from mobman.model.urdf import robot_to_urdf
 
-    text = robot_to_urdf(_robot(args.robot))
-    if args.output == "-":
+    return _write_output(robot_to_urdf(_robot(args.robot)), args.output)
+
+
+def _write_output(text: str, output: str) -> int:
+    """Write an export to ``output`` atomically, or to stdout for ``-``."""
+    from mobman._io import atomic_write_text
+
+    if output == "-":
         sys.stdout.write(text)
     else:
-        atomic_write_text(Path(args.output), text)
-        print(f"wrote {args.output}")
+        atomic_write_text(Path(output), text)
+        print(f"wrote {output}")
     return 0
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
-    from mobman._io import atomic_write_text
     from mobman.plants.mjcf import MjcfOptions, robot_to_mjcf
 
     friction = None
@@ -74,13 +78,7 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
         options = MjcfOptions(**{k: v for k, v in given.items() if v is not None})
     except ValueError as exc:
         raise CLIError(str(exc)) from None
-    text = robot_to_mjcf(_robot(args.robot), options=options)
-    if args.output == "-":
-        sys.stdout.write(text)
-    else:
-        atomic_write_text(Path(args.output), text)
-        print(f"wrote {args.output}")
-    return 0
+    return _write_output(robot_to_mjcf(_robot(args.robot), options=options), args.output)
 
 
 class _Parser(argparse.ArgumentParser):
