@@ -4,8 +4,29 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any, Callable
 
-__all__ = ["add_run_commands"]
+__all__ = ["add_run_commands", "arg_type", "set_option"]
+
+
+def arg_type(parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """An argparse type from a parser that raises ValueError: its message becomes argparse's
+    one-line error (``mobman: error: argument --set: ...``, exit code 2)."""
+    def typed(text: str) -> Any:
+        try:
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    typed.__name__ = parse.__name__
+    return typed
+
+
+def set_option(text: str) -> tuple[str, Any]:
+    """The argparse type of ``--set KEY=VALUE`` (run, compare, sweep): ``(field, value)`` by
+    :func:`mobman.scenarios.fields.parse_assignment`."""
+    from mobman.scenarios.fields import parse_assignment
+
+    return arg_type(parse_assignment)(text)
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -24,8 +45,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     try:
         scn = load_scenario(args.scenario)
+        overrides = dict(args.set or [])
         if args.max_wall_time is not None:
-            scn = scn.with_overrides({"sim.max_wall_time": args.max_wall_time})
+            overrides["sim.max_wall_time"] = args.max_wall_time
+        if overrides:
+            scn = scn.with_overrides(overrides)
     except ValueError as exc:  # unknown name, missing file, invalid content: a bad argument
         raise CLIError(str(exc).strip().splitlines()[0]) from None
     formats = ("png", "pdf") if args.pdf else ("png",)
@@ -54,6 +78,9 @@ def add_run_commands(sub) -> None:
     run.add_argument("--out", help="output folder (default out/NAME)")
     run.add_argument("--controller", choices=("seed", "improved"), default="seed",
                      help="seed: the thesis's controller as specified (default)")
+    run.add_argument("--set", action="append", type=set_option, metavar="KEY=VALUE",
+                     help="override a scenario field before the run, e.g. sim.t_final=5, controller.K1=250 or "
+                          "initial.q[2]=0.3 (TOML values; repeatable)")
     run.add_argument("--pdf", action="store_true", help="also write PDF figures")
     run.add_argument("--report", action="store_true", help="also write the HTML report (report.html)")
     run.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")

@@ -6,17 +6,9 @@ import argparse
 import json
 import time
 
+from mobman.cli_run import arg_type, set_option
+
 __all__ = ["add_sweep_command"]
-
-
-def _typed(parser):
-    def parse(text: str):
-        try:
-            return parser(text)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-    parse.__name__ = parser.__name__
-    return parse
 
 
 def _grid(text: str):
@@ -29,15 +21,6 @@ def _sample(text: str):
     from mobman.sweep import parse_sample
 
     return parse_sample(text)
-
-
-def _assignment(text: str):
-    from mobman.compare import parse_value
-
-    key, sep, value = text.partition("=")
-    if not sep or not key.strip() or not value.strip():
-        raise ValueError(f"--set {text!r}: expected KEY=VALUE, e.g. sim.t_final=5")
-    return key.strip(), parse_value(value.strip())
 
 
 def _int_at_least(minimum: int):
@@ -116,14 +99,14 @@ def add_sweep_command(sub) -> None:
                     "summary.json, timings.csv and figures into --out; run the same command again to resume an "
                     "interrupted sweep. Exit code 3 if any run did not succeed.")
     sw.add_argument("scenario", help="scenario name (see `mobman list`) or path to a scenario TOML file")
-    sw.add_argument("--grid", action="append", type=_typed(_grid), metavar="FIELD=START:STOP:COUNT",
+    sw.add_argument("--grid", action="append", type=arg_type(_grid), metavar="FIELD=START:STOP:COUNT",
                     help="grid axis, both ends included; or FIELD=V1,V2,... (repeatable)")
-    sw.add_argument("--sample", action="append", type=_typed(_sample), metavar="FIELD=DIST:A:B",
+    sw.add_argument("--sample", action="append", type=arg_type(_sample), metavar="FIELD=DIST:A:B",
                     help="random field: uniform:LOW:HIGH, normal:MEAN:STD, loguniform:LOW:HIGH; FIELD*=... "
                          "multiplies the scenario's value (repeatable)")
     sw.add_argument("--samples", type=_positive_int, metavar="N", help="draws per grid point")
     sw.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the draws (default 0)")
-    sw.add_argument("--set", action="append", type=_typed(_assignment), metavar="KEY=VALUE",
+    sw.add_argument("--set", action="append", type=set_option, metavar="KEY=VALUE",
                     help="fixed override of every run, e.g. sim.t_final=5 (repeatable)")
     sw.add_argument("--controller", choices=("seed", "improved"), default="seed")
     sw.add_argument("--executor", choices=EXECUTORS, default="processes",

@@ -10,6 +10,8 @@ import argparse
 import math
 from pathlib import Path
 
+from mobman.cli_run import set_option
+
 __all__ = ["add_view_commands"]
 
 
@@ -31,15 +33,6 @@ def _dpi(text: str) -> int:
     if not 20 <= v <= 400:
         raise argparse.ArgumentTypeError(f"expected an integer in [20, 400], got {text!r}")
     return v
-
-
-def _assignment(text: str):
-    from mobman.compare import parse_assignment
-
-    try:
-        return parse_assignment(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _run_dir(arg: str) -> Path:
@@ -209,9 +202,9 @@ def add_view_commands(sub) -> None:
                     "comparison.csv, comparison.json and overlay figures into --out.")
     cmp_.add_argument("items", nargs="*", metavar="RUN_OR_SCENARIO",
                       help="run folder, scenario name or TOML file, optionally with @KEY=VALUE overrides")
-    cmp_.add_argument("--set", action="append", type=_assignment, metavar="KEY=VALUE",
+    cmp_.add_argument("--set", action="append", type=set_option, metavar="KEY=VALUE",
                       help="overrides of a variant run of each scenario item (repeatable)")
-    cmp_.add_argument("--set-all", action="append", type=_assignment, metavar="KEY=VALUE",
+    cmp_.add_argument("--set-all", action="append", type=set_option, metavar="KEY=VALUE",
                       help="overrides applied to every scenario run, e.g. sim.t_final=2 (repeatable)")
     cmp_.add_argument("--m4", action="store_true",
                       help="add the ERRATA M4 comparison: computed-torque and adaptive torque levels on the "

@@ -15,7 +15,6 @@ import csv
 import io
 import json
 import re
-import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,12 +24,8 @@ import numpy as np
 
 from mobman._io import atomic_write_bytes, atomic_write_text
 from mobman.runner import CONTROLLER_CHOICES
+from mobman.scenarios.fields import parse_assignment, parse_value  # noqa: F401  (re-exported)
 from mobman.sim.result import SimResult
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["Item", "ItemSpec", "parse_assignment", "parse_item", "resolve", "compare", "metrics_rows",
            "rows_to_markdown", "rows_to_csv", "plot_overlays", "m4_items", "M4_MISMATCH", "M4_PREAMBLE", "COLUMNS"]
@@ -84,29 +79,6 @@ def _short(v: Any) -> str:
 
 
 # ------------------------------------------------------------------------ parsing
-def parse_value(text: str) -> Any:
-    """A TOML value (``250``, ``0.3``, ``[1, 2]``, ``true``, ``"dls"``), else the bare text as a string."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def parse_assignment(text: str) -> tuple[str, Any]:
-    """``"controller.K1=250"`` -> ``("controller.K1", 250)``.
-
-    Raises
-    ------
-    ValueError
-        Not of the form key=value with a dotted key of letters, digits, ``_`` and ``-``.
-    """
-    key, sep, value = text.partition("=")
-    key = key.strip()
-    if not sep or not re.fullmatch(r"[A-Za-z_][\w-]*(\.[A-Za-z_][\w-]*)*", key) or not value.strip():
-        raise ValueError(f"override {text!r}: expected KEY=VALUE with a dotted key, e.g. controller.K1=250")
-    return key, parse_value(value.strip())
-
-
 def parse_item(text: str) -> ItemSpec:
     """``"case1@controller.K1=250@sim.t_final=5"`` -> ItemSpec (a plain name or folder has no ``@``).
 

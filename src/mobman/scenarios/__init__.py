@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import copy
 import sys
 from dataclasses import dataclass
 from importlib import resources
@@ -56,17 +55,22 @@ class Scenario:
         return str(self.data["name"])
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "Scenario":
-        """A copy with dotted keys replaced, e.g. {"controller.K1": 250}."""
-        data = copy.deepcopy(dict(self.data))
-        for key, value in overrides.items():
-            parts = str(key).split(".")
-            node = data
-            for p in parts[:-1]:
-                if not isinstance(node.get(p), dict):
-                    raise ValueError(f"override {key!r}: no table {p!r} in scenario {self.name!r}")
-                node = node[p]
-            node[parts[-1]] = value
-        return _validated(data, self.source)
+        """A copy with fields replaced, e.g. ``{"controller.K1": 250, "initial.q[2]": 0.3}``.
+
+        Field names and the rules of setting them are :mod:`mobman.scenarios.fields`'s
+        (``robot.m2`` is ``robot.overrides.m2`` for a preset robot; a number where the
+        scenario has an expression becomes that constant expression); the result is
+        validated once.
+
+        Raises
+        ------
+        ValueError
+            ``field 'NAME': ...`` for a path that does not fit the data, or the scenario
+            validation's message for a value it rejects.
+        """
+        from mobman.scenarios.fields import set_fields
+
+        return _validated(set_fields(self.data, overrides), self.source)
 
     def robot(self):
         """The plant's RobotSpec.
