@@ -139,6 +139,19 @@ def test_run_compare_sweep_and_with_overrides_agree():
     assert base.with_overrides(grid).data == expected
 
 
+def test_a_sweep_spec_loads_and_validates_its_scenario_once(monkeypatch):
+    import mobman.scenarios as scenarios
+
+    calls = []
+    real = scenarios._validated
+    monkeypatch.setattr(scenarios, "_validated", lambda *a, **k: calls.append(1) or real(*a, **k))
+    spec = SweepSpec("case1-z1", grid=[parse_grid("controller.K=1,2")], overrides={"sim.t_final": 0.5})
+    spec.base_scenario()
+    spec.tasks()
+    spec.base_scenario()
+    assert len(calls) == 2                                  # the file at load, then with the overrides
+
+
 # ---------------------------------------------------------------------------- mobman run --set
 def test_cli_run_set_applies_before_the_run(tmp_path, capsys):
     out = tmp_path / "run"
