@@ -180,3 +180,11 @@ def test_cli_run_bad_set_is_one_line_exit_2(argv, match, capsys, tmp_path):
     assert rc == 2
     assert len(err) == 1 and err[0].startswith("mobman: error:") and match in err[0], err
     assert not (tmp_path / "o").exists()
+
+
+def test_none_removes_a_key():
+    from mobman.scenarios import load_scenario
+
+    scn = load_scenario("robust").with_overrides({"improved.bounds": None, "improved.sigma": 0.0})
+    assert "bounds" not in scn.data["improved"] and scn.data["improved"]["sigma"] == 0.0
+    scn.build("improved")

@@ -140,6 +140,7 @@ def set_fields(data: Mapping[str, Any], values: Mapping[str, Any]) -> dict:
     Missing intermediate tables are created; array indices must exist. A number set where
     the scenario holds a string (an expression of t) becomes the text of that number
     (``1.2`` -> ``"1.2"``, a constant expression). numpy scalars become Python numbers.
+    ``None`` removes a table's key (its default applies again).
     The result is not validated.
 
     Raises
@@ -175,6 +176,9 @@ def set_fields(data: Mapping[str, Any], values: Mapping[str, Any]) -> dict:
             if not isinstance(node, dict):
                 raise ValueError(f"field {name!r}: {path_text(path[:-1])} is not a table")
             old = node.get(last)
+            if value is None:   # None removes the key (TOML has no null): the default applies again
+                node.pop(last, None)
+                continue
         if isinstance(old, str) and isinstance(value, (int, float, np.integer, np.floating)) \
                 and not isinstance(value, (bool, np.bool_)):
             value = repr(float(value))
