@@ -762,6 +762,9 @@ _NAMES = [
     f"x\\\nopen('{CANARY}', 'w')  # \\",
     f"\"\"\"+str(open(\"{CANARY}\", \"w\"))+\"\"\"",
     f"x\r\nopen('{CANARY}', 'w')\r\n",
+    # one line, double quotes only: survives repr() and closes a docstring around it
+    f'x""";open("{CANARY}","w");"""',
+    f'x"""+__import__("os").system("touch {CANARY}")+"""',
 ]
 
 
@@ -799,20 +802,20 @@ def _code_exec(g: _Gen) -> None:
         rob["ee_xyz"][0] = 1.0 + 1e-3 * k  # a geometry of its own: its model is generated in this run
         return rob
 
-    for positions, names in ((("name", "links[0].name"), range(10)), (("links[1].name",), (0, 2, 4, 6, 8))):
+    for positions, names in ((("name", "links[0].name"), range(len(_NAMES))), (("links[1].name",), (0, 2, 4, 6, 8, 11))):
         for pos in positions:
-            for n in names if pos != "links[0].name" else (1, 3, 5, 7, 9):
+            for n in names if pos != "links[0].name" else (1, 3, 5, 7, 9, 10):
                 d = g.scn("case1")
                 d["robot"] = {"spec": robot_with(pos, _NAMES[n])}
                 g.add("code_exec", f"robot.spec.{pos}", f"case1: robot.spec.{pos} = {_short(_NAMES[n], 50)}",
                       "either", d, fresh_cache=True)
-    for pos, n in (("name", 0), ("name", 3), ("name", 6), ("links[1].name", 0), ("links[0].name", 5),
-                   ("links[1].name", 9)):
+    for pos, n in (("name", 0), ("name", 3), ("name", 6), ("name", 11), ("links[1].name", 0), ("links[0].name", 5),
+                   ("links[1].name", 9), ("links[1].name", 10)):
         d = g.scn("case1")
         d["robot"] = {"file": "robot.toml"}
         g.add("code_exec", f"robot.file:{pos}", f"case1: robot.file with {pos} = {_short(_NAMES[n], 50)}",
               "either", d, fresh_cache=True, robot_file=_toml(robot_with(pos, _NAMES[n])), names=("name",))
-    for pos, n in (("name", 0), ("links[0].name", 2)):
+    for pos, n in (("name", 8), ("links[0].name", 2)):
         d = g.scn("case1")
         d["robot"] = {"spec": robot_with(pos, _NAMES[n])}
         g.add("code_exec", f"robot.spec.{pos}", f"case1 (compiled): robot.spec.{pos} = {_short(_NAMES[n], 50)}",
@@ -928,7 +931,7 @@ def _fast(g: _Gen) -> None:
 
 # ------------------------------------------------------------------ family: cli
 _CLI_PICKS = [
-    ("code_exec", "case1: reference.ee_z = __import__"), ("code_exec", "robot.spec.name = x\"\"\""),
+    ("code_exec", "case1: reference.ee_z = __import__"), ("code_exec", "case1: robot.spec.name = \"\"\"+str(open"),
     ("code_exec", "robust: disturbance.torque[1] = exec("),
     ("types", "case1: controller = 5"), ("types", "case3: sim = x (str)"), ("types", "case1: controller.K1 = {'a': 1}"),
     ("types", "case1: sim.method = ['RK45']"),
