@@ -88,7 +88,7 @@ def test_stiff_gain_stops_quickly(backend, monkeypatch):
     assert r.metadata["backend"] == backend
     assert r.status == "failed"
     assert "below the smallest step" in r.message and "(min_step)" in r.message
-    assert r.nfev <= default_max_nfev(6) and r.t.size >= 1
+    assert r.nfev <= default_max_nfev(6, 0.05) and r.t.size >= 1
     assert r.metadata["integrator"]["min_step"] == 1e-12
 
 
@@ -121,7 +121,8 @@ def test_max_nfev_stops_and_keeps_the_samples_before(backend, method, over):
     assert 1 < cut.t.size < full.t.size
     assert _is_prefix(cut, full)
     assert cut.metadata["integrator"]["max_nfev"] == 100
-    assert full.metadata["integrator"]["max_nfev"] == default_max_nfev(full.t.size) == 2_000_000
+    expected = 4 * 150 + 4 if method == "RK4" else 30_000     # 0.3 s: 4 per RK4 step, else 100,000 per s
+    assert full.metadata["integrator"]["max_nfev"] == default_max_nfev(full.t.size, 0.3, method) == expected
 
 
 def test_max_nfev_same_stop_on_both_backends():
@@ -285,7 +286,7 @@ def test_sample_limit_is_checked_before_allocation():
     a = check_arguments(plant, ctrl, q0=kw["q0"], eta0=None, t_final=n * 0.5, dt=0.5, method="RK45", rtol=1e-6,
                         atol=1e-9, max_step=np.inf, substeps=1, plant_params=None, bound=1e6, max_nfev=None,
                         max_wall_time=None, min_step=1e-12)
-    assert a["n_samples"] == MAX_SAMPLES and a["max_nfev"] == 2000 * MAX_SAMPLES
+    assert a["n_samples"] == MAX_SAMPLES and a["max_nfev"] == 100_000 * n * 0.5
 
 
 @pytest.mark.parametrize("over, field", [

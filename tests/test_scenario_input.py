@@ -123,7 +123,7 @@ def test_robot_overrides(tmp_path):
     d["robot"] = {"preset": "thesis_5dof", "overrides": {"m9": 2.0}}
     refused(tmp_path, d, "robot.overrides.m9: unknown override", build="seed")
     d["robot"] = {"preset": "thesis_5dof", "overrides": {"I_b": 1e300}}
-    refused(tmp_path, d, "magnitude at most 1e+09", build="seed")
+    refused(tmp_path, d, "robot.overrides.I_b: expected a positive number of magnitude at most 1e+09", build="seed")
 
 
 def test_shapes_that_need_the_robot(tmp_path):
@@ -213,7 +213,7 @@ def test_cli_code_execution_payload(tmp_path, capsys, monkeypatch):
     (lambda d: d["controller"].__setitem__("K1", [[1.0]]), "controller.K1"),          # after loading
     (lambda d: d["initial"].__setitem__("q", [0.0, 1.0]), "initial.q"),
     (lambda d: d["controller"].__setitem__("inverse", "lu"), "controller.inverse"),
-    (lambda d: d["robot"].__setitem__("overrides", {"m1": -1.0}), "mass"),
+    (lambda d: d["robot"].__setitem__("overrides", {"m1": -1.0}), "robot.overrides.m1"),
     (lambda d: d["sim"].__setitem__("dt", 20.0), "sim.dt"),
 ])
 def test_cli_input_errors_exit_2(tmp_path, capsys, edit, needle):

@@ -59,6 +59,8 @@ def read_text_file(path: str | Path, what: str, *, max_bytes: int = MAX_FILE_BYT
     path = Path(path)
     try:
         st = path.stat()
+    except ValueError:   # a NUL byte in the name
+        raise ValueError(f"{what}: invalid file name {str(path)[:80]!r} (it holds a NUL byte)") from None
     except OSError as exc:
         raise ValueError(f"{what}: file not found: {path}" if isinstance(exc, FileNotFoundError)
                          else f"{what}: cannot read {path}: {exc.strerror or exc}") from None

@@ -5,6 +5,7 @@ Robots from a URDF: :func:`from_urdf` (re-exported from :mod:`mobman.urdf_import
 
 from __future__ import annotations
 
+import math
 import numbers
 from typing import Any
 
@@ -14,6 +15,14 @@ from mobman.robot import DiffDriveBase, Link, RobotSpec
 from mobman.urdf_import import from_urdf
 
 __all__ = ["thesis_5dof", "li_ge_ming_2007", "PRESETS", "get", "preset_defaults", "from_urdf"]
+
+_THESIS_RANGES: dict[str, str] = {
+    "m_b": "positive", "m1": "positive", "m2": "positive", "I_b": "positive", "I1": "non-negative",
+    "I2": "non-negative", "l1": "non-negative", "l2": "non-negative", "lc2": "real", "R": "positive",
+    "D": "positive", "g": "non-negative",
+}
+"""What each thesis_5dof override must be (masses and the base's yaw inertia positive, ...)."""
+_MAX_OVERRIDE = 1e9
 
 _THESIS_DEFAULTS: dict[str, float] = {
     "m_b": 32.0, "m1": 3.0, "m2": 3.0, "I_b": 1.0, "I1": 1.0, "I2": 1.0,
@@ -132,6 +141,17 @@ def get(name: str, **overrides: Any) -> RobotSpec:
                           f"(allowed: {', '.join(allowed) if allowed else 'none, this preset takes no overrides'})")
         elif not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
             errors.append(f"robot.overrides.{key}: expected a number, got {value!r:.60}")
+        else:
+            kind = _THESIS_RANGES.get(key, "real")
+            try:
+                x = float(value)
+            except OverflowError:
+                x = math.inf
+            ok = (math.isfinite(x) and abs(x) <= _MAX_OVERRIDE
+                  and (kind == "real" or (x > 0 if kind == "positive" else x >= 0)))
+            if not ok:
+                errors.append(f"robot.overrides.{key}: expected a {kind if kind != 'real' else 'finite'} number "
+                              f"of magnitude at most {_MAX_OVERRIDE:g}, got {str(value)[:40]}")
     if errors:
         raise ValueError("; ".join(errors))
     try:

@@ -101,8 +101,9 @@ class BacksteppingKinematic:
         g = np.asarray(gain, dtype=float)
         if g.ndim == 0:
             g = np.full(len(self.ee_rows), float(g))
-        if g.shape != (len(self.ee_rows),) or not np.all(np.isfinite(g)):
-            raise ValueError(f"gain: expected a scalar or {len(self.ee_rows)} numbers, got {np.asarray(gain).tolist()}")
+        if g.shape != (len(self.ee_rows),) or not np.all(np.isfinite(g)) or np.any(g < 0):
+            raise ValueError(f"gain: expected a non-negative scalar or {len(self.ee_rows)} of them (one per "
+                             f"end-effector row), got {np.asarray(gain).tolist()}")
         self.gain = g
 
     def describe(self) -> dict:

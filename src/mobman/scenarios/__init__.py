@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import re
 import sys
 from dataclasses import dataclass
 from importlib import resources
@@ -254,12 +255,21 @@ def _field_errors(table: str):
     except np.linalg.LinAlgError as exc:
         raise ValueError(f"{table}: {exc}") from None
     except ValueError as exc:
-        msg = str(exc)
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid value"
         for pre in ("controller.", "improved."):
             if msg.startswith(pre):
                 msg = msg[len(pre):]
                 break
-        raise ValueError(f"{table}.{msg}") from None
+        key = msg.split(":", 1)[0]
+        if key in _CONSTRUCTOR_NAMES:            # the law's argument name -> the scenario's key
+            msg = _CONSTRUCTOR_NAMES[key] + msg[len(key):]
+        elif not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.\[\]]*", key):   # a message naming no field (numpy's)
+            msg = f"invalid values ({msg})"
+        raise ValueError(f"{table}.{msg}" if not msg.startswith("invalid values") else f"{table}: {msg}") from None
+
+
+_CONSTRUCTOR_NAMES = {"gain": "K"}
+"""Constructor arguments whose scenario key differs (BacksteppingKinematic's gain is controller.K)."""
 
 
 def _p_hat0(value):

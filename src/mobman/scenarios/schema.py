@@ -200,11 +200,27 @@ class Table:
             spec.check(v, f"{pre}{k}", errors)
 
 
+def matrix(item: Spec, *, max_len: int = MAX_LIST, n_rows: int | None = None) -> Spec:
+    """A matrix: an array of rows (arrays of ``item``), all rows of one length (``n_rows`` rows)."""
+    rows = array(array(item, min_len=1, max_len=max_len), min_len=1, max_len=max_len, length=n_rows)
+    what = f"a matrix ({n_rows or 'an array of'} equally long arrays of {item.what})"
+
+    def check(value: Any, path: str, errors: list[str]) -> None:
+        n = len(errors)
+        rows.check(value, path, errors)
+        if len(errors) == n and len({len(r) for r in value}) > 1:
+            errors.append(f"{path}: expected {what}, got rows of lengths {[len(r) for r in value][:8]}")
+
+    return Spec(check, what)
+
+
 _POS = number(gt=0)
 _NONNEG = number(lo=0)
 _REAL = number()
-_GAIN = either(_REAL, array(_REAL, min_len=1), array(array(_REAL, min_len=1), min_len=1),
+_GAIN = either(_REAL, array(_REAL, min_len=1), matrix(_REAL),
                what="a number, an array of numbers or a matrix (array of arrays) of numbers")
+_KGAIN = either(_NONNEG, array(_NONNEG, min_len=1),
+                what="a non-negative number or an array of them (one per end-effector row)")
 _PSET = string(choices=("standard", "minimal", "thesis6", "thesis8"))
 _P_HAT0 = either(string(choices=("zero",)), array(_REAL), what="'zero' or an array of numbers")
 
@@ -222,7 +238,7 @@ _ROBOT = Table(keys={
 })
 
 _KIN = {"rows": array(string(choices=("x_dot", "y_dot", "x", "y", "z")), min_len=1, max_len=5),
-        "inverse": string(choices=("exact", "pinv", "dls")), "damping": _NONNEG, "K": _GAIN}
+        "inverse": string(choices=("exact", "pinv", "dls")), "damping": _NONNEG, "K": _KGAIN}
 _CONTROLLER = {
     "backstepping_adaptive": Table(keys={"kind": string(), **_KIN, "K1": _GAIN, "Gamma": _GAIN,
                                          "parameter_set": _PSET, "p_hat0": _P_HAT0}),
@@ -253,10 +269,12 @@ _IMPROVED = Table(keys={
     "fd_step": _POS, "fd_order": number(integer=True, lo=2, hi=4),
     "K1": _GAIN, "Gamma": _GAIN, "parameter_set": _PSET,
     "p_hat0": either(string(choices=("zero", "nominal")), array(_REAL), what="'zero', 'nominal' or an array of numbers"),
-    "e_modification": boolean(), "bounds": array(array(_REAL, min_len=1), length=2),
+    "e_modification": boolean(), "bounds": matrix(_REAL, n_rows=2),
     "sim": _SIM, "torque": string(choices=("adaptive", "known")),
     "nominal": Table(values=_REAL, what="a table of numbers (the preset's overrides)"),
 })
+
+_SIM_TOP = Table(keys=_SIM.keys, required=("t_final",))
 
 SCENARIO = Table(required=("name", "robot", "reference", "initial", "controller", "sim"), keys={
     "name": string(pattern=NAME_PATTERN, max_len=100),
@@ -267,7 +285,7 @@ SCENARIO = Table(required=("name", "robot", "reference", "initial", "controller"
                              "zeta": array(expression(), min_len=1)}),
     "initial": Table(required=("q",), keys={"q": array(_REAL, min_len=4), "eta": array(_REAL, min_len=3)}),
     "controller": Spec(_check_controller, "a controller table"),
-    "sim": _SIM,
+    "sim": _SIM_TOP,
     "disturbance": Table(required=("torque",), keys={"torque": array(expression(), min_len=1)}),
     "noise": Table(keys={"q_std": _NONNEG, "eta_std": _NONNEG, "bandwidth": number(gt=0.1, hi=1e6),
                          "components": number(lo=1, hi=1000, integer=True),

@@ -50,24 +50,39 @@ MAX_SAMPLES = 2_000_000
 MIN_STEP = 1e-12
 
 
-def default_max_nfev(n_samples: int) -> int:
+NFEV_PER_SECOND = 100_000
+"""Default budget of right-hand-side evaluations per simulated second (adaptive methods)."""
+
+
+def default_max_nfev(n_samples: int, t_final: float, method: str = "RK45", substeps: int = 1) -> int:
     """The default budget of right-hand-side evaluations of a run.
 
-    ``max(2,000,000, 2000 * n_samples)``: case 1 (10 s, 1001 samples) takes about 15
-    evaluations per output sample on RK45, so this is over 100 times what the built-in
-    scenarios need, and RK4 may use up to 500 substeps. On the compiled path 2,000,000
-    evaluations take about 1 s (0.3-3 us each); on the Python path about 10 minutes.
+    Adaptive methods: ``max(10,000, 100,000 * t_final)``. The built-in scenarios need at
+    most about 9,000 evaluations per simulated second (the improved controller's case1-z1,
+    K1 = 500; the seed's case 1: 1,500), so this leaves a margin of 11 or more, while a loop
+    made hopelessly stiff by its gains stops in about a second on the compiled path and in
+    well under a minute on the Python path (about 0.5 ms an evaluation) of a short run.
+    RK4 takes exactly 4 evaluations per substep: its budget is that count (it never stops
+    a fixed-step run).
 
     Parameters
     ----------
     n_samples : int
         Number of output samples of the run.
+    t_final : float
+        Simulated time (s).
+    method : str
+        The integrator.
+    substeps : int
+        RK4 steps per output interval.
 
     Returns
     -------
     int
     """
-    return max(2_000_000, 2000 * int(n_samples))
+    if method == "RK4":
+        return 4 * int(substeps) * max(int(n_samples) - 1, 0) + 4
+    return max(10_000, int(math.ceil(NFEV_PER_SECOND * float(t_final))))
 
 
 class Diverged(Exception):
@@ -385,7 +400,8 @@ def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any,
     bound_ = _real("bound", bound)
     if not bound_ > 0:
         raise ValueError(f"bound: expected a number > 0, got {_short(bound)}")
-    max_nfev_ = default_max_nfev(n_samples) if max_nfev is None else _count("max_nfev", max_nfev)
+    max_nfev_ = (default_max_nfev(n_samples, t_final_, method, substeps_) if max_nfev is None
+                 else _count("max_nfev", max_nfev))
     wall = None if max_wall_time is None else _real("max_wall_time", max_wall_time)
     if wall is not None and not wall >= 0:
         raise ValueError(f"max_wall_time: expected a number >= 0 or None, got {_short(max_wall_time)}")
