@@ -107,7 +107,7 @@ def test_failed_and_diverged_runs_are_rows_with_their_status(tmp_path):
 def test_run_task_never_raises():
     row = run_task({"run": 0, "grid_index": 0, "sample": -1, "inputs": {"robot.m2": -1.0},
                     "data": load_scenario("case1-z1").data, "source": "x", "controller": "seed"})
-    assert row["status"] == "error" and "mass" in row["message"]
+    assert row["status"] == "error" and "robot.overrides.m2" in row["message"]
 
 
 # ---------------------------------------------------------------------------- executors
