@@ -1,0 +1,16 @@
+"""Identification of the minimal inertial parameters from measured motion and torques.
+
+See :func:`identify` and docs/theory.md, section 10, "Identification".
+"""
+
+from mobman.identify.core import (
+    IdentificationData,
+    IdentificationResult,
+    identify,
+    load_data,
+    physical_parameters,
+    true_minimal,
+)
+
+__all__ = ["IdentificationData", "IdentificationResult", "identify", "load_data", "physical_parameters",
+           "true_minimal"]

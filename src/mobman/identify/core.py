@@ -1,0 +1,620 @@
+"""Least-squares identification of the minimal parameters with the filtered regressor.
+
+Method (docs/theory.md, section 10, "Identification"). The reduced dynamics
+Mbar(q) eta_dot + Cbar(q, eta) eta + Gbar(q) = tau_bar = H^T B tau are rewritten with the
+generalized momentum m = Mbar(q) eta, whose time derivative is m_dot = Mbar eta_dot + Mbar_dot eta:
+
+    m_dot - Mbar_dot eta + Cbar eta + Gbar = tau_bar .
+
+Every term is linear in the parameters: m = Y_m(q, eta) p and
+-Mbar_dot eta + Cbar eta + Gbar = Y_r(q, eta) p, with Y_m and Y_r built from
+:meth:`Model.regressor` (Y_r's Mbar_dot is the directional derivative of the smooth
+function Y_m(., eta) along q_dot = H eta, by a central difference in q, not in time).
+The same zero-phase low-pass filter L (Butterworth, ``scipy.signal.sosfiltfilt``) is applied
+to the torque and to every regressor column; the momentum columns go through the band-limited
+differentiator L D (D an 8th-order central difference, never used unfiltered; away from the
+ends L D = D L, the derivative of the filtered momentum), so the accelerations eta_dot are
+never formed and the noise reaches the estimate only through the filter's band. D acts before
+L so that the equation holds sample by sample before filtering and stays exact up to the ends:
+
+    (L[D Y_m] + L[Y_r]) p = L[tau_bar],
+
+stacked over the samples (edges trimmed, decimated to about one sample per filter
+correlation time so that the rows' errors are nearly independent), is solved by two-step
+weighted least squares: ordinary least squares, then each equation's rows scaled by the
+inverse of its residual standard deviation. The standard errors come from the weighted
+covariance s^2 (A^T A)^-1.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "METHODS",
+    "IdentificationData",
+    "IdentificationResult",
+    "identify",
+    "load_data",
+    "physical_parameters",
+    "true_minimal",
+]
+
+#: Least-squares variants of :func:`identify`.
+METHODS = ("wls", "ols")
+
+# 8th-order central difference for the first derivative (offsets -4..4).
+_D8 = np.array([1 / 280, -4 / 105, 1 / 5, -4 / 5, 0.0, 4 / 5, -1 / 5, 4 / 105, -1 / 280])
+
+
+@dataclass(frozen=True)
+class IdentificationData:
+    """Measured samples for identification, on a uniform time grid.
+
+    Attributes
+    ----------
+    t : (N,) ndarray
+        Times, s, uniformly spaced.
+    q : (N, nq) ndarray
+        Coordinates [x, y, theta_b, theta_1..theta_n].
+    eta : (N, n_eta) ndarray
+        Reduced velocities (the model's velocity form, ``velocities``).
+    tau : (N, n_eta) ndarray
+        Actuator torques [tau_R, tau_L, tau_1..tau_n]; the reduced input is H^T B tau.
+    velocities : str or None
+        "wheels" or "vw" when the source says which (a run's metadata), else None.
+    robot : dict or None
+        The robot that produced the data (a run's metadata ``robot``), if known.
+    source : str
+        Where the data came from (a path, or "arrays").
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    eta: np.ndarray
+    tau: np.ndarray
+    velocities: str | None = None
+    robot: dict | None = None
+    source: str = "arrays"
+
+    def __post_init__(self) -> None:
+        t = _array(self.t, "t", 1)
+        q, eta, tau = (_array(getattr(self, k), k, 2) for k in ("q", "eta", "tau"))
+        n = t.size
+        for k, a in (("q", q), ("eta", eta), ("tau", tau)):
+            if a.shape[0] != n:
+                raise ValueError(f"{k}: expected {n} rows (one per time), got {a.shape[0]}")
+        if eta.shape[1] != tau.shape[1] or q.shape[1] != eta.shape[1] + 1:
+            raise ValueError(f"data: expected q of width n_eta + 1 and tau of width n_eta, got q {q.shape[1]}, "
+                             f"eta {eta.shape[1]}, tau {tau.shape[1]}")
+        if n < 50:
+            raise ValueError(f"t: expected at least 50 samples, got {n}")
+        dt = np.diff(t)
+        if not np.all(dt > 0) or np.ptp(dt) > 1e-6 * dt.mean():
+            raise ValueError("t: expected uniformly spaced, increasing times, got "
+                             f"steps from {dt.min():.6g} to {dt.max():.6g} s")
+        for k, a in (("t", t), ("q", q), ("eta", eta), ("tau", tau)):
+            a.setflags(write=False)
+            object.__setattr__(self, k, a)
+
+
+def _array(x: Any, name: str, ndim: int) -> np.ndarray:
+    try:
+        a = np.array(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a numeric array, got {type(x).__name__}") from None
+    if a.ndim != ndim:
+        raise ValueError(f"{name}: expected a {ndim}-d array, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: expected finite values, got {int(np.sum(~np.isfinite(a)))} non-finite")
+    return a
+
+
+def load_data(path: str | Path) -> IdentificationData:
+    """Read identification data from a run folder, a ``result.npz`` or a CSV file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A folder written by ``mobman run`` (``result.npz``, and ``metadata.json`` whose
+        ``robot`` and ``velocities`` are kept), a ``.npz`` with arrays ``t, q, eta, tau``, or a
+        CSV with a header naming the columns as :meth:`SimResult.to_csv` does: ``t``,
+        ``q_x, q_y, q_theta_b, q_theta_1..q_theta_n``, ``eta_1..eta_{n+2}`` and
+        ``tau_1..tau_{n+2}`` (actuator torques [tau_R, tau_L, tau_1..tau_n]); other columns
+        are ignored.
+
+    Returns
+    -------
+    IdentificationData
+
+    Raises
+    ------
+    ValueError
+        If the file is missing, unreadable or lacks a column (named).
+    """
+    p = Path(path)
+    if p.is_dir():
+        npz = p / "result.npz"
+        if not npz.is_file():
+            raise ValueError(f"data: expected a run folder with result.npz, got {str(p)!r} without one")
+        meta: dict = {}
+        if (p / "metadata.json").is_file():
+            try:
+                meta = json.loads((p / "metadata.json").read_text())
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"data: metadata.json unreadable: {exc}") from None
+        arrays = _read_npz(npz)
+        vel = meta.get("velocities")
+        return IdentificationData(**arrays, velocities=vel if isinstance(vel, str) else None,
+                                  robot=meta.get("robot") if isinstance(meta.get("robot"), dict) else None,
+                                  source=str(p))
+    if not p.is_file():
+        raise ValueError(f"data: expected a run folder, a .npz or a .csv file, got {str(p)!r} (not found)")
+    if p.suffix.lower() == ".npz":
+        return IdentificationData(**_read_npz(p), source=str(p))
+    if p.suffix.lower() == ".csv":
+        return IdentificationData(**_read_csv(p), source=str(p))
+    raise ValueError(f"data: expected a run folder, a .npz or a .csv file, got {str(p)!r}")
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            missing = [k for k in ("t", "q", "eta", "tau") if k not in d.files]
+            if missing:
+                raise ValueError(f"data: {path.name} lacks array(s) {', '.join(missing)}")
+            return {k: np.asarray(d[k]) for k in ("t", "q", "eta", "tau")}
+    except (OSError, EOFError) as exc:
+        raise ValueError(f"data: cannot read {str(path)!r}: {exc}") from None
+    except Exception as exc:  # zipfile.BadZipFile and friends
+        if isinstance(exc, ValueError):
+            raise
+        raise ValueError(f"data: cannot read {str(path)!r}: {type(exc).__name__}") from None
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"data: cannot read {str(path)!r}: {exc}") from None
+    if len(rows) < 2:
+        raise ValueError(f"data: expected a header and rows in {str(path)!r}, got {len(rows)} line(s)")
+    header = [h.strip() for h in rows[0]]
+    col = {h: i for i, h in enumerate(header)}
+    n_eta = sum(1 for h in header if h.startswith("eta_") and h[4:].isdigit())
+    if n_eta < 3:
+        raise ValueError(f"data: expected columns eta_1..eta_N (N >= 3) in {str(path)!r}, got {n_eta}")
+    names = {"t": ["t"],
+             "q": ["q_x", "q_y", "q_theta_b"] + [f"q_theta_{i}" for i in range(1, n_eta - 1)],
+             "eta": [f"eta_{i}" for i in range(1, n_eta + 1)],
+             "tau": [f"tau_{i}" for i in range(1, n_eta + 1)]}
+    used = [c for cs in names.values() for c in cs]
+    missing = [c for c in used if c not in col]
+    if missing:
+        raise ValueError(f"data: {path.name} lacks column(s) {', '.join(missing)}")
+    try:
+        body = np.array([[float(r[col[c]]) for c in used] for r in rows[1:] if r],
+                        dtype=float)
+    except (ValueError, IndexError):
+        raise ValueError(f"data: expected numbers in every used column of {str(path)!r}") from None
+    out, j = {}, 0
+    for k, cs in names.items():
+        out[k] = body[:, j] if k == "t" else body[:, j:j + len(cs)]
+        j += len(cs)
+    return out
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """The outcome of :func:`identify`.
+
+    Attributes
+    ----------
+    parameter_set : str
+        "minimal".
+    names : tuple of str
+        The minimal parameters (combinations of standard ones, ``Model.parameter_set("minimal")``).
+    estimate, std_error : (n,) ndarray
+        Weighted least-squares estimate and its standard errors.
+    condition_number : float
+        2-norm condition number of the weighted, column-scaled stacked regressor.
+    standard_estimate : (n_p,) ndarray or None
+        A physically consistent standard parameter vector (``Model.parameter_vector()``
+        order) whose minimal image fits the data, or None if not requested.
+    standard_names : tuple of str
+        ``Model.param_names``.
+    residual_rms : (n_eta,) ndarray
+        RMS of the filtered torque residual of each reduced equation.
+    torque_rms : (n_eta,) ndarray
+        RMS of each filtered reduced torque (the scale for ``residual_rms``).
+    info : dict
+        Method, filter, sample counts, weights and the consistent fit's status.
+    """
+
+    parameter_set: str
+    names: tuple[str, ...]
+    estimate: np.ndarray
+    std_error: np.ndarray
+    condition_number: float
+    standard_estimate: np.ndarray | None
+    standard_names: tuple[str, ...]
+    residual_rms: np.ndarray
+    torque_rms: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self, true: np.ndarray | None = None) -> dict[str, Any]:
+        """Plain JSON-ready dict; with ``true`` (minimal parameters) also ``true`` and relative errors."""
+        d: dict[str, Any] = {
+            "parameter_set": self.parameter_set, "names": list(self.names),
+            "estimate": self.estimate.tolist(), "std_error": self.std_error.tolist(),
+            "condition_number": float(self.condition_number),
+            "standard_names": list(self.standard_names),
+            "standard_estimate": None if self.standard_estimate is None else self.standard_estimate.tolist(),
+            "residual_rms": self.residual_rms.tolist(), "torque_rms": self.torque_rms.tolist(),
+            "info": self.info,
+        }
+        if true is not None:
+            true = np.asarray(true, dtype=float)
+            d["true"] = true.tolist()
+            d["error_relative_to_norm"] = (np.abs(self.estimate - true) / np.linalg.norm(true)).tolist()
+        return d
+
+    def to_json(self, true: np.ndarray | None = None) -> str:
+        """:meth:`to_dict` as indented JSON text."""
+        return json.dumps(self.to_dict(true), indent=2)
+
+
+def _model(model_or_robot: Any, velocities: str | None):
+    from mobman.model.model import Model
+    from mobman.robot import RobotSpec
+
+    if isinstance(model_or_robot, Model):
+        if velocities is not None and velocities != model_or_robot.velocities:
+            raise ValueError(f"velocities: expected the data's {velocities!r}, got a model with "
+                             f"{model_or_robot.velocities!r}")
+        return model_or_robot
+    if isinstance(model_or_robot, RobotSpec):
+        return Model(model_or_robot, velocities=velocities or "wheels")
+    raise TypeError(f"model_or_robot: expected a Model or a RobotSpec, got {type(model_or_robot).__name__}")
+
+
+def _samples(model, data: IdentificationData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample: momentum regressor Y_m, rest regressor Y_r (standard columns), tau_bar."""
+    n = data.t.size
+    ne, npar = model.n_eta, model.n_p
+    ym = np.empty((n, ne, npar))
+    yr = np.empty((n, ne, npar))
+    tb = np.empty((n, ne))
+    zero = np.zeros(ne)
+    reg = model.regressor
+    for k in range(n):
+        q, e = data.q[k], data.eta[k]
+        h = model.constraint_basis(q)
+        tb[k] = h.T @ model.input_matrix(q) @ data.tau[k]
+        v = h @ e
+        eps = 1e-5 / max(1.0, float(np.abs(v).max()))
+
+        def mom(qq: np.ndarray, e: np.ndarray = e) -> np.ndarray:  # regressor of Mbar(qq) e; Gbar cancels
+            return 0.5 * (reg(qq, zero, zero, e) - reg(qq, zero, zero, -e))
+
+        mp, mn = mom(q + eps * v), mom(q - eps * v)
+        ym[k] = 0.5 * (mp + mn)                         # Mbar(q) e (error O(eps^2))
+        yr[k] = reg(q, e, e, zero) - (mp - mn) / (2 * eps)   # Cbar e + Gbar - Mbar_dot e
+    return ym, yr, tb
+
+
+def _derivative(x: np.ndarray, dt: float) -> np.ndarray:
+    """8th-order central difference along axis 0 (the 4 samples at each end are NaN)."""
+    out = np.full_like(x, np.nan)
+    n = x.shape[0]
+    acc = np.zeros_like(x[4:n - 4])
+    for j, c in enumerate(_D8):
+        if c:
+            acc += c * x[j:n - 8 + j]
+    out[4:n - 4] = acc / dt
+    return out
+
+
+def identify(model_or_robot: Any, data: Any, *, method: str = "wls", cutoff: float | None = None,
+             order: int = 4, trim: float | None = None, decimate: int | None = None,
+             standard: bool = True, regularization: float = 1e-5) -> IdentificationResult:
+    """Identify the minimal parameters from motion and torque data (filtered regressor, WLS).
+
+    The filtered-regressor form is used rather than the energy/power form: it keeps one
+    equation per joint and sample (the energy form has one scalar per sample, which loses
+    the per-joint information and conditions worse), the noise enters each equation through
+    one low-pass filter whose band is chosen once, and the accelerations are never formed:
+    the momentum regressor goes through the band-limited differentiator (the filter times a
+    central difference). See the module docstring and docs/theory.md, section 10.
+
+    Parameters
+    ----------
+    model_or_robot : Model or RobotSpec
+        Supplies the geometry (and, for ``standard``, the nominal inertial values the
+        consistent fit is anchored to in the directions the data do not determine).
+    data : IdentificationData, SimResult, str or Path
+        Samples, a simulated result, or a path (see :func:`load_data`).
+    method : {"wls", "ols"}
+        Two-step weighted least squares (rows scaled by 1 / residual std of their equation
+        from a first ordinary pass), or ordinary least squares only.
+    cutoff : float, optional
+        Low-pass cut-off in Hz (default min(5 Hz, 0.1 x sampling rate)).
+    order : int
+        Butterworth order (applied forward and backward: zero phase, twice the order).
+    trim : float, optional
+        Seconds dropped at each end (edge transients of the filtered noise; default 1 / cutoff).
+    decimate : int, optional
+        Keep every k-th filtered sample (default round(fs / (2 cutoff)), about one per
+        correlation time of the filtered noise, so the covariance is not overconfident).
+    standard : bool
+        Also fit a physically consistent standard parameter vector (:func:`physical_parameters`).
+    regularization : float
+        Relative weight of the pull toward the nominal values in that fit.
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    ValueError
+        On data that do not fit the model, too few samples or an unknown method.
+    """
+    import scipy.signal
+
+    from mobman.sim.result import SimResult
+
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if isinstance(data, (str, Path)):
+        data = load_data(data)
+    elif isinstance(data, SimResult):
+        data = IdentificationData(data.t, data.q, data.eta, data.tau, velocities=data.metadata.get("velocities"),
+                                  robot=data.metadata.get("robot"), source="SimResult")
+    elif not isinstance(data, IdentificationData):
+        raise TypeError(f"data: expected IdentificationData, SimResult or a path, got {type(data).__name__}")
+    model = _model(model_or_robot, data.velocities)
+    if data.q.shape[1] != model.nq:
+        raise ValueError(f"data: expected q of width {model.nq} for robot {model.robot.name!r}, "
+                         f"got {data.q.shape[1]}")
+    dt = float(np.mean(np.diff(data.t)))
+    fs = 1.0 / dt
+    fc = float(cutoff) if cutoff is not None else min(5.0, 0.1 * fs)
+    if not 0 < fc < 0.5 * fs:
+        raise ValueError(f"cutoff: expected a frequency in (0, {0.5 * fs:g}) Hz, got {cutoff}")
+    if not (isinstance(order, int) and 1 <= order <= 8):
+        raise ValueError(f"order: expected an integer in 1..8, got {order!r}")
+    n_trim = math.ceil((1.0 / fc if trim is None else float(trim)) * fs) + 4
+    k_dec = int(decimate) if decimate is not None else max(1, round(fs / (2 * fc)))
+    if k_dec < 1:
+        raise ValueError(f"decimate: expected a positive integer, got {decimate!r}")
+
+    pset = model.parameter_set("minimal")
+    ym, yr, tb = _samples(model, data)
+    sos = scipy.signal.butter(order, fc, fs=fs, output="sos")
+    n, ne = tb.shape
+    flat = lambda a: a.reshape(n, -1)
+    inner = slice(4, n - 4)   # where the 8th-order difference exists
+    dym = _derivative(flat(ym @ pset.Pi), dt)[inner]
+    filt = lambda x: scipy.signal.sosfiltfilt(sos, x, axis=0)
+    yf = np.full((n, ne * pset.size), np.nan)
+    yf[inner] = filt(dym + flat(yr @ pset.Pi)[inner])
+    yf = yf.reshape(n, ne, pset.size)
+    tb_f = np.full_like(tb, np.nan)
+    tb_f[inner] = filt(tb[inner])
+    keep = np.arange(n_trim, n - n_trim, k_dec)
+    if keep.size * ne < 3 * pset.size:
+        raise ValueError(f"data: expected a longer record; {keep.size} usable samples after trimming "
+                         f"{n_trim * dt:.3g} s at each end, need {math.ceil(3 * pset.size / ne)}")
+    a = yf[keep]                     # (m, ne, n_min)
+    b = tb_f[keep]                   # (m, ne)
+    tscale = np.sqrt(np.mean(b ** 2, axis=0))
+
+    def solve(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        aw = (a * w[None, :, None]).reshape(-1, pset.size)
+        bw = (b * w[None, :]).reshape(-1)
+        x = np.linalg.lstsq(aw, bw, rcond=None)[0]
+        return x, aw, bw
+
+    w = 1.0 / np.where(tscale > 0, tscale, 1.0)            # first pass: equations on a common scale
+    x, aw, bw = solve(w)
+    if method == "wls":
+        res = b - np.einsum("mij,j->mi", a, x)
+        sig = np.sqrt(np.mean(res ** 2, axis=0))
+        floor = 1e-12 * max(float(tscale.max()), 1e-300)
+        w = 1.0 / np.maximum(sig, floor)
+        x, aw, bw = solve(w)
+    r = bw - aw @ x
+    dof = max(aw.shape[0] - pset.size, 1)
+    s2 = float(r @ r) / dof
+    _, rr = np.linalg.qr(aw)
+    rinv = np.linalg.solve(rr, np.eye(pset.size))
+    cov = s2 * (rinv @ rinv.T)
+    se = np.sqrt(np.diag(cov))
+    cs = np.linalg.norm(aw, axis=0)
+    cond = float(np.linalg.cond(aw / np.where(cs > 0, cs, 1.0)))
+    res_rms = np.sqrt(np.mean((b - np.einsum("mij,j->mi", a, x)) ** 2, axis=0))
+    info: dict[str, Any] = {
+        "method": f"filtered regressor, {'two-step weighted' if method == 'wls' else 'ordinary'} least squares",
+        "filter": {"kind": "butterworth, zero phase (sosfiltfilt)", "order": order, "cutoff_hz": fc},
+        "sampling_hz": fs, "samples": int(n), "rows_used": int(aw.shape[0]), "decimate": k_dec,
+        "trim_s": n_trim * dt, "equation_weights": w.tolist(), "velocities": model.velocities,
+        "robot": model.robot.name, "source": data.source,
+    }
+    std_est = None
+    if standard:
+        std_est, fit = physical_parameters(model, x, rr, regularization=regularization)
+        info["standard_fit"] = fit
+    return IdentificationResult("minimal", tuple(pset.names), x, se, cond, std_est, tuple(model.param_names),
+                                res_rms, tscale, info)
+
+
+# ------------------------------------------------------------------ physical consistency
+def _upper_chol(j: np.ndarray) -> np.ndarray:
+    """Upper-triangular U with U U^T = j (j symmetric positive definite; jittered if not)."""
+    p = np.eye(j.shape[0])[::-1]
+    jj = p @ j @ p
+    scale = max(float(np.trace(j)), 1e-9)
+    for jitter in (0.0, 1e-9, 1e-6, 1e-3):
+        try:
+            low = np.linalg.cholesky(jj + jitter * scale * np.eye(j.shape[0]))
+            return p @ low @ p
+        except np.linalg.LinAlgError:
+            continue
+    return np.sqrt(scale) * np.eye(j.shape[0])  # pragma: no cover - only for nonsensical nominal values
+
+
+_TRIU = np.triu_indices(4)
+
+
+def _link_phi(pi10: np.ndarray) -> np.ndarray:
+    m, h = pi10[0], pi10[1:4]
+    io = np.array([[pi10[4], pi10[5], pi10[6]], [pi10[5], pi10[7], pi10[8]], [pi10[6], pi10[8], pi10[9]]])
+    sigma = 0.5 * np.trace(io) * np.eye(3) - io
+    jm = np.zeros((4, 4))
+    jm[:3, :3], jm[:3, 3], jm[3, :3], jm[3, 3] = sigma, h, h, m
+    u = _upper_chol(jm)
+    d = np.diag(u).copy()
+    u[np.diag_indices(4)] = np.log(np.maximum(d, 1e-12))
+    return u[_TRIU]
+
+
+def _link_pi(phi10: np.ndarray) -> np.ndarray:
+    u = np.zeros((4, 4), dtype=phi10.dtype)
+    u[_TRIU] = phi10
+    u[np.diag_indices(4)] = np.exp(np.diag(u))
+    jm = u @ u.T                        # pseudo-inertia, positive definite by construction
+    sigma, h, m = jm[:3, :3], jm[:3, 3], jm[3, 3]
+    io = np.trace(sigma) * np.eye(3) - sigma
+    return np.array([m, *h, io[0, 0], io[0, 1], io[0, 2], io[1, 1], io[1, 2], io[2, 2]], dtype=phi10.dtype)
+
+
+def _base_phi(pi5: np.ndarray) -> np.ndarray:
+    m = max(pi5[0], 1e-12)
+    cx, cy = pi5[1] / m, pi5[2] / m
+    iyaw = max(pi5[3] - m * (cx * cx + cy * cy), 1e-12)
+    return np.array([np.log(m), cx, cy, np.log(iyaw), np.sqrt(max(pi5[4], 0.0))])
+
+
+def _base_pi(phi5: np.ndarray) -> np.ndarray:
+    m, cx, cy = np.exp(phi5[0]), phi5[1], phi5[2]
+    return np.array([m, m * cx, m * cy, np.exp(phi5[3]) + m * (cx * cx + cy * cy), phi5[4] ** 2],
+                    dtype=phi5.dtype)
+
+
+def _to_pi(phi: np.ndarray, n_links: int) -> np.ndarray:
+    return np.concatenate([_base_pi(phi[:5])] + [_link_pi(phi[5 + 10 * i:15 + 10 * i]) for i in range(n_links)])
+
+
+def _to_phi(pi: np.ndarray, n_links: int) -> np.ndarray:
+    return np.concatenate([_base_phi(pi[:5])] + [_link_phi(pi[5 + 10 * i:15 + 10 * i]) for i in range(n_links)])
+
+
+def physical_parameters(model: Any, estimate: np.ndarray, r_factor: np.ndarray, *,
+                        regularization: float = 1e-5) -> tuple[np.ndarray, dict]:
+    """A physically consistent standard parameter vector whose minimal image fits the data.
+
+    Each link is parametrized by the log-Cholesky factor of its 4x4 pseudo-inertia
+    J = [[Sigma, h], [h^T, m]] (Sigma the second moment about the link-frame origin),
+    J = U U^T with U upper triangular and exp on its diagonal, so every value of the 10
+    free numbers is a realizable rigid body: m > 0, inertia about the CoM positive definite
+    and satisfying the triangle inequalities. The base has log-mass, free CoM (x, y),
+    log-yaw inertia about the CoM and Iw = w^2 >= 0. ``scipy.optimize.least_squares``
+    minimizes ||R (T pi(phi) - theta_hat)||^2 + (rho sigma_min(R))^2 ||phi - phi_0||^2, where R is the
+    triangular factor of the weighted stacked regressor (so the first term equals the
+    weighted data misfit up to a constant) and phi_0 the nominal robot's values; the small
+    second term only fixes the directions the data do not determine.
+
+    Parameters
+    ----------
+    model : Model
+        Geometry, the minimal set T and the nominal standard parameters.
+    estimate : (n_min,) ndarray
+        Minimal-parameter estimate theta_hat.
+    r_factor : (n_min, n_min) ndarray
+        Upper-triangular factor R of the weighted stacked regressor.
+    regularization : float
+        rho.
+
+    Returns
+    -------
+    pi : (n_p,) ndarray
+        Standard parameters, ``Model.parameter_vector()`` order.
+    info : dict
+        Solver status, cost and the mapped-back misfit.
+    """
+    from scipy.optimize import least_squares
+
+    nl = model.robot.n_links
+    t_map = model.parameter_set("minimal").T
+    phi0 = _to_phi(model.parameter_vector(), nl)
+    rnorm = float(np.linalg.norm(r_factor, 2))
+    smin = float(np.linalg.svd(r_factor, compute_uv=False).min())
+    rho = float(regularization) * smin        # relative to the least-determined identified direction
+    scale_r = r_factor / max(rnorm, 1e-300)   # well-scaled residuals; the optimum does not change
+
+    def fun(phi: np.ndarray) -> np.ndarray:
+        th = t_map @ _to_pi(phi, nl)
+        return np.concatenate([scale_r @ (th - estimate), (rho / max(rnorm, 1e-300)) * (phi - phi0)])
+
+    n_phi = phi0.size
+    reg_j = (rho / max(rnorm, 1e-300)) * np.eye(n_phi)
+
+    def jac(phi: np.ndarray) -> np.ndarray:  # complex-step derivative of the smooth map: exact to round-off
+        step = 1e-30
+        dpi = np.empty((model.n_p, n_phi))
+        for j in range(n_phi):
+            z = phi.astype(complex)
+            z[j] += 1j * step
+            dpi[:, j] = _to_pi(z, nl).imag / step
+        return np.vstack([scale_r @ t_map @ dpi, reg_j])
+
+    sol = least_squares(fun, phi0, jac=jac, method="trf", x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=None,
+                        max_nfev=300)
+    pi = _to_pi(sol.x, nl)
+    mapped = t_map @ pi
+    info = {"solver": "scipy.optimize.least_squares (trf, complex-step Jacobian), log-Cholesky pseudo-inertia",
+            "status": int(sol.status), "message": str(sol.message), "nfev": int(sol.nfev),
+            "mapped_minimal": mapped.tolist(),
+            "misfit_relative": float(np.linalg.norm(mapped - estimate) / max(np.linalg.norm(estimate), 1e-300))}
+    return pi, info
+
+
+def true_minimal(model: Any, robot: Mapping | Any) -> np.ndarray | None:
+    """The minimal parameters of ``robot`` in ``model``'s minimal set, or None if the geometry differs.
+
+    Parameters
+    ----------
+    model : Model
+        The identification model (geometry and minimal set).
+    robot : RobotSpec or dict
+        The robot that produced the data (e.g. a run's metadata ``robot``).
+
+    Returns
+    -------
+    (n_min,) ndarray or None
+        T pi_true in ``model``'s minimal set; None if the robot's geometry (or velocity
+        form) is not the model's, so that its minimal parameters would not be comparable.
+
+    Raises
+    ------
+    ValueError
+        If ``robot`` is a dict that is not a valid robot description.
+    """
+    from mobman.model.derive import parameter_values
+    from mobman.model.model import _geometry_key
+    from mobman.robot import RobotSpec
+
+    spec = robot if isinstance(robot, RobotSpec) else RobotSpec.from_dict(robot)
+    if spec.nq != model.nq or _geometry_key(spec, model.velocities) != model.key:
+        return None
+    return model.parameter_set("minimal").from_standard(parameter_values(spec))
