@@ -501,3 +501,33 @@ def test_robust_options_with_the_seed_kinematic_level_per_call(parameter_set):
         t = float(rng.uniform(0, 3))
         worst = max(worst, _rel(loop.rhs(t, x), rhs(t, x)))
     assert worst <= 1e-12
+
+
+def test_bit_for_bit_whether_compiled_here_or_loaded(tmp_path):
+    """A run in the process that first compiled its loop equals, bit for bit, the same run in
+    a later process that loads the cached code (numba's freshly compiled and cached machine
+    code differ in the last bits, which RK45 turns into another step sequence: 90,398 against
+    90,410 evaluations for this run before the loop was compiled in a child process)."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import sys, warnings, numpy as np\n"
+        "warnings.simplefilter('ignore')\n"
+        "from mobman.scenarios import load_scenario\n"
+        "from mobman.runner import run_scenario\n"
+        "s = load_scenario('case1-z1').with_overrides({'robot.overrides.m2': 3.3, 'robot.overrides.I2': 1.17})\n"
+        "r, _ = run_scenario(s, None, controller='improved')\n"
+        "assert r.metadata['backend'] == 'fast', r.metadata['backend']\n"
+        "np.savez(sys.argv[1], q=r.q, eta=r.eta, p=r.p_hat, nfev=r.nfev)\n")
+    env = {**os.environ, "MOBMAN_CACHE": str(tmp_path / "cache"), "MOBMAN_FAST": "1"}
+    for name in ("first", "second"):
+        proc = subprocess.run([sys.executable, str(script), str(tmp_path / f"{name}.npz")], env=env,
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    a, b = np.load(tmp_path / "first.npz"), np.load(tmp_path / "second.npz")
+    assert int(a["nfev"]) == int(b["nfev"])
+    for k in ("q", "eta", "p"):
+        assert np.array_equal(a[k], b[k]), k

@@ -1346,6 +1346,49 @@ def load_loop(plan: Plan):
             t0 = time.perf_counter()
             atomic_write_text(path, generate_source(plan))
             log.info("generated fast loop %s in %.2f s", key, time.perf_counter() - t0)
-        mod = codegen.load_module(path, f"mobman_fast_loop_{key}")
+        name = f"mobman_fast_loop_{key}"
+        if not _cfuncs_cached(path):
+            compile_in_child(path, name)
+        mod = codegen.load_module(path, name)
         _LOADED[key] = mod
         return mod
+
+
+def _cfuncs_cached(path: Path) -> bool:
+    """True if numba's cache beside the loop module ``path`` holds both first-class functions."""
+    cache = path.parent / "__pycache__"
+    return all(any(cache.glob(f"{path.stem}.{name}-*.nbi")) for name in ("_rhs_c", "_output_c"))
+
+
+def compile_in_child(path: Path, name: str) -> bool:
+    """Compile the loop module at ``path`` (imported as ``name``, as this process will: numba's
+    cache records the module's name) into numba's on-disk cache in a child process.
+
+    numba's machine code for these functions differs in the last bits between a process
+    that compiled it and one that loaded it from the cache (measured: the improved
+    controller's case1-z1 run takes 90,398 right-hand-side evaluations with freshly
+    compiled code, 90,410 with the cached code of the same source; with the callees cached
+    but the first-class functions compiled afresh, 90,206), and an adaptive integrator turns
+    that into another step sequence. Compiling in a throw-away child means every process,
+    the first one included, runs the same cached code: a run gives the same numbers whether
+    its loop was compiled today or loaded.
+
+    Returns
+    -------
+    bool
+        False if the child failed (this process then compiles in-process, as before).
+    """
+    import subprocess
+    import sys
+
+    # a plain subprocess, not multiprocessing: Dask workers are daemonic and may not fork children
+    code = ("import sys; from pathlib import Path; from mobman.model import codegen; "
+            "codegen.load_module(Path(sys.argv[1]), sys.argv[2]).make_cfuncs()")
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", code, str(path), name], capture_output=True, text=True)
+    if proc.returncode != 0:
+        log.warning("fast path: compiling %s in a child process failed (%s); compiling here",
+                    path.parent.name, (proc.stderr.strip().splitlines() or ["?"])[-1])
+        return False
+    log.info("compiled fast loop %s in a child process in %.1f s", path.parent.name, time.perf_counter() - t0)
+    return True
