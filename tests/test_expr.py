@@ -141,3 +141,13 @@ def test_constants_fold_in_floating_point_and_stay_bounded():
         expr.parse("((9**9)**9)**3", "f")
     assert float(expr.parse("2**10", "f")) == 1024.0
     assert np.isclose(float(expr.parse("0.05 + 1", "f")), 1.05)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("__import__(chr(111)+chr(115)).system(chr(108)+chr(115))", "attribute access ('.system')"),
+    ("(lambda)(t)", "cannot parse"), ("sin(t)(t)", "calling an expression"),
+])
+def test_call_refusals_say_what(text, needle):
+    with pytest.raises(ValueError) as info:
+        expr.parse(text, "reference.ee_z")
+    assert needle in str(info.value), str(info.value)

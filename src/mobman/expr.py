@@ -168,9 +168,11 @@ class _Builder:
             return self.fold(op, self.build(node.left, depth), self.build(node.right, depth + 1))
         if isinstance(node, ast.Call):
             fn = node.func
+            if isinstance(fn, ast.Attribute):
+                raise _err(self.field, f"attribute access ('.{fn.attr}') is not allowed ({_HELP})")
             if not isinstance(fn, ast.Name) or fn.id not in FUNCTIONS:
-                name = fn.id if isinstance(fn, ast.Name) else type(fn).__name__.lower()
-                raise _err(self.field, f"function {name!r} is not allowed ({_HELP})")
+                what = f"function {fn.id!r}" if isinstance(fn, ast.Name) else "calling an expression"
+                raise _err(self.field, f"{what} is not allowed ({_HELP})")
             if node.keywords:
                 raise _err(self.field, f"{fn.id}: keyword arguments are not allowed")
             func, arity = FUNCTIONS[fn.id]
