@@ -105,7 +105,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from mobman.robot import RobotSpec
+from mobman.robot import RobotSpec, _scalar
 
 __all__ = ["MassSplit", "MjcfOptions", "equivalent_robot", "mass_split", "robot_to_mjcf"]
 
@@ -124,21 +124,8 @@ _XML_INVALID = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff\ud800-\udfff]
 # ----------------------------------------------------------------- validation
 def _number(value: Any, name: str, errors: list[str], *, positive: bool = False,
             nonnegative: bool = False) -> float:
-    if isinstance(value, bool):
-        errors.append(f"{name}: expected a number, got {value!r}")
-        return 0.0
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        errors.append(f"{name}: expected a number, got {value!r}")
-        return 0.0
-    if not math.isfinite(x):
-        errors.append(f"{name}: expected a finite number, got {value!r}")
-    elif positive and not x > 0:
-        errors.append(f"{name}: expected a positive number, got {value!r}")
-    elif nonnegative and x < 0:
-        errors.append(f"{name}: expected a non-negative number, got {value!r}")
-    return x
+    """A number (not a boolean or a string) as robot.py checks one, with the same messages."""
+    return _scalar(value, name, errors, positive=positive, nonnegative=nonnegative)
 
 
 def _numbers(value: Any, name: str, lengths: tuple[int, ...], errors: list[str]) -> tuple[float, ...]:
