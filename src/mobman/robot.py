@@ -20,7 +20,7 @@ import hashlib
 import json
 import math
 import numbers
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -426,8 +426,14 @@ class RobotSpec:
         atomic_write_text(Path(path), self.to_toml())
 
     @classmethod
-    def load(cls, path: str | Path) -> "RobotSpec":
+    def load(cls, path: str | Path, *, what: str = "robot file") -> "RobotSpec":
         """Load a description from a TOML file.
+
+        Parameters
+        ----------
+        path : path
+        what : str
+            How errors name the file's origin (e.g. ``"robot.file"`` for a scenario's field).
 
         Raises
         ------
@@ -436,11 +442,11 @@ class RobotSpec:
         """
         from mobman._io import read_text_file
 
-        text = read_text_file(path, "robot file")
+        text = read_text_file(path, what)
         try:
             return cls.from_toml(text)
         except ValueError as exc:
-            raise ValueError(f"robot file {path}: {exc}") from None
+            raise ValueError(f"{what} {path}: {exc}") from None
 
     def replace(self, **changes: Any) -> "RobotSpec":
         """Return a copy with some top-level fields changed (validated again)."""

@@ -8,9 +8,9 @@ from mobman.identify.core import (
     IdentificationResult,
     identify,
     load_data,
-    physical_parameters,
     true_minimal,
 )
+from mobman.identify.physical import physical_parameters
 
 __all__ = ["IdentificationData", "IdentificationResult", "identify", "load_data", "physical_parameters",
            "true_minimal"]

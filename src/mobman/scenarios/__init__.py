@@ -22,9 +22,6 @@ __all__ = ["Scenario", "load_scenario", "list_scenarios", "CONTROLLER_KINDS"]
 from mobman._io import parse_toml, read_text_file
 from mobman.scenarios.schema import CONTROLLER_KINDS, check_scenario
 
-MAX_SAMPLES = 2_000_000
-"""Largest number of output samples t_final / dt of a run."""
-
 
 def _builtin_dir():
     return resources.files("mobman.scenarios")
@@ -89,12 +86,7 @@ class Scenario:
             return robots.get(r["preset"], **r.get("overrides", {}))
         if "file" in r:
             path = Path(self.source).parent / r["file"] if not str(self.source).startswith("<") else Path(r["file"])
-            text = read_text_file(path, "robot.file")
-            try:
-                return RobotSpec.from_dict(parse_toml(text, f"robot.file {path}"))
-            except ValueError as exc:
-                msg = str(exc)
-                raise ValueError(msg if msg.startswith("robot.file") else f"robot.file {path}: {msg}") from None
+            return RobotSpec.load(path, what="robot.file")
         try:
             return RobotSpec.from_dict(r["spec"])
         except ValueError as exc:
@@ -124,7 +116,7 @@ class Scenario:
         from mobman.control import AdaptiveController, BacksteppingKinematic, ComputedTorqueController
         from mobman.control import KnownParameterController
 
-        plant, reference, kwargs = self._common("sim")
+        plant, reference, kwargs = self._common()
         c = dict(self.data["controller"])
         kind = c.pop("kind")
         ref = self.data["reference"]
@@ -158,7 +150,7 @@ class Scenario:
                                                 Ki=c.pop("Ki", 0.0))
         return plant, ctrl, reference, kwargs
 
-    def _common(self, table: str, sim_extra: Mapping[str, Any] | None = None):
+    def _common(self, sim_extra: Mapping[str, Any] | None = None):
         """(plant, reference, simulate() keyword arguments), checked against the robot."""
         from mobman.model import Model
         from mobman.reference import Reference
@@ -205,7 +197,7 @@ class Scenario:
         imp = dict(self.data.get("improved") or {})
         if not imp:
             raise ValueError(f"scenario {self.name!r}: no [improved] table; --controller improved needs one")
-        plant, reference, kwargs = self._common("improved", imp.get("sim"))
+        plant, reference, kwargs = self._common(imp.get("sim"))
         kin_keys = ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max", "objective",
                     "k_objective", "joint_limits", "fd_step", "fd_order", "ramp")
         kin_kw = {k: imp[k] for k in kin_keys if k in imp}
@@ -282,6 +274,8 @@ def _p_hat0(value):
 
 
 def _validated(data: dict, source: str) -> Scenario:
+    from mobman.sim.arguments import MAX_SAMPLES   # the limit simulate() applies
+
     errors = check_scenario(data, max_samples=MAX_SAMPLES)
     if errors:
         from mobman.robot import join_errors

@@ -103,11 +103,10 @@ def _warm_batch(tasks: Sequence[Mapping[str, Any]]) -> None:
 def warm_cache(tasks: Sequence[Mapping[str, Any]]) -> None:
     """Compile the closed loops ``tasks`` need into the on-disk cache, in a child process.
 
-    numba's machine code compiled in a process can differ in the last bits from the same
-    code loaded from its cache (fused multiply-adds, operation order), and an adaptive
-    integrator turns that into a different step sequence. Compiling in a throw-away child
-    means every process that runs the sweep (this one for the serial executor, every
-    worker) loads the same cached code, so the table does not depend on the executor.
+    Every process runs a loop's cached machine code (:func:`mobman.fast.loopgen.load_loop`
+    compiles a new one in a child process first), so the table does not depend on the
+    executor; compiling ahead, once, keeps the workers from compiling the same loop side by
+    side (with ``--scheduler``, on every worker's machine).
 
     Parameters
     ----------
@@ -135,9 +134,10 @@ def _batches(tasks: list, size: int) -> list[list]:
 
 
 def _serial(tasks: list, **_: Any) -> Iterator[dict]:
-    # one child process, in run order: this process may hold freshly compiled code, which
-    # can differ in the last bits from the cached code every worker loads (warm_cache)
-    yield from _processes(tasks, workers=1, batch=1)
+    # in this process, in run order: every process runs the cached machine code of a loop
+    # (mobman.fast.loopgen compiles it in a child first), so this equals the workers' rows
+    for task in tasks:
+        yield run_task(task)
 
 
 def _processes(tasks: list, *, workers: int, batch: int, **_: Any) -> Iterator[dict]:
