@@ -125,7 +125,7 @@ def test_span_check_accepts_finite_and_disturbance_checked():
 
 def test_fast_path_source_has_no_user_text(tmp_path):
     """The compiled loop's reference lines are printed from the parsed expression."""
-    from mobman.fast.loopgen import _texpr
+    from mobman.fast.glue import _texpr
 
     src = _texpr("0.5*sin(2*t) + pi")
     assert "math.sin" in src and "math.pi" in src

@@ -476,8 +476,9 @@ def test_improved_plan_depends_on_structure_not_gains():
     assert make_plan(plant, c2, ref, p, eff).key == key
     _, c3, _, _ = _improved("robust", dict(w_speed=0.0))
     assert make_plan(plant, c3, ref, p, eff).key != key                       # a secondary row fewer
-    _, c4, _, _ = _improved("robust", None, dict(e_modification=True))
-    assert make_plan(plant, c4, ref, p, eff).key != key
+    # the robust options are run-time inputs of the one adaptation law: the same code serves them all
+    _, c4, _, _ = _improved("robust", None, dict(e_modification=True, sigma=0.0, dead_zone=0.0))
+    assert make_plan(plant, c4, ref, p, eff).key == key
     assert make_plan(plant, ctrl, ref, p, None).key != key
 
 
@@ -490,7 +491,7 @@ def test_robust_options_with_the_seed_kinematic_level_per_call(parameter_set):
                               parameter_set=parameter_set, sigma=0.3, e_modification=True, dead_zone=0.01,
                               bounds=bounds)
     loop = fast.get_loop(plant, ctrl, ref)
-    assert loop is not None and loop.plan.robust == (True, True, True, True)
+    assert loop is not None and loop.plan.kind == "adaptive"
     rhs = closed_loop_rhs(plant, ctrl, ref)
     rng = np.random.default_rng(7)
     x0 = _x0(plant, ctrl, kw)

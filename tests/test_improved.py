@@ -147,7 +147,7 @@ def test_feasibility_flags_thesis_cases_and_passes_a_feasible_reference(model):
 def test_effects_saturation_disturbance_and_noise():
     eff = Effects(disturbance=Disturbance(("5", "-5", "sin(t)", "0")), noise=SensorNoise(q_std=1e-2, eta_std=0.0, seed=4),
                   saturation=np.array([1.0, 1.0, 10.0, 10.0]))
-    sat, applied = eff.actuate(np.pi / 2, np.array([3.0, -0.5, -20.0, 2.0]))
+    sat, applied = eff.actuate(np.pi / 2, np.eye(4), np.array([3.0, -0.5, -20.0, 2.0]))
     np.testing.assert_allclose(sat, [1.0, -0.5, -10.0, 2.0])
     np.testing.assert_allclose(applied, [6.0, -5.5, -9.0, 2.0])
     ts = np.linspace(0, 200, 20001)

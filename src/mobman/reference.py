@@ -40,6 +40,12 @@ class RefSample:
     zeta_vel: np.ndarray
     zeta_acc: np.ndarray
 
+    def packed(self) -> np.ndarray:
+        """The sample as one array, the layout the compiled laws read:
+        [base_vel (2), base_acc (2), ee (3), ee_vel (3), ee_acc (3), zeta, zeta_vel, zeta_acc]."""
+        return np.concatenate([self.base_vel, self.base_acc, self.ee, self.ee_vel, self.ee_acc, self.zeta,
+                               self.zeta_vel, self.zeta_acc]).astype(float)
+
 
 @dataclass(frozen=True, kw_only=True)
 class Reference:

@@ -15,15 +15,140 @@ parameters, exact or mismatched. The map L is singular where sin(theta_b) = 0.
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
+import numpy as np
+from numba import njit
+
+from mobman import status as st
 from mobman.control.base import ControlOutput, as_gain_matrix
+from mobman.linalg import matrix_view, solve
 from mobman.model import Model
 from mobman.reference import RefSample
 
-__all__ = ["ComputedTorqueController"]
+__all__ = ["ComputedTorqueController", "computed_torque_reference", "computed_torque_output"]
 
 _EMPTY = np.zeros(0)
+
+
+# ---------------------------------------------------------------- the law (compiled, called from both paths)
+@njit(cache=True, inline="always")
+def computed_torque_reference(q: np.ndarray, eta: np.ndarray, R: np.ndarray, Wm: np.ndarray, Kz: np.ndarray,
+                              zeta: np.ndarray, r: np.ndarray, v: np.ndarray, a: np.ndarray,
+                              work: np.ndarray) -> int:
+    """First half of Eq. 4.5: the tracking errors and where the model is evaluated.
+
+    zeta = [y, theta_b, theta_1..], zeta_dot from eta = W L0 zeta_dot (L0 = diag(1/sin
+    theta_b, 1, ..)), e = zeta - zeta_d, r = e_dot + K_zeta e,
+    zeta_r_dot = zeta_d_dot - K_zeta e; the model is then evaluated at
+    v = L zeta_r_dot, a = L zeta_r_ddot + L_dot zeta_r_dot with L = W L0.
+
+    Parameters
+    ----------
+    q, eta : ndarray
+        The (measured) state.
+    R : ndarray
+        The packed reference sample (zeta rows after the first 13 entries).
+    Wm : (n, n) ndarray
+        The map of [v, omega, joint rates] to eta (the wheel map, or the identity).
+    Kz : (n, n) ndarray
+    zeta, r, v, a : (n,) ndarray
+        Output (zeta, r and the model's evaluation point).
+    work : (>= n * n + 4 n,) ndarray
+
+    Returns
+    -------
+    int
+        OK, ZETA_SINGULAR (sin theta_b = 0) or SINGULAR (W singular).
+    """
+    n = eta.shape[0]
+    s = math.sin(q[2])
+    if abs(s) < 1e-6:
+        return st.ZETA_SINGULAR
+    c = math.cos(q[2])
+    vw = work[:n]
+    zd = work[n:2 * n]
+    e = work[2 * n:3 * n]
+    ed = work[3 * n:4 * n]
+    scratch = work[4 * n:]
+    if solve(Wm, eta, vw, scratch, 0.0) != 0:     # [v, omega, joint rates]
+        return st.SINGULAR
+    zeta[0] = q[1]
+    for i in range(1, n):
+        zeta[i] = q[i + 1]
+    zd[0] = vw[0] * s
+    for i in range(1, n):
+        zd[i] = vw[i]
+    for i in range(n):
+        e[i] = zeta[i] - R[13 + i]
+        ed[i] = zd[i] - R[13 + n + i]
+    # zeta_r_dot (into zd's place after use), zeta_r_ddot and r
+    for i in range(n):
+        ke = 0.0
+        ked = 0.0
+        for j in range(n):
+            ke += Kz[i, j] * e[j]
+            ked += Kz[i, j] * ed[j]
+        r[i] = ed[i] + ke
+        vw[i] = R[13 + n + i] - ke          # zeta_r_dot
+        zd[i] = R[13 + 2 * n + i] - ked     # zeta_r_ddot
+    # L = W diag(1/s, 1, ..), L_dot = W diag(-c/s^2 theta_b_dot, 0, ..), theta_b_dot = zeta_dot[1]
+    ld = -c / (s * s) * (ed[1] + R[13 + n + 1])
+    for i in range(n):
+        acc_v = Wm[i, 0] * vw[0] / s
+        acc_a = Wm[i, 0] * (zd[0] / s + ld * vw[0])
+        for j in range(1, n):
+            acc_v += Wm[i, j] * vw[j]
+            acc_a += Wm[i, j] * zd[j]
+        v[i] = acc_v
+        a[i] = acc_a
+    return st.OK
+
+
+@njit(cache=True, inline="always")
+def computed_torque_output(q: np.ndarray, Wm: np.ndarray, tau_model: np.ndarray, r: np.ndarray,
+                           z: np.ndarray, Kp: np.ndarray, Ki: np.ndarray, integral: bool,
+                           tau_bar: np.ndarray, work: np.ndarray) -> int:
+    """Second half of Eq. 4.5: L^T tau_bar = L^T tau_model - Kp r - Ki z, solved for tau_bar.
+
+    Model compensation enters with a plus sign (ERRATA M2).
+
+    Parameters
+    ----------
+    q : ndarray
+    Wm : (n, n) ndarray
+    tau_model : (n,) ndarray
+        The model's Mbar a + Cbar v + Gbar at the point of :func:`computed_torque_reference`.
+    r, z : (n,) ndarray
+        The filtered error and the integral of r (read when ``integral``).
+    Kp, Ki : (n, n) ndarray
+    tau_bar : (n,) ndarray
+        Output.
+    work : (>= n * n + 3 n,) ndarray
+
+    Returns
+    -------
+    int
+        OK or SINGULAR.
+    """
+    n = r.shape[0]
+    s = math.sin(q[2])
+    u = work[:n]
+    Lt = matrix_view(work[n:], n, n)
+    scratch = work[n + n * n:]
+    for i in range(n):
+        for j in range(n):
+            Lt[i, j] = Wm[j, i] / s if i == 0 else Wm[j, i]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Lt[i, j] * tau_model[j] - Kp[i, j] * r[j]
+            if integral:
+                acc -= Ki[i, j] * z[j]
+        u[i] = acc
+    if solve(Lt, u, tau_bar, scratch, 0.0) != 0:
+        return st.SINGULAR
+    return st.OK
 
 
 class ComputedTorqueController:
@@ -58,16 +183,15 @@ class ComputedTorqueController:
         return {"kind": "computed_torque", "Kp": self.Kp.tolist(), "Kzeta": self.Kzeta.tolist(),
                 "Ki": self.Ki.tolist(), "zeta": "[y, theta_b, theta_1..theta_n]"}
 
-    def _L(self, q: np.ndarray, zeta_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        s, c = np.sin(q[2]), np.cos(q[2])
-        if abs(s) < 1e-6:
-            raise ValueError(f"computed torque: zeta map singular at theta_b = {q[2]:.6g} (sin theta_b = 0)")
-        n = self.model.n_eta
-        P = np.eye(n)
-        P[0, 0] = 1.0 / s
-        Pd = np.zeros((n, n))
-        Pd[0, 0] = -c / s ** 2 * zeta_dot[1]
-        return self._W @ P, self._W @ Pd
+    @property
+    def base_map(self) -> np.ndarray:
+        """W: eta = W [v, omega, joint rates] (the wheel map on the base block, or the identity)."""
+        return self._W.copy()
+
+    def law_inputs(self) -> dict[str, np.ndarray]:
+        """The run-time inputs of the compiled law (gains, map, the model's parameters), by name."""
+        return {"pc": self.model.parameter_vector(), "Kp": self.Kp, "Kz": self.Kzeta, "Ki": self.Ki, "Wc": self._W,
+                "integral": np.array([float(self.n_state > 0)])}
 
     @staticmethod
     def zeta_of(q: np.ndarray) -> np.ndarray:
@@ -78,21 +202,19 @@ class ComputedTorqueController:
         n = self.model.n_eta
         if ref.zeta.shape != (n,):
             raise ValueError(f"reference.zeta: expected {n} expressions, got {ref.zeta.shape[0]}")
-        zeta = self.zeta_of(q)
-        # zeta_dot from eta: y_dot = v sin theta_b, theta_b_dot = omega
-        s = np.sin(q[2])
-        vw = np.linalg.solve(self._W[:2, :2], eta[:2])
-        zeta_dot = np.concatenate([[vw[0] * s, vw[1]], eta[2:]])
-        L, L_dot = self._L(q, zeta_dot)
-        e = zeta - ref.zeta
-        e_dot = zeta_dot - ref.zeta_vel
-        zr_dot = ref.zeta_vel - self.Kzeta @ e
-        zr_ddot = ref.zeta_acc - self.Kzeta @ e_dot
-        r = e_dot + self.Kzeta @ e
-        mbar, cbar, gbar = self.model.reduced_dynamics(q, eta)
-        phi = L.T @ (mbar @ (L @ zr_ddot + L_dot @ zr_dot) + cbar @ (L @ zr_dot) + gbar)
-        u = phi - self.Kp @ r - (self.Ki @ z if self.n_state else 0.0)
-        tau_bar = np.linalg.solve(L.T, u)
+        q = np.ascontiguousarray(q, dtype=float)
+        eta = np.ascontiguousarray(eta, dtype=float)
+        zeta, r, v, a = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        work = np.zeros(2 * n * n + 6 * n)
+        code = computed_torque_reference(q, eta, ref.packed(), self._W, self.Kzeta, zeta, r, v, a, work)
+        if code == st.OK:
+            mbar, cbar, gbar = self.model.reduced_dynamics(q, eta)
+            tau_model = np.ascontiguousarray(mbar @ a + cbar @ v + gbar, dtype=float)
+            tau_bar = np.zeros(n)
+            code = computed_torque_output(q, self._W, tau_model, r, np.ascontiguousarray(z, dtype=float), self.Kp,
+                                          self.Ki, self.n_state > 0, tau_bar, work)
+        if code != st.OK:
+            raise st.error_of(code, theta_b=float(q[2]))
         z_dot = r if self.n_state else np.zeros(0)
         zeros = np.zeros(n)
         return ControlOutput(tau_bar, z_dot, zeros, zeros, zeta, ref.zeta)

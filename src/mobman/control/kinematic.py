@@ -12,19 +12,207 @@ the thesis's MATLAB code, ERRATA C5).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
+from mobman import status as st
+from mobman.linalg import matrix_view, rmatvec, solve, spd_solve
 from mobman.model import Model
 from mobman.reference import RefSample
 
-__all__ = ["BacksteppingKinematic", "TASK_ROWS", "inverse_and_derivative"]
+__all__ = ["BacksteppingKinematic", "TASK_ROWS", "INVERSES", "inverse_and_derivative", "task_velocity",
+           "dls_command", "exact_command", "pinv_command"]
 
 TASK_ROWS = ("x_dot", "y_dot", "x", "y", "z")
 INVERSES = ("exact", "pinv", "dls")
+#: Code of each inverse in compiled code (``inverse_code`` of the kinematic level).
+INVERSE_CODES = {"exact": 0, "pinv": 1, "dls": 2}
+
+
+# ---------------------------------------------------------------- the law (compiled, called from both paths)
+@njit(cache=True, inline="always")
+def task_velocity(R: np.ndarray, J: np.ndarray, pe: np.ndarray, eta: np.ndarray, gain: np.ndarray,
+                  base_rows: bool, ee_idx: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray) -> int:
+    """The task velocity nu and its derivative (the backstepping rows, ERRATA C3).
+
+    Base rows command the desired base velocity (feed-forward); end-effector rows command
+    p_dot_d + K (p_d - p), whose derivative is p_ddot_d + K (p_dot_d - p_dot) with
+    p_dot = J_ee eta.
+
+    Parameters
+    ----------
+    R : ndarray
+        The reference sample packed as :meth:`mobman.reference.RefSample.packed`.
+    J : (m, n_eta) ndarray
+        The task Jacobian, base rows first.
+    pe : (n_ee,) ndarray
+        The end-effector coordinates of the end-effector rows.
+    eta : (n_eta,) ndarray
+    gain : (n_ee,) ndarray
+        K per end-effector row.
+    base_rows : bool
+        Whether the first two rows are the base velocity rows.
+    ee_idx : (n_ee,) int ndarray
+        Coordinates (0 x, 1 y, 2 z) of the end-effector rows.
+    nu, nu_dot : (m,) ndarray
+        Output.
+
+    Returns
+    -------
+    int
+        OK, or REF_MISSING if a row has no reference.
+    """
+    row = 0
+    if base_rows:
+        for i in range(2):
+            nu[i] = R[i]
+            nu_dot[i] = R[2 + i]
+        row = 2
+    for a in range(ee_idx.shape[0]):
+        r = ee_idx[a]
+        j = row + a
+        p_dot = 0.0
+        for k in range(eta.shape[0]):
+            p_dot += J[j, k] * eta[k]
+        nu[j] = R[7 + r] + gain[a] * (R[4 + r] - pe[a])
+        nu_dot[j] = R[10 + r] + gain[a] * (R[7 + r] - p_dot)
+    for j in range(nu.shape[0]):
+        if not np.isfinite(nu[j]):
+            return st.REF_MISSING
+    return st.OK
+
+
+@njit(cache=True, inline="always")
+def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, damping: float,
+                eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
+    """eta_c = A nu and eta_c_dot = A_dot nu + A nu_dot, A = J^T (J J^T + k^2 I)^-1 (Eq. 3.22).
+
+    With S = J J^T + k^2 I and w = S^-1 nu: A_dot nu = J_dot^T w - J^T S^-1 S_dot w,
+    S_dot = J_dot J^T + J J_dot^T, so that
+    eta_c_dot = J_dot^T w + J^T S^-1 (nu_dot - J_dot J^T w - J J_dot^T w).
+
+    Parameters
+    ----------
+    J, J_dot : (m, n) ndarray
+    nu, nu_dot : (m,) ndarray
+    damping : float
+        k.
+    eta_c, eta_c_dot : (n,) ndarray
+        Output.
+    work : (>= m * m + 5 m + n,) ndarray
+        Scratch space.
+
+    Returns
+    -------
+    int
+        OK, or SINGULAR (k = 0 and J rank-deficient).
+    """
+    m, n = J.shape
+    S = matrix_view(work, m, m)
+    w = work[m * m:m * m + m]
+    w2 = work[m * m + m:m * m + 2 * m]
+    r = work[m * m + 2 * m:m * m + 3 * m]
+    u = work[m * m + 3 * m:m * m + 3 * m + n]
+    scratch = work[m * m + 3 * m + n:]
+    d2 = damping * damping
+    for a in range(m):
+        for b in range(m):
+            acc = d2 if a == b else 0.0
+            for k in range(n):
+                acc += J[a, k] * J[b, k]
+            S[a, b] = acc
+    if spd_solve(S, nu, w, scratch) != 0:
+        return st.SINGULAR
+    rmatvec(J, w, eta_c)
+    rmatvec(J_dot, w, u)
+    for a in range(m):
+        acc = nu_dot[a]
+        for k in range(n):
+            acc -= J_dot[a, k] * eta_c[k] + J[a, k] * u[k]
+        r[a] = acc
+    if spd_solve(S, r, w2, scratch) != 0:
+        return st.SINGULAR
+    rmatvec(J, w2, eta_c_dot)
+    for k in range(n):
+        eta_c_dot[k] += u[k]
+    return st.OK
+
+
+@njit(cache=True, inline="always")
+def exact_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray,
+                  eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
+    """eta_c = J^-1 nu and eta_c_dot = J^-1 (nu_dot - J_dot eta_c) for a square J.
+
+    Parameters
+    ----------
+    J, J_dot : (n, n) ndarray
+    nu, nu_dot, eta_c, eta_c_dot : (n,) ndarray
+    work : (>= n * n + 2 n,) ndarray
+
+    Returns
+    -------
+    int
+        OK, or EXACT_SINGULAR (a pivot below n eps max |J|).
+    """
+    n = J.shape[0]
+    r = work[:n]
+    scratch = work[n:]
+    tol = n * 2.220446049250313e-16
+    if solve(J, nu, eta_c, scratch, tol) != 0:
+        return st.EXACT_SINGULAR
+    for a in range(n):
+        acc = nu_dot[a]
+        for k in range(n):
+            acc -= J_dot[a, k] * eta_c[k]
+        r[a] = acc
+    solve(J, r, eta_c_dot, scratch, tol)
+    return st.OK
+
+
+@njit(cache=True)
+def pinv_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray,
+                 eta_c: np.ndarray, eta_c_dot: np.ndarray) -> int:
+    """eta_c = J^+ nu and eta_c_dot = d(J^+)/dt nu + J^+ nu_dot (Moore-Penrose, rcond 1e-10).
+
+    d(J^+)/dt = -P J_dot P + P P^T J_dot^T (I - J P) + (I - P J) J_dot^T P^T P (Golub and
+    Pereyra), valid where the rank is locally constant.
+
+    Returns
+    -------
+    int
+        OK.
+    """
+    m, n = J.shape
+    P = np.linalg.pinv(J, rcond=1e-10)
+    Pd = (-P @ J_dot @ P + P @ P.T @ J_dot.T @ (np.eye(m) - J @ P)
+          + (np.eye(n) - P @ J) @ J_dot.T @ P.T @ P)
+    eta_c[:] = P @ nu
+    eta_c_dot[:] = Pd @ nu + P @ nu_dot
+    return st.OK
+
+
+@njit(cache=True)
+def inverse_command(code: int, J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray,
+                    damping: float, eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
+    """The inverse of :data:`INVERSE_CODES` ``code`` applied to (nu, nu_dot); a status."""
+    if code == 0:
+        return exact_command(J, J_dot, nu, nu_dot, eta_c, eta_c_dot, work)
+    if code == 1:
+        return pinv_command(J, J_dot, nu, nu_dot, eta_c, eta_c_dot)
+    return dls_command(J, J_dot, nu, nu_dot, damping, eta_c, eta_c_dot, work)
+
+
+def work_size(m: int, n: int) -> int:
+    """Length of the scratch array the inverses need for an (m, n) task Jacobian."""
+    return m * m + 5 * m + 2 * n + max(m, n) ** 2 + 2 * max(m, n)
 
 
 def inverse_and_derivative(J: np.ndarray, J_dot: np.ndarray, method: str, damping: float = 0.0
                            ) -> tuple[np.ndarray, np.ndarray]:
-    """A generalized inverse of J and its exact time derivative.
+    """A generalized inverse of J and its exact time derivative, as matrices.
+
+    The columns are the law (:func:`dls_command`, :func:`exact_command`,
+    :func:`pinv_command`) applied to the unit vectors: column k of Jinv is the command for
+    nu = e_k, nu_dot = 0, and column k of Jinv_dot the derivative part of it.
 
     Parameters
     ----------
@@ -40,28 +228,25 @@ def inverse_and_derivative(J: np.ndarray, J_dot: np.ndarray, method: str, dampin
     -------
     Jinv, Jinv_dot : (n, m) ndarray
     """
+    J = np.ascontiguousarray(J, dtype=float)
+    J_dot = np.ascontiguousarray(J_dot, dtype=float)
     m, n = J.shape
-    if method == "exact":
-        if m != n:
-            raise ValueError(f"inverse: 'exact' needs a square task Jacobian, got {m}x{n}")
-        try:
-            inv = np.linalg.inv(J)
-        except np.linalg.LinAlgError:
-            raise ValueError("inverse: 'exact' inverse of a singular task Jacobian (rank "
-                             f"{np.linalg.matrix_rank(J)} < {m}); use 'dls' or 'pinv'") from None
-        return inv, -inv @ J_dot @ inv
-    if method == "dls":
-        S = J @ J.T + damping ** 2 * np.eye(m)
-        Si = np.linalg.inv(S)
-        A = J.T @ Si
-        S_dot = J_dot @ J.T + J @ J_dot.T
-        return A, J_dot.T @ Si - A @ S_dot @ Si
-    if method == "pinv":
-        P = np.linalg.pinv(J, rcond=1e-10)
-        Pd = (-P @ J_dot @ P + P @ P.T @ J_dot.T @ (np.eye(m) - J @ P)
-              + (np.eye(n) - P @ J) @ J_dot.T @ P.T @ P)
-        return P, Pd
-    raise ValueError(f"inverse: expected one of {', '.join(INVERSES)}, got {method!r}")
+    if method not in INVERSES:
+        raise ValueError(f"inverse: expected one of {', '.join(INVERSES)}, got {method!r}")
+    if method == "exact" and m != n:
+        raise ValueError(f"inverse: 'exact' needs a square task Jacobian, got {m}x{n}")
+    inv, inv_dot = np.zeros((n, m)), np.zeros((n, m))
+    work = np.zeros(work_size(m, n))
+    zero = np.zeros(m)
+    for k in range(m):
+        e = np.zeros(m)
+        e[k] = 1.0
+        ec, ecd = np.zeros(n), np.zeros(n)
+        code = inverse_command(INVERSE_CODES[method], J, J_dot, e, zero, float(damping), ec, ecd, work)
+        if code != st.OK:
+            raise st.error_of(code, J=J)
+        inv[:, k], inv_dot[:, k] = ec, ecd
+    return inv, inv_dot
 
 
 class BacksteppingKinematic:
@@ -104,7 +289,9 @@ class BacksteppingKinematic:
         if g.shape != (len(self.ee_rows),) or not np.all(np.isfinite(g)) or np.any(g < 0):
             raise ValueError(f"gain: expected a non-negative scalar or {len(self.ee_rows)} of them (one per "
                              f"end-effector row), got {np.asarray(gain).tolist()}")
-        self.gain = g
+        self.gain = np.ascontiguousarray(g, dtype=float)
+        self.ee_idx = np.array(self.ee_rows, dtype=np.int64)
+        self.inverse_code = INVERSE_CODES[inverse]
 
     def describe(self) -> dict:
         """Options, JSON-ready."""
@@ -123,24 +310,25 @@ class BacksteppingKinematic:
         if self.ee_rows:
             blocks.append(m.task_jacobian(q)[self.ee_rows])
             dblocks.append(m.task_jacobian_dot(q, eta)[self.ee_rows])
-        return np.vstack(blocks), np.vstack(dblocks)
+        return np.ascontiguousarray(np.vstack(blocks), dtype=float), np.ascontiguousarray(np.vstack(dblocks), dtype=float)
 
     def command(self, q: np.ndarray, eta: np.ndarray, ref: RefSample, t: float | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Commanded velocity eta_c and its exact time derivative eta_c_dot (``t`` unused)."""
         J, J_dot = self.task(q, eta)
-        nu, nu_dot = [], []
-        if self.base_rows:
-            nu.append(ref.base_vel)
-            nu_dot.append(ref.base_acc)
-        if self.ee_rows:
-            r = self.ee_rows
-            p = self.model.ee_position(q)[r]
-            p_dot = (self.model.task_jacobian(q) @ eta)[r]
-            nu.append(ref.ee_vel[r] + self.gain * (ref.ee[r] - p))
-            nu_dot.append(ref.ee_acc[r] + self.gain * (ref.ee_vel[r] - p_dot))
-        nu_v, nu_d = np.concatenate(nu), np.concatenate(nu_dot)
-        if not np.all(np.isfinite(nu_v)):
-            raise ValueError(f"reference: the task rows {list(self.rows)} need a reference for each row")
-        inv, inv_dot = inverse_and_derivative(J, J_dot, self.inverse, self.damping)
-        return inv @ nu_v, inv_dot @ nu_v + inv @ nu_d
+        m, n = J.shape
+        pe = np.ascontiguousarray(self.model.ee_position(q)[self.ee_rows], dtype=float)
+        nu, nu_dot = np.zeros(m), np.zeros(m)
+        eta = np.ascontiguousarray(eta, dtype=float)
+        code = task_velocity(ref.packed(), J, pe, eta, self.gain, bool(self.base_rows), self.ee_idx, nu, nu_dot)
+        if code == st.OK:
+            eta_c, eta_c_dot = np.zeros(n), np.zeros(n)
+            code = inverse_command(self.inverse_code, J, J_dot, nu, nu_dot, self.damping, eta_c, eta_c_dot,
+                                   np.zeros(work_size(m, n)))
+        if code != st.OK:
+            raise st.error_of(code, rows=self.rows, J=J)
+        return eta_c, eta_c_dot
+
+    def law_inputs(self) -> dict[str, np.ndarray]:
+        """The run-time inputs of the compiled law (gains), by name."""
+        return {"gain": self.gain.reshape(-1) if self.gain.size else np.zeros(1), "damp": np.array([self.damping])}

@@ -32,11 +32,243 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
+from mobman import status as st
+from mobman.linalg import jacobi_svd
 from mobman.model import Model
 from mobman.reference import Reference, RefSample
 
-__all__ = ["TaskPriorityKinematic", "damped_pinv"]
+__all__ = ["TaskPriorityKinematic", "damped_pinv", "variable_damping_pinv", "priority_velocity",
+           "joint_limit_gradient", "fd_stencil", "fd_combine"]
+
+OBJECTIVES = ("none", "manipulability", "joint_limits")
+
+
+# ---------------------------------------------------------------- the law (compiled, called from both paths)
+@njit(cache=True)
+def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv: np.ndarray,
+                          N: np.ndarray) -> float:
+    """Pseudo-inverse of J (m <= n, rank m) with variable damping and the null-space projector.
+
+    J = U diag(s) V^T; inv = V diag(s / (s^2 + lambda^2)) U^T with lambda^2 = 0 while
+    sigma_min >= epsilon and lambda_max^2 (1 - (sigma_min / epsilon)^2)^2 below;
+    N = I - V V^T. The SVD is a one-sided Jacobi SVD (exact to rounding for these small
+    matrices), LAPACK's where J is numerically rank-deficient (its singular directions are
+    ill-determined there).
+
+    Parameters
+    ----------
+    J : (m, n) ndarray
+    epsilon, lambda_max : float
+    inv : (n, m) ndarray
+        Output.
+    N : (n, n) ndarray
+        Output.
+
+    Returns
+    -------
+    float
+        sigma_min.
+    """
+    m, n = J.shape
+    G = np.empty((n, m))
+    for a in range(m):
+        for j in range(n):
+            G[j, a] = J[a, j]
+    U = np.empty((m, m))
+    sv = np.empty(m)
+    jacobi_svd(G, U, sv)
+    V = np.empty((n, m))
+    smin = sv.min() if m else 0.0
+    if smin > 1e-10 * sv.max():
+        for k in range(m):
+            for i in range(n):
+                V[i, k] = G[i, k] / sv[k]
+    else:
+        Ul, sl, Vt = np.linalg.svd(np.ascontiguousarray(J))
+        for k in range(m):
+            sv[k] = sl[k]
+            for a in range(m):
+                U[a, k] = Ul[a, k]
+            for i in range(n):
+                V[i, k] = Vt[k, i]
+        smin = sl[m - 1]
+    lam2 = 0.0
+    if smin < epsilon:
+        lam2 = lambda_max ** 2 * (1.0 - (smin / epsilon) ** 2) ** 2
+    for i in range(n):
+        for a in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += V[i, k] * (sv[k] / (sv[k] ** 2 + lam2)) * U[a, k]
+            inv[i, a] = acc
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(m):
+                acc += V[i, k] * V[j, k]
+            N[i, j] = (1.0 if i == j else 0.0) - acc
+    return smin
+
+
+@njit(cache=True)
+def joint_limit_gradient(q: np.ndarray, limits: np.ndarray, grad: np.ndarray) -> None:
+    """Gradient in eta-space of -sum ((q_i - mid_i) / span_i)^2 over the arm joints.
+
+    H^T g has only the arm entries, the arm block of H being the identity.
+
+    Parameters
+    ----------
+    q : (nq,) ndarray
+    limits : (nq - 3, 2) ndarray
+        (lo, hi) per arm joint.
+    grad : (n_eta,) ndarray
+        Output.
+    """
+    for i in range(grad.shape[0]):
+        grad[i] = 0.0
+    for i in range(limits.shape[0]):
+        lo = limits[i, 0]
+        hi = limits[i, 1]
+        grad[2 + i] = -2.0 * (q[3 + i] - (lo + hi) / 2) / (hi - lo) ** 2
+
+
+@njit(cache=True)
+def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R: np.ndarray,
+                      ee_idx: np.ndarray, K: float, K_theta: float, J2: np.ndarray, w: np.ndarray,
+                      keep: np.ndarray, epsilon: float, lambda_max: float, grad: np.ndarray, k_objective: float,
+                      ramp: float, out: np.ndarray) -> int:
+    """eta_c = f(q, t) of the task-priority level (see the module docstring).
+
+    Parameters
+    ----------
+    t : float
+    q : (nq,) ndarray
+    J1 : (m, n_eta) ndarray
+        The end-effector task rows at q.
+    pe : (m,) ndarray
+        Their end-effector coordinates.
+    R : ndarray
+        The packed reference sample at t.
+    ee_idx : (m,) int ndarray
+        Coordinates (0 x, 1 y, 2 z) of the rows.
+    K, K_theta : float
+        End-effector and heading gains.
+    J2 : (3, n_eta) ndarray
+        The weighted secondary rows (speed, heading, yaw).
+    w : (3,) ndarray
+        Their weights.
+    keep : (3,) bool ndarray
+        Which secondary rows are used (weight > 0).
+    epsilon, lambda_max : float
+        Variable damping of the primary inverse.
+    grad : (n_eta,) ndarray
+        Gradient of the tertiary objective (zeros for none).
+    k_objective : float
+    ramp : float
+        Soft start (0: off).
+    out : (n_eta,) ndarray
+        Output.
+
+    Returns
+    -------
+    int
+        OK, or REF_EE_MISSING.
+    """
+    m, n = J1.shape
+    nu1 = np.empty(m)
+    for a in range(m):
+        r = ee_idx[a]
+        nu1[a] = R[7 + r] + K * (R[4 + r] - pe[a])
+        if not math.isfinite(nu1[a]):
+            return st.REF_EE_MISSING
+    J1i = np.empty((n, m))
+    N1 = np.empty((n, n))
+    variable_damping_pinv(J1, epsilon, lambda_max, J1i, N1)
+    eta1 = J1i @ nu1
+    eta = eta1.copy()
+    proj = N1.copy()            # the projector the objective moves in
+    rows = np.zeros(3, dtype=np.bool_)
+    nu2 = np.zeros(3)
+    if keep[0] or keep[1] or keep[2]:
+        bv0, bv1, ba0, ba1 = R[0], R[1], R[2], R[3]
+        v_none = not (math.isfinite(bv0) and math.isfinite(bv1))
+        omega = 0.0
+        v_d = 0.0
+        if not v_none:
+            speed2 = bv0 * bv0 + bv1 * bv1
+            speed = math.sqrt(speed2)
+            if speed > 1e-9:
+                th_d = math.atan2(bv1, bv0)
+                th_d_dot = (bv0 * ba1 - bv1 * ba0) / speed2
+                dth = (th_d - q[2] + math.pi) % (2 * math.pi) - math.pi
+                omega = th_d_dot + K_theta * dth
+                v_d = speed * math.cos(dth)
+        nu2[0] = v_d * w[0]
+        nu2[1] = omega * w[1]
+        for r in range(3):
+            rows[r] = keep[r] and not (r == 0 and v_none)
+    nk = 0
+    for r in range(3):
+        if rows[r]:
+            nk += 1
+    if nk > 0:
+        J2k = np.empty((nk, n))
+        rr = np.empty(nk)
+        k = 0
+        for r in range(3):
+            if rows[r]:
+                J2k[k] = J2[r]
+                rr[k] = nu2[r]
+                k += 1
+        JN = J2k @ N1
+        # JN^+ (singular values below 1e-9 of the largest dropped) by the Jacobi SVD of JN^T
+        G2 = np.ascontiguousarray(JN.T)
+        R2 = np.empty((nk, nk))
+        s2 = np.empty(nk)
+        jacobi_svd(G2, R2, s2)
+        cut = 1e-9 * s2.max()
+        JNi = np.zeros((n, nk))
+        for k in range(nk):
+            if s2[k] > cut:
+                for i in range(n):
+                    vk = G2[i, k] / s2[k] / s2[k]
+                    for a in range(nk):
+                        JNi[i, a] += vk * R2[a, k]
+        eta = eta1 + N1 @ (JNi @ (rr - J2k @ eta1))
+        proj = N1 @ (np.eye(n) - JNi @ JN)
+    if k_objective > 0.0:
+        eta = eta + k_objective * (proj @ grad)
+    sc = 1.0
+    if ramp > 0.0 and t < ramp:
+        u = max(t, 0.0) / ramp
+        sc = u * u * (3.0 - 2.0 * u)
+    for i in range(n):
+        out[i] = sc * eta[i]
+    return st.OK
+
+
+def fd_stencil(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Shifts s_k (in steps h) and weights w_k of the central difference f'(0) = sum w_k f(s_k h) / h.
+
+    Order 2: (f(h) - f(-h)) / 2h; order 4: (-f(2h) + 8 f(h) - 8 f(-h) + f(-2h)) / 12h.
+    """
+    if order == 2:
+        return np.array([1.0, -1.0]), np.array([0.5, -0.5])
+    if order == 4:
+        return np.array([2.0, 1.0, -1.0, -2.0]), np.array([-1.0, 8.0, -8.0, 1.0]) / 12.0
+    raise ValueError(f"fd_order: expected 2 or 4, got {order!r}")
+
+
+@njit(cache=True)
+def fd_combine(F: np.ndarray, weights: np.ndarray, h: float, out: np.ndarray) -> None:
+    """out = sum_k weights[k] F[k] / h (the central difference of :func:`fd_stencil`)."""
+    for i in range(out.shape[0]):
+        acc = 0.0
+        for k in range(weights.shape[0]):
+            acc += weights[k] * F[k, i]
+        out[i] = acc / h
 
 
 def damped_pinv(J: np.ndarray, epsilon: float, lambda_max: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -56,21 +288,16 @@ def damped_pinv(J: np.ndarray, epsilon: float, lambda_max: float) -> tuple[np.nd
     N : (n, n) ndarray
         I - V_m V_m^T, the projector onto the null space of J (rank m assumed).
     sigma_min : float
+
+    See Also
+    --------
+    variable_damping_pinv : the law itself.
     """
-    U, s, Vt = np.linalg.svd(J, full_matrices=True)
-    m = J.shape[0]
-    smin = float(s[-1]) if s.size else 0.0
-    lam2 = 0.0
-    if smin < epsilon:
-        lam2 = lambda_max ** 2 * (1.0 - (smin / epsilon) ** 2) ** 2
-    inv = (Vt[:m].T * (s / (s ** 2 + lam2))) @ U.T
-    V = Vt[:m].T
-    N = np.eye(J.shape[1]) - V @ V.T
-    return inv, N, smin
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+    J = np.ascontiguousarray(J, dtype=float)
+    m, n = J.shape
+    inv, N = np.zeros((n, m)), np.zeros((n, n))
+    smin = variable_damping_pinv(J, float(epsilon), float(lambda_max), inv, N)
+    return inv, N, float(smin)
 
 
 class TaskPriorityKinematic:
@@ -117,7 +344,7 @@ class TaskPriorityKinematic:
         if len(rows) >= model.n_eta:
             raise ValueError(f"ee_rows: {len(rows)} rows leave no null space for the base task "
                              f"(n_eta = {model.n_eta})")
-        if objective not in ("none", "manipulability", "joint_limits"):
+        if objective not in OBJECTIVES:
             raise ValueError(f"objective: expected 'none', 'manipulability' or 'joint_limits', got {objective!r}")
         for name, val in (("K", K), ("K_theta", K_theta), ("w_speed", w_speed), ("w_heading", w_heading),
                           ("w_yaw", w_yaw), ("epsilon", epsilon), ("lambda_max", lambda_max),
@@ -132,8 +359,7 @@ class TaskPriorityKinematic:
         self.w = np.array([w_speed, w_heading, w_yaw], dtype=float)
         self.epsilon, self.lambda_max = float(epsilon), float(lambda_max)
         self.objective, self.k_objective = objective, float(k_objective)
-        if fd_order not in (2, 4):
-            raise ValueError(f"fd_order: expected 2 or 4, got {fd_order!r}")
+        self._shifts, self._weights = fd_stencil(fd_order)
         if fd_step is None:
             fd_step = 1e-5 if fd_order == 2 else 1e-3
         if not np.isfinite(fd_step) or fd_step <= 0:
@@ -148,14 +374,28 @@ class TaskPriorityKinematic:
         else:
             self.joint_limits = None
         n = model.n_eta
-        to_vw = model._to_vw
+        to_vw = model.to_vw
         J2 = np.zeros((3, n))
         J2[0, :2] = to_vw[0]
         J2[1, :2] = to_vw[1]
         J2[2, :2] = to_vw[1]
         J2[2, 2] = 1.0
-        self._J2 = self.w[:, None] * J2
+        self._J2 = np.ascontiguousarray(self.w[:, None] * J2)
         self._keep = self.w > 0
+        self.ee_idx = np.array(self.idx, dtype=np.int64)
+
+    @property
+    def secondary_jacobian(self) -> np.ndarray:
+        """The weighted secondary rows (forward speed, turn rate, arm world yaw rate) in eta."""
+        return self._J2.copy()
+
+    def law_inputs(self) -> dict[str, np.ndarray]:
+        """The run-time inputs of the compiled law (gains and options), by name."""
+        jl = np.zeros((max(self.model.nq - 3, 1), 2)) if self.joint_limits is None else self.joint_limits
+        return {"K": np.array([self.K]), "Kth": np.array([self.K_theta]), "w": self.w, "J2": self._J2,
+                "keep": self._keep.astype(float), "eps": np.array([self.epsilon]),
+                "lmax": np.array([self.lambda_max]), "kobj": np.array([self.k_objective]),
+                "ramp": np.array([self.ramp]), "fdh": np.array([self.fd_step]), "jl": jl}
 
     def describe(self) -> dict:
         """Options, JSON-ready."""
@@ -169,11 +409,9 @@ class TaskPriorityKinematic:
         """Gradient in eta-space of the tertiary objective (to be maximized)."""
         m = self.model
         if self.objective == "joint_limits":
-            lo, hi = self.joint_limits[:, 0], self.joint_limits[:, 1]
-            mid, span = (lo + hi) / 2, hi - lo
-            g = np.zeros(m.nq)
-            g[3:] = -2 * (q[3:] - mid) / span ** 2
-            return m.constraint_basis(q).T @ g
+            g = np.zeros(m.n_eta)
+            joint_limit_gradient(q, self.joint_limits, g)
+            return g
         # manipulability of the end-effector task, central differences in q
         def w(qq):
             J = m.task_jacobian(qq)[self.idx]
@@ -188,59 +426,29 @@ class TaskPriorityKinematic:
 
     def velocity(self, q: np.ndarray, t: float, ref: RefSample | None = None) -> np.ndarray:
         """eta_c = f(q, t)."""
-        if self.ramp > 0 and t < self.ramp:
-            u = max(t, 0.0) / self.ramp
-            return (u * u * (3.0 - 2.0 * u)) * self._velocity(q, t, ref)
-        return self._velocity(q, t, ref)
-
-    def _velocity(self, q: np.ndarray, t: float, ref: RefSample | None) -> np.ndarray:
         m = self.model
+        q = np.ascontiguousarray(q, dtype=float)
         if ref is None:
             ref = self.reference(t)
-        J1 = m.task_jacobian(q)[self.idx]
-        p = m.ee_position(q)[self.idx]
-        nu1 = ref.ee_vel[self.idx] + self.K * (ref.ee[self.idx] - p)
-        if not np.all(np.isfinite(nu1)):
-            raise ValueError(f"reference: the task rows {list(self.rows)} need ee references")
-        J1i, N1, _ = damped_pinv(J1, self.epsilon, self.lambda_max)
-        eta1 = J1i @ nu1
-        if not np.any(self._keep):
-            if self.objective != "none" and self.k_objective > 0:
-                eta1 = eta1 + self.k_objective * (N1 @ self._objective_grad(q))
-            return eta1
-        bv, ba = ref.base_vel, ref.base_acc
-        if np.all(np.isfinite(bv)):
-            speed2 = float(bv @ bv)
-            speed = math.sqrt(speed2)
-            if speed > 1e-9:
-                th_d = math.atan2(bv[1], bv[0])
-                th_d_dot = (bv[0] * ba[1] - bv[1] * ba[0]) / speed2
-                omega = th_d_dot + self.K_theta * _wrap(th_d - q[2])
-                v_d = speed * math.cos(_wrap(th_d - q[2]))
-            else:
-                omega, v_d = 0.0, 0.0
-        else:
-            omega, v_d = 0.0, None
-        nu2 = np.array([v_d if v_d is not None else 0.0, omega, 0.0]) * self.w
-        keep = self._keep.copy()
-        if v_d is None:
-            keep[0] = False
-        J2 = self._J2[keep]
-        nu2 = nu2[keep]
-        JN = J2 @ N1
-        JNi = np.linalg.pinv(JN, rcond=1e-9)
-        eta = eta1 + N1 @ (JNi @ (nu2 - J2 @ eta1))
+        J1 = np.ascontiguousarray(m.task_jacobian(q)[self.idx], dtype=float)
+        pe = np.ascontiguousarray(m.ee_position(q)[self.idx], dtype=float)
+        grad = np.zeros(m.n_eta)
         if self.objective != "none" and self.k_objective > 0:
-            N12 = N1 @ (np.eye(m.n_eta) - JNi @ JN)
-            eta = eta + self.k_objective * (N12 @ self._objective_grad(q))
-        return eta
+            grad = np.ascontiguousarray(self._objective_grad(q), dtype=float)
+        out = np.zeros(m.n_eta)
+        code = priority_velocity(float(t), q, J1, pe, ref.packed(), self.ee_idx, self.K, self.K_theta, self._J2,
+                                 self.w, self._keep, self.epsilon, self.lambda_max, grad, self.k_objective,
+                                 self.ramp, out)
+        if code != st.OK:
+            raise st.error_of(code, rows=self.rows)
+        return out
 
     def command(self, q: np.ndarray, eta: np.ndarray, ref: RefSample, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """eta_c and eta_c_dot (central difference along (H eta, 1))."""
+        """eta_c and eta_c_dot (the central difference of :func:`fd_stencil` along (H eta, 1))."""
         eta_c = self.velocity(q, t, ref)
         qd = self.model.constraint_basis(q) @ eta
         h = self.fd_step
-        f = lambda s: self.velocity(q + s * qd, t + s)  # noqa: E731
-        if self.fd_order == 2:
-            return eta_c, (f(h) - f(-h)) / (2 * h)
-        return eta_c, (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)
+        F = np.array([self.velocity(q + s * h * qd, t + s * h) for s in self._shifts])
+        eta_c_dot = np.zeros(eta_c.size)
+        fd_combine(F, self._weights, h, eta_c_dot)
+        return eta_c, eta_c_dot

@@ -50,9 +50,9 @@ class FastLoop:
     ----------
     plan : mobman.fast.loopgen.Plan
     module : module
-        The generated module: ``control``, ``rhs(t, x, P, W, out)``, ``rhs_packed(t, x, B)``
-        (see :meth:`packed`), ``output`` and ``make_cfuncs``; the integrators are in
-        :mod:`mobman.fast.kernels`.
+        The generated module (:mod:`mobman.fast.glue`): ``control``, ``rhs(t, x, P, W, out)``,
+        ``rhs_packed(t, x, B)`` (see :meth:`packed`), ``output`` and ``make_cfuncs``; the
+        integrators are in :mod:`mobman.fast.kernels`.
     P : ndarray
         Run-time inputs (parameters, gains, bound) for the objects it was built from.
     """
@@ -64,25 +64,14 @@ class FastLoop:
         self.module = module
         lay = json.loads(module.LAYOUT_JSON)
         self._P = lay["P"]
-        self._W = lay["W"]
+        self._Wlay = lay["W"]
         self.nx = plan.nq + plan.ne + plan.nz
         self.P = self.params(plant, controller, p_plant, bound, effects)
-        self.sat = np.full(plan.ne, np.inf)
-        if plan.effects and plan.effects[2]:
-            self.sat = np.asarray(effects.saturation, dtype=float).copy()
-        self.eff = 1 if plan.effects else 0
-        self.tovw = np.ascontiguousarray(plant._to_vw, dtype=float).ravel()
-        self.rd = np.array([plant.robot.base.wheel_radius, plant.robot.base.half_track], dtype=float)
         if not hasattr(module, "_mobman_cfuncs"):
             module._mobman_cfuncs = module.make_cfuncs()
         self.rhs_c, self.output_c = module._mobman_cfuncs
 
     # ---------------------------------------------------------------- arrays
-    def _put(self, arr: np.ndarray, name: str, value) -> None:
-        off, shape = self._P["slots"][name]
-        n = int(np.prod(shape))
-        arr[off:off + n] = np.asarray(value, dtype=float).ravel()
-
     def params(self, plant, controller, p_plant: np.ndarray, bound: float, effects=None) -> np.ndarray:
         """The run-time input array P.
 
@@ -90,7 +79,8 @@ class FastLoop:
         ----------
         plant : Model
         controller : object
-            The controller the plan was made for (its gains and options are read).
+            The controller the plan was made for (its public ``law_inputs()`` and its
+            kinematic level's are read).
         p_plant : ndarray
             The plant's parameters.
         bound : float
@@ -102,67 +92,21 @@ class FastLoop:
         -------
         ndarray
         """
+        from mobman.fast import loopgen
+
         P = np.zeros(self._P["size"])
-        put = self._put
-        put(P, "pp", p_plant)
-        put(P, "bound", bound)
-        put(P, "tovw", plant._to_vw)
-        put(P, "rd", [plant.robot.base.wheel_radius, plant.robot.base.half_track])
-        kind = self.plan.kind
-        if kind in ("adaptive", "known"):
-            kin = controller.kinematic
-            if self.plan.kin == "priority":
-                put(P, "K", kin.K)
-                put(P, "Kth", kin.K_theta)
-                put(P, "w", kin.w)
-                put(P, "J2", kin._J2)
-                put(P, "ktovw", kin.model._to_vw)
-                put(P, "eps", kin.epsilon)
-                put(P, "lmax", kin.lambda_max)
-                put(P, "kobj", kin.k_objective)
-                put(P, "ramp", kin.ramp)
-                put(P, "fdh", kin.fd_step)
-                if self.plan.prio[1] == "joint_limits":
-                    put(P, "jl", kin.joint_limits)
-            else:
-                if kin.ee_rows:
-                    put(P, "gain", kin.gain)
-                put(P, "damp", kin.damping)
-            put(P, "K1", controller.K1)
-            if kind == "adaptive":
-                put(P, "Gi", controller._Gamma_inv)
-                put(P, "adapt", 1.0 if controller.adapt else 0.0)
-                dz, sig, _, bnd = self.plan.robust
-                if dz:
-                    put(P, "dz", controller.dead_zone)
-                if sig:
-                    put(P, "sigma", controller.sigma)
-                    put(P, "p0", controller._p0)
-                if bnd:
-                    put(P, "lo", controller.bounds[0])
-                    put(P, "hi", controller.bounds[1])
-            else:
-                put(P, "pc", controller.model._p)
-        else:
-            put(P, "pc", controller.model._p)
-            put(P, "Kp", controller.Kp)
-            put(P, "Kz", controller.Kzeta)
-            put(P, "Ki", controller.Ki)
-            put(P, "Wc", controller._W)
-        if self.plan.effects:
-            _, comps, sat = self.plan.effects
-            if comps:
-                w, ph, amp, _ = effects.noise.tables(plant.nq, plant.n_eta)
-                put(P, "nw", w)
-                put(P, "nph", ph)
-                put(P, "namp", amp)
-            if sat:
-                put(P, "sat", effects.saturation)
+        values = {"pp": np.asarray(p_plant, dtype=float), "bound": np.array([bound], dtype=float),
+                  **loopgen.run_inputs(controller, effects, self.plan.effects, self.plan.nq, self.plan.ne)}
+        for name, (off, shape) in self._P["slots"].items():
+            v = values[name].ravel()
+            if v.size != int(np.prod(shape)):
+                raise ValueError(f"fast path: input {name!r} has {v.size} values, the loop expects {shape}")
+            P[off:off + v.size] = v
         return P
 
     def work(self) -> np.ndarray:
         """A fresh work array W."""
-        return np.zeros(self._W["size"])
+        return np.zeros(self._Wlay["size"])
 
     def packed(self, P: np.ndarray | None = None) -> np.ndarray:
         """[P, W, out] in one array for ``module.rhs_packed(t, x, B)`` (the cheapest call from
@@ -176,7 +120,7 @@ class FastLoop:
         x = np.ascontiguousarray(x, dtype=float)
         st = self.module.rhs(float(t), x, self.P if P is None else P, W, out)
         if st:
-            _raise(self, st, W[0], W[1], W[2], W)
+            _raise(self, st, W[0], W[1], W[2], W, x)
         return out
 
     def compile_all(self) -> None:
@@ -192,12 +136,7 @@ class FastLoop:
         kn.rk45_run(self.rhs_c, grid, 1e-3, np.ones(self.nx), 1e6, self.P, W, xs, info,
                     np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0, 0.0]), x.copy(), x.copy(), 0, np.zeros(3),
                     np.array([1.0, 1e-12, np.inf]))
-        z2 = np.zeros((2, self.plan.ne))
-        z3 = np.zeros((2, 3))
-        zz = np.zeros((2, self.plan.nzeta))
-        kn.assemble(self.output_c, grid, xs, 0, self.plan.nq, self.P, W, np.zeros(self.module.N_OUT), self.tovw,
-                    self.rd, z2, z2.copy(), z2.copy(), z2.copy(), z3, z3.copy(), np.zeros((2, 2)), np.zeros((2, 2)),
-                    zz, zz.copy(), np.zeros(2), self.sat, self.eff)
+        _assemble(self, grid, xs, self.P, W, n=0)
         kn.bench_rhs(self.rhs_c, 0, 0.0, x, self.P, W, np.empty(self.nx))
 
 
@@ -208,26 +147,18 @@ def _names(plan, idx: int) -> str:
     return f"{('q', 'eta', 'z')[part]}[{idx - off}]"
 
 
-def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray | None = None):
-    from mobman.fast import kernels as kn
+def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray | None = None,
+           x: np.ndarray | None = None):
+    from mobman import status
     from mobman.sim.simulate import Diverged
 
-    if st == kn.ST_DIVERGED:
+    if st == status.DIVERGED:
         raise Diverged(a, f"{_names(loop.plan, int(b))} = {c:.6g}")
-    if st == kn.ST_ZETA_SINGULAR:
-        raise ValueError(f"computed torque: zeta map singular at theta_b = {a:.6g} (sin theta_b = 0)")
-    if st == kn.ST_SINGULAR:
-        raise np.linalg.LinAlgError("Singular matrix")
-    if st == kn.ST_REF_MISSING:
-        raise ValueError(f"reference: the task rows {list(loop.plan.rows)} need a reference for each row")
-    if st == kn.ST_REF_EE_MISSING:
-        raise ValueError(f"reference: the task rows {list(loop.plan.rows)} need ee references")
-    if st == kn.ST_EXACT_SINGULAR:
-        m = loop.plan.m
-        off = loop._W["slots"]["J"][0]
-        rank = np.linalg.matrix_rank(W[off:off + m * m].reshape(m, m)) if W is not None else "?"
-        raise ValueError(f"inverse: 'exact' inverse of a singular task Jacobian (rank {rank} < {m}); use 'dls' or 'pinv'")
-    raise RuntimeError(f"fast path: unexpected status {st}")  # pragma: no cover
+    J = None
+    if st == status.EXACT_SINGULAR and W is not None:
+        off, shape = loop._Wlay["slots"]["J"]
+        J = W[off:off + int(np.prod(shape))].reshape(shape)
+    raise status.error_of(st, rows=loop.plan.rows, theta_b=a if x is None else float(x[2]), J=J)
 
 
 def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: str, max_nfev: int) -> str:
@@ -238,6 +169,8 @@ def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: st
     from mobman.sim.simulate import numeric_failure
 
     st, t = int(info[1]), float(info[5])
+    if st == kn.ST_ZETA_SINGULAR:
+        info[2] = W[0]   # the glue leaves theta_b in W[0]
     if st == kn.ST_DIVERGED:
         return f"diverged at t = {info[2]:.6g} s: {_names(loop.plan, int(info[3]))} = {info[4]:.6g}"
     if st == kn.ST_STEP_TOO_SMALL:
@@ -458,30 +391,28 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
     return res
 
 
-def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: np.ndarray):
+def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: np.ndarray, n: int | None = None):
+    """The SimResult of the states xs at times t (the controller re-evaluated at each sample)."""
+    from mobman.fast import kernels as kn
     from mobman.sim.result import SimResult
 
     plan = loop.plan
     nq, ne = plan.nq, plan.ne
-    N = t.size
-    q, eta, z = xs[:, :nq], xs[:, nq:nq + ne], xs[:, nq + ne:]
-    eta_c = np.zeros((N, ne))
-    eta_c_dot = np.zeros((N, ne))
-    tau_bar = np.zeros((N, ne))
-    tau = np.zeros((N, ne))
-    ee = np.zeros((N, 3))
-    ee_d = np.empty((N, 3))
-    bv = np.zeros((N, 2))
-    bv_d = np.empty((N, 2))
+    N = t.size if n is None else n
+    q, eta, z = xs[:N, :nq], xs[:N, nq:nq + ne], xs[:N, nq + ne:]
+    rows = max(N, 1)
+    eta_c, eta_c_dot, tau_bar, tau = (np.zeros((rows, ne)) for _ in range(4))
+    ee, ee_d = np.zeros((rows, 3)), np.empty((rows, 3))
+    bv, bv_d = np.zeros((rows, 2)), np.empty((rows, 2))
     nzeta = plan.nzeta
-    zeta = np.full((N, nzeta), np.nan)
-    zeta_d = np.full((N, nzeta), np.nan)
-    ok = np.zeros(N)
+    zeta = np.full((rows, nzeta), np.nan)
+    zeta_d = np.full((rows, nzeta), np.nan)
+    ok = np.zeros(rows)
     xs_c = np.ascontiguousarray(xs)
-    from mobman.fast import kernels as kn
-
-    kn.assemble(loop.output_c, t, xs_c, N, nq, P, W, np.zeros(loop.module.N_OUT), loop.tovw, loop.rd, eta_c,
-                eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d, zeta, zeta_d, ok, loop.sat, loop.eff)
+    kn.assemble(loop.output_c, t, xs_c, N, P, W, np.zeros(loop.module.N_OUT), eta_c, eta_c_dot, tau_bar, tau,
+                ee, ee_d, bv, bv_d, zeta, zeta_d, ok)
+    if n == 0:
+        return None
     if nzeta:
         good = np.flatnonzero(ok)
         if good.size == 0:
@@ -491,5 +422,5 @@ def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: n
             zz, zd = zeta[good].copy(), zeta_d[good].copy()
             zeta[:], zeta_d[:] = np.nan, np.nan
             zeta[:good.size], zeta_d[:good.size] = zz, zd
-    return SimResult(t=t, q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
+    return SimResult(t=t[:N], q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
                      ee=ee, ee_d=ee_d, base_vel=bv, base_vel_d=bv_d, zeta=zeta, zeta_d=zeta_d)

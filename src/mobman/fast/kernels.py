@@ -39,21 +39,24 @@ import numpy as np
 from numba import njit, types
 from scipy.integrate._ivp.rk import RK45 as _RK45
 
+from mobman import status as _st
+
 __all__ = ["RHS_SIG", "lu_factor", "lu_solve", "jacobi_svd", "check_state", "rk4_run", "rk45_run", "assemble",
            "bench_rhs", "ST_OK", "ST_DIVERGED", "ST_ZETA_SINGULAR", "ST_SINGULAR", "ST_STEP_TOO_SMALL",
            "ST_REF_MISSING", "ST_EXACT_SINGULAR", "ST_REF_EE_MISSING", "ST_MAX_NFEV", "ST_MIN_STEP", "N_INFO",
            "N_S", "N_LIM"]
 
-ST_OK = 0
-ST_DIVERGED = 1
-ST_ZETA_SINGULAR = 2
-ST_SINGULAR = 3
-ST_STEP_TOO_SMALL = 4
-ST_REF_MISSING = 5
-ST_EXACT_SINGULAR = 7
-ST_REF_EE_MISSING = 8
-ST_MAX_NFEV = 9
-ST_MIN_STEP = 10
+# the named codes of mobman.status (plain ints: numba freezes them as constants)
+ST_OK = _st.OK
+ST_DIVERGED = _st.DIVERGED
+ST_ZETA_SINGULAR = _st.ZETA_SINGULAR
+ST_SINGULAR = _st.SINGULAR
+ST_STEP_TOO_SMALL = _st.STEP_TOO_SMALL
+ST_REF_MISSING = _st.REF_MISSING
+ST_EXACT_SINGULAR = _st.EXACT_SINGULAR
+ST_REF_EE_MISSING = _st.REF_EE_MISSING
+ST_MAX_NFEV = _st.MAX_NFEV
+ST_MIN_STEP = _st.MIN_STEP
 
 #: Length of ``info`` = [nfev, status, a, b, c, t_stop].
 N_INFO = 6
@@ -71,114 +74,8 @@ RK_C = np.ascontiguousarray(_RK45.C, dtype=np.float64)
 RK_E = np.ascontiguousarray(_RK45.E, dtype=np.float64)
 RK_P = np.ascontiguousarray(_RK45.P, dtype=np.float64)
 
-# ---------------------------------------------------------------- linear algebra
-@njit(cache=True)
-def lu_factor(A, piv, n, tol):
-    """In-place LU with partial pivoting of A[:n, :n]; 1 if a pivot is <= tol in magnitude
-    (tol = 0: exactly zero, LAPACK's getrf criterion)."""
-    for k in range(n):
-        p = k
-        amax = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > amax:
-                amax = abs(A[i, k])
-                p = i
-        piv[k] = p
-        if abs(A[p, k]) <= tol:
-            return 1
-        if p != k:
-            for j in range(n):
-                tmp = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = tmp
-        for i in range(k + 1, n):
-            A[i, k] = A[i, k] / A[k, k]
-            f = A[i, k]
-            for j in range(k + 1, n):
-                A[i, j] -= f * A[k, j]
-    return 0
-
-
-@njit(cache=True)
-def lu_solve(A, piv, n, b):
-    """Solve with the factors of lu_factor, in place on b."""
-    for k in range(n):
-        p = int(piv[k])
-        if p != k:
-            tmp = b[k]
-            b[k] = b[p]
-            b[p] = tmp
-    for i in range(n):
-        acc = b[i]
-        for j in range(i):
-            acc -= A[i, j] * b[j]
-        b[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = b[i]
-        for j in range(i + 1, n):
-            acc -= A[i, j] * b[j]
-        b[i] = acc / A[i, i]
-
-
-@njit(cache=True)
-def jacobi_svd(G: np.ndarray, R: np.ndarray, sv: np.ndarray) -> None:
-    """One-sided (Hestenes) Jacobi SVD of a small matrix, in place.
-
-    A pair of columns is rotated until they are orthogonal to 1e-15 relative; a column
-    below 1e-15 of its partner's norm (rounding noise: below any rank cutoff) is left
-    alone.
-
-    Parameters
-    ----------
-    G : (n, k) ndarray, k <= n
-        The matrix; on return G R, with mutually orthogonal columns, so that
-        G_in = V diag(sv) R^T with V = G_out / sv.
-    R : (k, k) ndarray
-        Output: the accumulated rotation (orthogonal).
-    sv : (k,) ndarray
-        Output: the column norms of G R, the singular values (unsorted).
-    """
-    n, k = G.shape
-    for i in range(k):
-        for j in range(k):
-            R[i, j] = 1.0 if i == j else 0.0
-    for _ in range(60):
-        rotated = False
-        for p in range(k - 1):
-            for q in range(p + 1, k):
-                alpha = 0.0
-                beta = 0.0
-                gamma = 0.0
-                for i in range(n):
-                    alpha += G[i, p] * G[i, p]
-                    beta += G[i, q] * G[i, q]
-                    gamma += G[i, p] * G[i, q]
-                if gamma == 0.0 or abs(gamma) <= 1e-15 * math.sqrt(alpha * beta):
-                    continue
-                if min(alpha, beta) <= 1e-30 * max(alpha, beta):
-                    continue
-                rotated = True
-                zeta = (beta - alpha) / (2.0 * gamma)
-                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
-                c = 1.0 / math.sqrt(1.0 + t * t)
-                s = c * t
-                for i in range(n):
-                    gp = G[i, p]
-                    gq = G[i, q]
-                    G[i, p] = c * gp - s * gq
-                    G[i, q] = s * gp + c * gq
-                for i in range(k):
-                    rp = R[i, p]
-                    rq = R[i, q]
-                    R[i, p] = c * rp - s * rq
-                    R[i, q] = s * rp + c * rq
-        if not rotated:
-            break
-    for j in range(k):
-        acc = 0.0
-        for i in range(n):
-            acc += G[i, j] * G[i, j]
-        sv[j] = math.sqrt(acc)
+# ---------------------------------------------------------------- linear algebra (one implementation, mobman.linalg)
+from mobman.linalg import jacobi_svd, lu_factor, lu_solve  # noqa: E402,F401
 
 
 # ---------------------------------------------------------------- state check (simulate.state_check)
@@ -558,84 +455,36 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
 
 # ---------------------------------------------------------------- result assembly
 @njit(cache=True)
-def assemble(output, t, xs, n, nq, P, W, o, tovw, rd, eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d,
-             zeta, zeta_d, ok, sat, eff):
+def assemble(output, t, xs, n, P, W, o, eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d, zeta, zeta_d, ok):
     """What simulate._assemble computes, for the first n rows.
 
-    ``output(t, x, P, W, o)`` evaluates the controller and the plant's end effector into
-    o = [eta_c, eta_c_dot, tau_bar, zeta, ee, ref base_vel, ref ee, ref zeta] and returns
-    the controller's status (non-zero: the reference path's controller raised). With
-    effects (``eff`` non-zero) tau is the saturated actuator torque (limits ``sat``, inf
-    for none) and tau_bar = H^T B tau, as simulate._assemble records them.
+    ``output(t, x, P, W, o)`` evaluates the loop's glue at a sample into
+    o = [eta_c, eta_c_dot, tau_bar, tau, zeta, ee, base_vel, ref base_vel, ref ee, ref zeta]
+    and returns the controller's status; where it is non-zero (the Python path's
+    controller raised) the controller's columns are zero (zeta NaN) and the plant's and
+    the reference's are still filled.
     """
     ne = eta_c.shape[1]
     nzeta = zeta.shape[1]
-    o_ee = 3 * ne + nzeta
+    o_ee = 4 * ne + nzeta
     for k in range(n):
-        x = xs[k]
-        st = output(t[k], x, P, W, o)
+        st = output(t[k], xs[k], P, W, o)
         ok[k] = 1.0 if st == 0 else 0.0
         for i in range(ne):
-            if st == 0:
-                eta_c[k, i] = o[i]
-                eta_c_dot[k, i] = o[ne + i]
-                tau_bar[k, i] = o[2 * ne + i]
-            else:
-                eta_c[k, i] = 0.0
-                eta_c_dot[k, i] = 0.0
-                tau_bar[k, i] = 0.0
+            eta_c[k, i] = o[i] if st == 0 else 0.0
+            eta_c_dot[k, i] = o[ne + i] if st == 0 else 0.0
+            tau_bar[k, i] = o[2 * ne + i] if st == 0 else 0.0
+            tau[k, i] = o[3 * ne + i] if st == 0 else 0.0
         if st == 0:
             for i in range(nzeta):
-                zeta[k, i] = o[3 * ne + i]
-                zeta_d[k, i] = o[o_ee + 8 + i]
-        # tau = solve(H^T B, tau_bar): the base block [[a, b], [c, d]], the arm block identity
-        c_ = math.cos(x[2])
-        s_ = math.sin(x[2])
-        r_ = rd[0]
-        d_ = rd[1]
-        h00 = c_ * tovw[0]
-        h01 = c_ * tovw[1]
-        h10 = s_ * tovw[0]
-        h11 = s_ * tovw[1]
-        h20 = tovw[2]
-        h21 = tovw[3]
-        b00 = c_ / r_
-        b10 = s_ / r_
-        b20 = d_ / r_
-        a00 = h00 * b00 + h10 * b10 + h20 * b20
-        a01 = h00 * b00 + h10 * b10 - h20 * b20
-        a10 = h01 * b00 + h11 * b10 + h21 * b20
-        a11 = h01 * b00 + h11 * b10 - h21 * b20
-        r0 = tau_bar[k, 0]
-        r1 = tau_bar[k, 1]
-        o00 = a00
-        o01 = a01
-        o10 = a10
-        o11 = a11
-        if abs(a10) > abs(a00):
-            a00, a01, a10, a11 = a10, a11, a00, a01
-            r0, r1 = r1, r0
-        l10 = a10 / a00
-        u11 = a11 - l10 * a01
-        y1 = r1 - l10 * r0
-        tau[k, 1] = y1 / u11
-        tau[k, 0] = (r0 - a01 * tau[k, 1]) / a00
-        for i in range(2, ne):
-            tau[k, i] = tau_bar[k, i]
-        if eff != 0:
-            for i in range(ne):
-                tau[k, i] = min(max(tau[k, i], -sat[i]), sat[i])
-            tau_bar[k, 0] = o00 * tau[k, 0] + o01 * tau[k, 1]
-            tau_bar[k, 1] = o10 * tau[k, 0] + o11 * tau[k, 1]
-            for i in range(2, ne):
-                tau_bar[k, i] = tau[k, i]
+                zeta[k, i] = o[4 * ne + i]
+                zeta_d[k, i] = o[o_ee + 10 + i]
         for i in range(3):
             ee[k, i] = o[o_ee + i]
-            ee_d[k, i] = o[o_ee + 5 + i]
-        bv[k, 0] = h00 * x[nq] + h01 * x[nq + 1]
-        bv[k, 1] = h10 * x[nq] + h11 * x[nq + 1]
-        bv_d[k, 0] = o[o_ee + 3]
-        bv_d[k, 1] = o[o_ee + 4]
+            ee_d[k, i] = o[o_ee + 7 + i]
+        for i in range(2):
+            bv[k, i] = o[o_ee + 3 + i]
+            bv_d[k, i] = o[o_ee + 5 + i]
 
 
 # ---------------------------------------------------------------- benchmark

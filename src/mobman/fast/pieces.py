@@ -27,7 +27,8 @@ import symengine as se
 from mobman.fast.rnea import Chain
 from mobman.model.derive import SymbolicModel
 
-__all__ = ["Block", "dyn_block", "invdyn_block", "reg_block", "kin_block", "ee_block", "specialisation"]
+__all__ = ["Block", "dyn_block", "invdyn_block", "reg_block", "kin_block", "ee_block", "basis_block",
+           "specialisation"]
 
 
 @dataclass
@@ -295,3 +296,15 @@ def _cross3(a, b):
 def ee_block(sm: SymbolicModel) -> Block:
     """Input q; output out (3,): the end-effector position."""
     return _block(sm, {"q": sm.q}, list(sm.defs), [("out", (3,), list(sm.ee))], specialisation(sm, (), False))
+
+
+def basis_block(sm: SymbolicModel) -> Block:
+    """Input q; outputs H (nq, n_eta), the basis of the rolling constraint's null space, and
+    HB (n_eta, n_eta) = H^T B, the map of the actuator torques to the reduced input, both as
+    derived."""
+    H = sm.H
+    HB = sm.H.T * sm.B
+    nq, ne = sm.nq, sm.n_eta
+    outs = [("H", (nq, ne), [H[i, j] for i in range(nq) for j in range(ne)]),
+            ("HB", (ne, ne), [HB[i, j] for i in range(ne) for j in range(ne)])]
+    return _block(sm, {"q": sm.q}, [], outs, specialisation(sm, (), False))

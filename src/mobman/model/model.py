@@ -23,6 +23,7 @@ _PARTS = {
     "kin": ("ee_position", "joint_points", "ee_jacobian", "ee_jacobian_dot"),
     "dyn": ("mass_matrix", "coriolis_matrix", "gravity"),
     "regressor": ("regressor_full",),
+    "basis": ("constraint_basis", "constraint_basis_dot", "input_matrix"),
 }
 
 
@@ -75,6 +76,16 @@ def _sources(sm: SymbolicModel, part: str) -> list[str]:
         return [gen("regressor_full", [("q", q), ("qd", qd), ("u", u), ("z", z)], defs,
                     [O("Yq", (nq, npar), yq)],
                     "regressor_full(q, qd, u, z) -> (nq, n_p): columns d/dp of M u + C(q, qd) z + G.")]
+    if part == "basis":
+        HB = sm.H.T * sm.B
+        return [
+            gen("constraint_basis", [("q", q)], [], [O("H", (nq, ne), list(sm.H))],
+                "constraint_basis(q) -> (nq, n_eta): H(q), q_dot = H eta."),
+            gen("constraint_basis_dot", [("q", q), ("eta", sm.eta)], [], [O("Hd", (nq, ne), list(sm.H_dot))],
+                "constraint_basis_dot(q, eta) -> (nq, n_eta): dH/dt along q_dot = H eta."),
+            gen("input_matrix", [("q", q)], [], [O("B", (nq, ne), list(sm.B)), O("HB", (ne, ne), list(HB))],
+                "input_matrix(q) -> ((nq, n_eta), (n_eta, n_eta)): B(q) and H(q)^T B(q)."),
+        ]
     raise KeyError(part)  # pragma: no cover
 
 
@@ -237,37 +248,30 @@ class Model:
         return a
 
     def constraint_basis(self, q: Any) -> np.ndarray:
-        """H(q) with q_dot = H eta, spanning the null space of A(q), shape (nq, n_eta)."""
-        q = self._vec(q, "q", self.nq)
-        c, s = np.cos(q[2]), np.sin(q[2])
-        h = np.zeros((self.nq, self.n_eta))
-        h[:3, :2] = np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]]) @ self._to_vw
-        h[3:, 2:] = np.eye(self.nq - 3)
-        return h
+        """H(q) with q_dot = H eta, spanning the null space of A(q), shape (nq, n_eta) (derived)."""
+        return self._f("constraint_basis")(self._vec(q, "q", self.nq))
 
     def constraint_basis_dot(self, q: Any, eta: Any) -> np.ndarray:
-        """Time derivative of H(q) along q_dot = H eta, shape (nq, n_eta)."""
-        q = self._vec(q, "q", self.nq)
-        eta = self._vec(eta, "eta", self.n_eta)
-        c, s = np.cos(q[2]), np.sin(q[2])
-        th_dot = self._to_vw[1] @ eta[:2]
-        hd = np.zeros((self.nq, self.n_eta))
-        hd[:2, :2] = np.array([[-s, 0.0], [c, 0.0]]) @ self._to_vw * th_dot
-        return hd
+        """Time derivative of H(q) along q_dot = H eta, shape (nq, n_eta) (derived)."""
+        return self._f("constraint_basis_dot")(self._vec(q, "q", self.nq), self._vec(eta, "eta", self.n_eta))
 
     def input_matrix(self, q: Any) -> np.ndarray:
-        """B(q): generalized forces of [tau_R, tau_L, tau_1..tau_n], shape (nq, n_eta).
+        """B(q): generalized forces of [tau_R, tau_L, tau_1..tau_n], shape (nq, n_eta) (derived).
 
         H^T B maps the actuator torques to the reduced input tau_bar: the identity for
-        wheel-rate velocities, [[1/R, 1/R], [D/R, -D/R]] on the base block for (v, omega).
+        wheel-rate velocities, [[1/R, 1/R], [D/R, -D/R]] on the base block for (v, omega)
+        (:meth:`reduced_input_map`).
         """
-        q = self._vec(q, "q", self.nq)
-        R, D = self.robot.base.wheel_radius, self.robot.base.half_track
-        c, s = np.cos(q[2]), np.sin(q[2])
-        b = np.zeros((self.nq, self.n_eta))
-        b[:3, :2] = [[c / R, c / R], [s / R, s / R], [D / R, -D / R]]
-        b[3:, 2:] = np.eye(self.nq - 3)
-        return b
+        return self._f("input_matrix")(self._vec(q, "q", self.nq))[0]
+
+    def reduced_input_map(self, q: Any) -> np.ndarray:
+        """H(q)^T B(q), shape (n_eta, n_eta): tau_bar = H^T B tau (derived)."""
+        return self._f("input_matrix")(self._vec(q, "q", self.nq))[1]
+
+    @property
+    def to_vw(self) -> np.ndarray:
+        """The map of the base velocities in eta to (v, omega), (2, 2)."""
+        return self._to_vw.copy()
 
     def base_velocity(self, q: Any, eta: Any) -> np.ndarray:
         """(x_dot, y_dot) of the axle midpoint for velocities eta."""

@@ -10,11 +10,82 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+import math
+
 import numpy as np
+from numba import njit
 
 from mobman import expr as _expr
+from mobman import status as st
+from mobman.linalg import matvec, solve
 
-__all__ = ["Disturbance", "SensorNoise", "Effects"]
+__all__ = ["Disturbance", "SensorNoise", "Effects", "sensor_noise", "actuate"]
+
+
+# ---------------------------------------------------------------- the laws (compiled, called from both paths)
+@njit(cache=True, inline="always")
+def sensor_noise(t: float, x: np.ndarray, w: np.ndarray, ph: np.ndarray, amp: np.ndarray, xm: np.ndarray) -> None:
+    """What the sensors report: xm_i = x_i + a_i sum_k sin(w_ik t + phi_ik) on the first
+    ``amp.size`` entries (q and eta), the rest (the controller's own state) copied.
+
+    Parameters
+    ----------
+    t : float
+    x : ndarray
+        The true state.
+    w, ph : (n_channels, n_components) ndarray
+        Angular frequencies and phases (:meth:`SensorNoise.tables`).
+    amp : (n_channels,) ndarray
+        Amplitude per channel.
+    xm : ndarray
+        Output, the size of x.
+    """
+    nc, nk = w.shape
+    for i in range(nc):
+        acc = 0.0
+        for k in range(nk):
+            acc += amp[i] * math.sin(w[i, k] * t + ph[i, k])
+        xm[i] = x[i] + acc
+    for i in range(nc, x.shape[0]):
+        xm[i] = x[i]
+
+
+@njit(cache=True, inline="always")
+def actuate(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray, disturbance: np.ndarray,
+            tau: np.ndarray, tau_bar_applied: np.ndarray, work: np.ndarray) -> int:
+    """The actuators: tau = clip(solve(H^T B, tau_bar), -s, s) and what reaches the plant,
+    H^T B (tau + disturbance).
+
+    Parameters
+    ----------
+    HB : (n, n) ndarray
+        H^T B, the map of actuator torques to the reduced input.
+    tau_bar : (n,) ndarray
+        The controller's reduced input.
+    saturation : (n,) ndarray
+        Limits |tau_i| <= s_i (inf: none).
+    disturbance : (n,) ndarray
+        Torques added at the actuators after saturation.
+    tau : (n,) ndarray
+        Output: the saturated actuator torques.
+    tau_bar_applied : (n,) ndarray
+        Output: the reduced input reaching the plant.
+    work : (>= n * n + 2 n,) ndarray
+
+    Returns
+    -------
+    int
+        OK, or SINGULAR (H^T B singular).
+    """
+    n = tau_bar.shape[0]
+    if solve(HB, tau_bar, tau, work[n:], 0.0) != 0:
+        return st.SINGULAR
+    applied = work[0:n]
+    for i in range(n):
+        tau[i] = min(max(tau[i], -saturation[i]), saturation[i])
+        applied[i] = tau[i] + disturbance[i]
+    matvec(HB, applied, tau_bar_applied)
+    return st.OK
 
 
 def _compile_exprs(exprs, name: str):
@@ -141,15 +212,23 @@ class Effects:
         if self._tables is None:
             self._tables = self.noise.tables(q.size, eta.size)
         w, ph, amp, _ = self._tables
-        n = amp[:, None] * np.sin(w * t + ph)
-        s = n.sum(axis=1)
-        return q + s[:q.size], eta + s[q.size:]
+        x = np.concatenate([q, eta]).astype(float)
+        xm = np.empty_like(x)
+        sensor_noise(float(t), x, w, ph, amp, xm)
+        return xm[:q.size], xm[q.size:]
 
-    def actuate(self, t: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(saturated commanded torque, torque reaching the plant including disturbances)."""
-        sat = tau if self.saturation is None else np.clip(tau, -self.saturation, self.saturation)
-        applied = sat if self.disturbance is None else sat + self.disturbance(t)
-        return sat, applied
+    def actuate(self, t: float, HB: np.ndarray, tau_bar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(saturated actuator torques, reduced input reaching the plant) for the controller's
+        reduced input tau_bar (:func:`actuate`, the disturbance added after saturation)."""
+        n = tau_bar.size
+        sat = np.full(n, np.inf) if self.saturation is None else np.asarray(self.saturation, dtype=float)
+        dist = np.zeros(n) if self.disturbance is None else self.disturbance(t)
+        tau, applied = np.zeros(n), np.zeros(n)
+        code = actuate(np.ascontiguousarray(HB, dtype=float), np.ascontiguousarray(tau_bar, dtype=float), sat,
+                       dist, tau, applied, np.zeros(n * n + 2 * n))
+        if code != st.OK:
+            raise st.error_of(code)
+        return tau, applied
 
     def describe(self) -> dict:
         """JSON-ready description."""

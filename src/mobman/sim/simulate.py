@@ -24,6 +24,7 @@ import numpy as np
 
 from mobman.control.base import Controller
 from mobman.model import Model
+from mobman.plants.ode import ode_rhs
 from mobman.reference import Reference
 from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, _short, budget_of,  # noqa: F401
                                   check_arguments, default_max_nfev)
@@ -57,6 +58,9 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
     p = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
     check = state_check(nq, ne, bound)
 
+    nx = nq + ne + getattr(controller, "n_state", 0)
+    work = np.zeros(ne * (ne + 2) + 4)
+
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         if counter is not None:
             counter[0] += 1
@@ -68,11 +72,16 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
         else:
             qm, em = effects.measure(t, q, eta)
             out = controller(t, qm, em, z, reference(t))
-            hbt = plant.constraint_basis(q).T @ plant.input_matrix(q)
-            tau_bar = hbt @ effects.actuate(t, np.linalg.solve(hbt, out.tau_bar))[1]
+            tau_bar = effects.actuate(t, plant.reduced_input_map(q), out.tau_bar)[1]
         mbar, cbar, gbar = plant.reduced_dynamics(q, eta, p)
-        eta_dot = np.linalg.solve(mbar, tau_bar - cbar @ eta - gbar)
-        return np.concatenate([plant.constraint_basis(q) @ eta, eta_dot, out.z_dot])
+        eta = np.ascontiguousarray(eta, dtype=float)
+        xdot = np.empty(x.size if x.size == nx else nq + ne + np.size(out.z_dot))
+        code = ode_rhs(plant.constraint_basis(q), eta, mbar, np.ascontiguousarray(cbar @ eta + gbar, dtype=float),
+                       np.ascontiguousarray(tau_bar, dtype=float), np.ascontiguousarray(out.z_dot, dtype=float),
+                       xdot, work)
+        if code != 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        return xdot
 
     return rhs
 
@@ -437,13 +446,14 @@ def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.
             except (ValueError, np.linalg.LinAlgError, ArithmeticError):  # e.g. a singular map at the last state
                 out = None
             q_k, eta_k = xs[k, :nq], xs[k, nq:nq + ne]
-            hb = plant.input_matrix(q_k)
+            hb = plant.reduced_input_map(q_k)
             h = plant.constraint_basis(q_k)
             tb_k = out.tau_bar if out is not None else np.zeros(ne)
-            tau_k = np.linalg.solve(h.T @ hb, tb_k)
-            if effects is not None:
-                tau_k = effects.actuate(t[k], tau_k)[0]
-                tb_k = h.T @ hb @ tau_k
+            if effects is not None:   # the saturated actuator torques and what they give
+                tau_k = effects.actuate(t[k], hb, tb_k)[0]
+                tb_k = hb @ tau_k
+            else:
+                tau_k = Effects().actuate(t[k], hb, tb_k)[0]
             ee_k = plant.ee_position(q_k)
         except Diverged as exc:
             N, msg = k, str(exc)
