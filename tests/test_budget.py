@@ -260,7 +260,10 @@ def test_raise_in_the_result_assembly_keeps_the_samples_before(exc, status, star
 def test_overflow_prints_no_runtime_warning(recwarn):
     plant, ctrl, ref, kw = _case(t_final=0.5, method="RK4")     # case 1 on RK4 at 10 ms blows up
     r = simulate(plant, ctrl, ref, backend="reference", bound=np.inf, **kw)
-    assert r.status == "diverged" and ("= inf" in r.message or "= nan" in r.message)
+    # the state overflows (1e80 at t = 0.08 s); there Mbar is numerically singular (condition
+    # about 1e29) and the plant's LU meets an exactly zero pivot, or the state reaches inf
+    assert (r.status == "diverged" and ("= inf" in r.message or "= nan" in r.message)) or \
+        (r.status == "failed" and "singular matrix" in r.message)
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
 
 

@@ -431,7 +431,11 @@ def test_robust_options_and_effects_rk45_match_reference():
     # even a fresh compile and numba's cached code differ so) change the step sequences across
     # the switches (nfev within a few %), which bounds the agreement to about 4e-7 of scale,
     # against 1e-9 for the same run without them
+    # the projection zeroes p_hat_dot in a jump: at atol 1e-12 a step across the jump must
+    # shrink to about 1e-12 s before its error passes, so the default smallest step (1e-12
+    # relative) may stop the run where the steps happen to land; 1e-15 lets both paths pass
     plant, ctrl, ref, kw = _robust_active(rtol=1e-10, atol=1e-12)
+    kw["min_step"] = 1e-15
     a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
     _check_active(b, ctrl)
     _assert_same_run(a, b, 1e-6, nfev_tol=0.05)

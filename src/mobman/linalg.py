@@ -15,7 +15,8 @@ from numba import njit
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["unmanaged", "matrix_view", "lu_factor", "lu_solve", "spd_solve", "solve", "jacobi_svd", "matvec", "rmatvec"]
+__all__ = ["unmanaged", "matrix_view", "lu_factor", "lu_solve", "spd_solve", "solve", "jacobi_svd", "matvec", "rmatvec",
+           "matmul"]
 
 
 @intrinsic
@@ -241,6 +242,17 @@ def rmatvec(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True, inline="always")
+def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A B (small matrices; out must not alias A or B)."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[i, k] * B[k, j]
+            out[i, j] = acc
+
+
+@njit(cache=True)
 def jacobi_svd(G: np.ndarray, R: np.ndarray, sv: np.ndarray) -> None:
     """One-sided (Hestenes) Jacobi SVD of a small matrix, in place.
 

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from mobman import status as st
-from mobman.linalg import jacobi_svd
+from mobman.linalg import jacobi_svd, matmul, matrix_view, matvec
 from mobman.model import Model
 from mobman.reference import Reference, RefSample
 
@@ -46,9 +46,14 @@ OBJECTIVES = ("none", "manipulability", "joint_limits")
 
 
 # ---------------------------------------------------------------- the law (compiled, called from both paths)
-@njit(cache=True)
+def pinv_work_size(m: int, n: int) -> int:
+    """Length of the scratch array of :func:`variable_damping_pinv` for an (m, n) J."""
+    return 2 * n * m + m * m + m
+
+
+@njit(cache=True, inline="always")
 def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv: np.ndarray,
-                          N: np.ndarray) -> float:
+                          N: np.ndarray, work: np.ndarray) -> float:
     """Pseudo-inverse of J (m <= n, rank m) with variable damping and the null-space projector.
 
     J = U diag(s) V^T; inv = V diag(s / (s^2 + lambda^2)) U^T with lambda^2 = 0 while
@@ -65,6 +70,8 @@ def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv:
         Output.
     N : (n, n) ndarray
         Output.
+    work : (>= pinv_work_size(m, n),) ndarray
+        Scratch space.
 
     Returns
     -------
@@ -72,14 +79,14 @@ def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv:
         sigma_min.
     """
     m, n = J.shape
-    G = np.empty((n, m))
+    G = matrix_view(work, n, m)
+    U = matrix_view(work[n * m:], m, m)
+    sv = work[n * m + m * m:n * m + m * m + m]
+    V = matrix_view(work[n * m + m * m + m:], n, m)
     for a in range(m):
         for j in range(n):
             G[j, a] = J[a, j]
-    U = np.empty((m, m))
-    sv = np.empty(m)
     jacobi_svd(G, U, sv)
-    V = np.empty((n, m))
     smin = sv.min() if m else 0.0
     if smin > 1e-10 * sv.max():
         for k in range(m):
@@ -112,7 +119,7 @@ def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv:
     return smin
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def joint_limit_gradient(q: np.ndarray, limits: np.ndarray, grad: np.ndarray) -> None:
     """Gradient in eta-space of -sum ((q_i - mid_i) / span_i)^2 over the arm joints.
 
@@ -134,12 +141,22 @@ def joint_limit_gradient(q: np.ndarray, limits: np.ndarray, grad: np.ndarray) ->
         grad[2 + i] = -2.0 * (q[3 + i] - (lo + hi) / 2) / (hi - lo) ** 2
 
 
-@njit(cache=True)
+def velocity_work_size(m: int, n: int) -> int:
+    """Length of the scratch array of :func:`priority_velocity` (m end-effector rows, n = n_eta)."""
+    return m + 2 * n * m + 3 * n * n + 5 * n + 9 * n + 18 + pinv_work_size(m, n) + pinv_work_size(3, n)
+
+
+@njit(cache=True, inline="always")
 def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R: np.ndarray,
                       ee_idx: np.ndarray, K: float, K_theta: float, J2: np.ndarray, w: np.ndarray,
                       keep: np.ndarray, epsilon: float, lambda_max: float, grad: np.ndarray, k_objective: float,
-                      ramp: float, out: np.ndarray) -> int:
+                      ramp: float, out: np.ndarray, work: np.ndarray) -> int:
     """eta_c = f(q, t) of the task-priority level (see the module docstring).
+
+    eta1 = J1^# nu1, nu1 = p_dot_d + K (p_d - p); with secondary rows J2 (those kept, and the
+    speed row only where the base velocity reference exists) and their commands nu2,
+    eta = eta1 + N1 (J2 N1)^+ (nu2 - J2 eta1) [+ k_objective N1 (I - (J2 N1)^+ J2 N1) grad],
+    scaled by the soft start.
 
     Parameters
     ----------
@@ -170,6 +187,8 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         Soft start (0: off).
     out : (n_eta,) ndarray
         Output.
+    work : (>= velocity_work_size(m, n_eta),) ndarray
+        Scratch space.
 
     Returns
     -------
@@ -177,69 +196,116 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         OK, or REF_EE_MISSING.
     """
     m, n = J1.shape
-    nu1 = np.empty(m)
+    o = 0
+    nu1 = work[o:o + m]
+    o += m
+    J1i = matrix_view(work[o:], n, m)
+    o += n * m
+    N1 = matrix_view(work[o:], n, n)
+    o += n * n
+    proj = matrix_view(work[o:], n, n)      # the projector the objective moves in
+    o += n * n
+    M2 = matrix_view(work[o:], n, n)
+    o += n * n
+    eta1 = work[o:o + n]
+    o += n
+    eta = work[o:o + n]
+    o += n
+    v1 = work[o:o + n]
+    o += n
+    v2 = work[o:o + n]
+    o += n
+    v3 = work[o:o + n]
+    o += n
+    J2k = matrix_view(work[o:], 3, n)
+    o += 3 * n
+    JN = matrix_view(work[o:], 3, n)
+    o += 3 * n
+    JNi = matrix_view(work[o:], n, 3)
+    o += 3 * n
+    rr = work[o:o + 3]
+    o += 3
+    nu2 = work[o:o + 3]
+    o += 3
+    R2 = matrix_view(work[o:], 3, 3)
+    o += 9
+    s2 = work[o:o + 3]
+    o += 3
+    scratch = work[o:]
     for a in range(m):
         r = ee_idx[a]
         nu1[a] = R[7 + r] + K * (R[4 + r] - pe[a])
         if not math.isfinite(nu1[a]):
             return st.REF_EE_MISSING
-    J1i = np.empty((n, m))
-    N1 = np.empty((n, n))
-    variable_damping_pinv(J1, epsilon, lambda_max, J1i, N1)
-    eta1 = J1i @ nu1
-    eta = eta1.copy()
-    proj = N1.copy()            # the projector the objective moves in
-    rows = np.zeros(3, dtype=np.bool_)
-    nu2 = np.zeros(3)
-    if keep[0] or keep[1] or keep[2]:
+    variable_damping_pinv(J1, epsilon, lambda_max, J1i, N1, scratch)
+    matvec(J1i, nu1, eta1)
+    for i in range(n):
+        eta[i] = eta1[i]
+        for j in range(n):
+            proj[i, j] = N1[i, j]
+    v_none = not (math.isfinite(R[0]) and math.isfinite(R[1]))
+    omega = 0.0
+    v_d = 0.0
+    if not v_none:
         bv0, bv1, ba0, ba1 = R[0], R[1], R[2], R[3]
-        v_none = not (math.isfinite(bv0) and math.isfinite(bv1))
-        omega = 0.0
-        v_d = 0.0
-        if not v_none:
-            speed2 = bv0 * bv0 + bv1 * bv1
-            speed = math.sqrt(speed2)
-            if speed > 1e-9:
-                th_d = math.atan2(bv1, bv0)
-                th_d_dot = (bv0 * ba1 - bv1 * ba0) / speed2
-                dth = (th_d - q[2] + math.pi) % (2 * math.pi) - math.pi
-                omega = th_d_dot + K_theta * dth
-                v_d = speed * math.cos(dth)
-        nu2[0] = v_d * w[0]
-        nu2[1] = omega * w[1]
-        for r in range(3):
-            rows[r] = keep[r] and not (r == 0 and v_none)
+        speed2 = bv0 * bv0 + bv1 * bv1
+        speed = math.sqrt(speed2)
+        if speed > 1e-9:
+            th_d = math.atan2(bv1, bv0)
+            th_d_dot = (bv0 * ba1 - bv1 * ba0) / speed2
+            dth = (th_d - q[2] + math.pi) % (2 * math.pi) - math.pi
+            omega = th_d_dot + K_theta * dth
+            v_d = speed * math.cos(dth)
+    nu2[0] = v_d * w[0]
+    nu2[1] = omega * w[1]
+    nu2[2] = 0.0
     nk = 0
     for r in range(3):
-        if rows[r]:
+        if keep[r] and not (r == 0 and v_none):
+            for j in range(n):
+                J2k[nk, j] = J2[r, j]
+            rr[nk] = nu2[r]
             nk += 1
     if nk > 0:
-        J2k = np.empty((nk, n))
-        rr = np.empty(nk)
-        k = 0
-        for r in range(3):
-            if rows[r]:
-                J2k[k] = J2[r]
-                rr[k] = nu2[r]
-                k += 1
-        JN = J2k @ N1
-        # JN^+ (singular values below 1e-9 of the largest dropped) by the Jacobi SVD of JN^T
-        G2 = np.ascontiguousarray(JN.T)
-        R2 = np.empty((nk, nk))
-        s2 = np.empty(nk)
-        jacobi_svd(G2, R2, s2)
-        cut = 1e-9 * s2.max()
-        JNi = np.zeros((n, nk))
-        for k in range(nk):
-            if s2[k] > cut:
-                for i in range(n):
-                    vk = G2[i, k] / s2[k] / s2[k]
-                    for a in range(nk):
-                        JNi[i, a] += vk * R2[a, k]
-        eta = eta1 + N1 @ (JNi @ (rr - J2k @ eta1))
-        proj = N1 @ (np.eye(n) - JNi @ JN)
+        J2v = matrix_view(J2k[0], nk, n)
+        JNv = matrix_view(JN[0], nk, n)
+        matmul(J2v, N1, JNv)
+        # (J2 N1)^+ with singular values below 1e-9 of the largest dropped: the Jacobi SVD of
+        # (J2 N1)^T = V diag(s) R^T gives (J2 N1)^+ = V diag(1/s) R^T
+        G2 = matrix_view(scratch, n, nk)
+        for a in range(nk):
+            for j in range(n):
+                G2[j, a] = JNv[a, j]
+        R2v = matrix_view(R2[0], nk, nk)
+        jacobi_svd(G2, R2v, s2[:nk])
+        cut = 1e-9 * s2[:nk].max()
+        JNiv = matrix_view(JNi[0], n, nk)
+        for i in range(n):
+            for a in range(nk):
+                acc = 0.0
+                for k in range(nk):
+                    if s2[k] > cut:
+                        acc += G2[i, k] / s2[k] / s2[k] * R2v[a, k]
+                JNiv[i, a] = acc
+        matvec(J2v, eta1, v1[:nk])
+        for a in range(nk):
+            rr[a] -= v1[a]
+        matvec(JNiv, rr[:nk], v2)
+        matvec(N1, v2, v3)
+        for i in range(n):
+            eta[i] = eta1[i] + v3[i]
+        if k_objective > 0.0:
+            matmul(JNiv, JNv, M2)                 # (J2 N1)^+ J2 N1
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += N1[i, k] * ((1.0 if k == j else 0.0) - M2[k, j])
+                    proj[i, j] = acc
     if k_objective > 0.0:
-        eta = eta + k_objective * (proj @ grad)
+        matvec(proj, grad, v1)
+        for i in range(n):
+            eta[i] += k_objective * v1[i]
     sc = 1.0
     if ramp > 0.0 and t < ramp:
         u = max(t, 0.0) / ramp
@@ -296,7 +362,7 @@ def damped_pinv(J: np.ndarray, epsilon: float, lambda_max: float) -> tuple[np.nd
     J = np.ascontiguousarray(J, dtype=float)
     m, n = J.shape
     inv, N = np.zeros((n, m)), np.zeros((n, n))
-    smin = variable_damping_pinv(J, float(epsilon), float(lambda_max), inv, N)
+    smin = variable_damping_pinv(J, float(epsilon), float(lambda_max), inv, N, np.zeros(pinv_work_size(m, n)))
     return inv, N, float(smin)
 
 
@@ -438,7 +504,7 @@ class TaskPriorityKinematic:
         out = np.zeros(m.n_eta)
         code = priority_velocity(float(t), q, J1, pe, ref.packed(), self.ee_idx, self.K, self.K_theta, self._J2,
                                  self.w, self._keep, self.epsilon, self.lambda_max, grad, self.k_objective,
-                                 self.ramp, out)
+                                 self.ramp, out, np.zeros(velocity_work_size(len(self.idx), m.n_eta)))
         if code != st.OK:
             raise st.error_of(code, rows=self.rows)
         return out

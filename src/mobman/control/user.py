@@ -32,6 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from mobman import status as st
 from mobman.control.base import ControlOutput
 from mobman.model import Model
 from mobman.reference import RefSample
@@ -171,6 +172,6 @@ class LawController:
                         np.ascontiguousarray(mbar, dtype=float), bias, np.ascontiguousarray(gbar, dtype=float), J, Jd,
                         pe, self.params, tau_bar, z_dot)
         if code != 0:
-            raise ValueError(f"controller: the law {self.name!r} returned status {int(code)}")
+            raise st.error_of(st.LAW_FAILED)
         zeros = np.zeros(m.n_eta)
         return ControlOutput(tau_bar, z_dot, zeros, zeros, _EMPTY, _EMPTY)

@@ -255,6 +255,9 @@ def work_layout(plan):
         W.add("Rs", 13 + 3 * plan.nrz)
         W.add("qd", nq)
         W.add("grad", ne)
+        from mobman.control.priority import velocity_work_size
+
+        W.add("pwork", velocity_work_size(len(plan.ee_rows), ne))
     if plan.kind == "user":
         W.add("J3", 3, ne)
         W.add("Jd3", 3, ne)
@@ -381,7 +384,8 @@ def _priority_source(plan, S: _Slots) -> str:
     if obj:
         at += [f"    joint_limit_gradient(qq, {S.p('jl')}, grad)"]
     at += [f"    return priority_velocity(tt, qq, J, pe, Rs, EE_IDX, {S.p0('K')}, {S.p0('Kth')}, {S.p('J2')}, "
-           f"{S.p('w')}, KEEP, {S.p0('eps')}, {S.p0('lmax')}, grad, {S.p0('kobj')}, {S.p0('ramp')}, out)"]
+           f"{S.p('w')}, KEEP, {S.p0('eps')}, {S.p0('lmax')}, grad, {S.p0('kobj')}, {S.p0('ramp')}, out, "
+           f"{S.w('pwork')})"]
     f1 = "\n".join(["@njit(cache=True, error_model='numpy', fastmath=_FM)",
                     "def priority_at(tt, qq, P, W, out):",
                     '    """The task-priority velocity f(qq, tt) into out; a status."""',

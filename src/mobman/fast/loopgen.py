@@ -336,6 +336,10 @@ def load_loop(plan: Plan):
         name = f"mobman_fast_loop_{key}"
         if not _cfuncs_cached(path) and _child_can_compile(plan):
             compile_in_child(path, name)
+            if not path.exists():   # the child failed to load it and removed it: write it again
+                from mobman.fast.glue import generate_source
+
+                atomic_write_text(path, generate_source(plan))
         mod = codegen.load_module(path, name)
         _LOADED[key] = mod
         return mod
@@ -381,7 +385,11 @@ def compile_in_child(path: Path, name: str) -> bool:
     code = ("import sys; from pathlib import Path; from mobman.model import codegen; "
             "codegen.load_module(Path(sys.argv[1]), sys.argv[2]).make_cfuncs()")
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", code, str(path), name], capture_output=True, text=True)
+    # the child sees this process's import path (a user's law may live in a module found only there)
+    import os
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    proc = subprocess.run([sys.executable, "-c", code, str(path), name], capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         log.warning("fast path: compiling %s in a child process failed (%s); compiling here",
                     path.parent.name, (proc.stderr.strip().splitlines() or ["?"])[-1])
