@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.control.kinematic import BacksteppingKinematic
 from mobman.model import Model
@@ -54,9 +55,9 @@ class AdaptiveController:
     Without the robust options (defaults) this is exactly Eq. 3.34.
     """
 
-    def __init__(self, model: Model, kinematic, *, K1=80.0, Gamma=10.0,
-                 parameter_set: str = "minimal", p_hat0=None, adapt: bool = True, sigma: float = 0.0,
-                 e_modification: bool = False, dead_zone: float = 0.0, bounds=None) -> None:
+    def __init__(self, model: Model, kinematic, *, K1=defaults.K1, Gamma=defaults.GAMMA,
+                 parameter_set: str = defaults.PARAMETER_SET, p_hat0=None, adapt: bool = True, sigma: float = defaults.SIGMA,
+                 e_modification: bool = defaults.E_MODIFICATION, dead_zone: float = defaults.DEAD_ZONE, bounds=None) -> None:
         self.model = model
         self.kinematic = kinematic
         self.parameter_set = parameter_set
@@ -136,7 +137,7 @@ class KnownParameterController:
 
     n_state = 0
 
-    def __init__(self, model: Model, kinematic: BacksteppingKinematic, *, K1=80.0) -> None:
+    def __init__(self, model: Model, kinematic: BacksteppingKinematic, *, K1=defaults.K1) -> None:
         self.model = model
         self.kinematic = kinematic
         self.K1 = as_gain_matrix(K1, model.n_eta, "controller.K1")

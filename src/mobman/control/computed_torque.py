@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.model import Model
 from mobman.reference import RefSample
@@ -37,7 +38,7 @@ class ComputedTorqueController:
         Gains of Eq. 4.5 (Kp, Kzeta positive definite; Ki positive semi-definite).
     """
 
-    def __init__(self, model: Model, *, Kp=1.0, Kzeta=1.0, Ki=0.0) -> None:
+    def __init__(self, model: Model, *, Kp=defaults.KP, Kzeta=defaults.KZETA, Ki=defaults.KI) -> None:
         n = model.n_eta
         self.model = model
         self.Kp = as_gain_matrix(Kp, n, "controller.Kp")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mobman.control import defaults
 from mobman.model import Model
 from mobman.reference import RefSample
 
@@ -80,8 +81,8 @@ class BacksteppingKinematic:
         K of the end-effector rows.
     """
 
-    def __init__(self, model: Model, *, rows=TASK_ROWS, inverse: str = "dls", damping: float = 0.0,
-                 gain=1.0) -> None:
+    def __init__(self, model: Model, *, rows=defaults.ROWS, inverse: str = defaults.INVERSE, damping: float = defaults.DAMPING,
+                 gain=defaults.K) -> None:
         rows = tuple(rows)
         bad = [r for r in rows if r not in TASK_ROWS]
         if bad or len(set(rows)) != len(rows) or not rows:

@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from mobman.control import defaults
 from mobman.model import Model
 from mobman.reference import Reference, RefSample
 
@@ -106,11 +107,11 @@ class TaskPriorityKinematic:
         relative; 4: four, about 1e-12).
     """
 
-    def __init__(self, model: Model, reference: Reference, *, ee_rows=("x", "y", "z"), K: float = 2.0,
-                 K_theta: float = 2.0, w_speed: float = 0.0, w_heading: float = 1.0, w_yaw: float = 1.0,
-                 epsilon: float = 0.05, lambda_max: float = 0.05, objective: str = "none",
-                 k_objective: float = 0.0, joint_limits=None, fd_step: float | None = None,
-                 fd_order: int = 2, ramp: float = 0.0) -> None:
+    def __init__(self, model: Model, reference: Reference, *, ee_rows=("x", "y", "z"), K: float = defaults.PRIORITY_K,
+                 K_theta: float = defaults.K_THETA, w_speed: float = defaults.W_SPEED, w_heading: float = defaults.W_HEADING, w_yaw: float = defaults.W_YAW,
+                 epsilon: float = defaults.EPSILON, lambda_max: float = defaults.LAMBDA_MAX, objective: str = defaults.OBJECTIVE,
+                 k_objective: float = defaults.K_OBJECTIVE, joint_limits=None, fd_step: float | None = None,
+                 fd_order: int = defaults.FD_ORDER, ramp: float = defaults.RAMP) -> None:
         rows = tuple(ee_rows)
         if not rows or any(r not in ("x", "y", "z") for r in rows) or len(set(rows)) != len(rows):
             raise ValueError(f"ee_rows: expected distinct entries of ('x', 'y', 'z'), got {list(rows)}")
