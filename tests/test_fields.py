@@ -149,7 +149,7 @@ def test_a_sweep_spec_loads_and_validates_its_scenario_once(monkeypatch):
     spec.base_scenario()
     spec.tasks()
     spec.base_scenario()
-    assert len(calls) == 2                                  # the file at load, then with the overrides
+    assert len(calls) == 1                                  # the file with its overrides, once
 
 
 # ---------------------------------------------------------------------------- mobman run --set

@@ -15,7 +15,6 @@ import csv
 import io
 import json
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -358,18 +357,6 @@ def compare(items: Sequence[Item], out_dir: str | Path, *, formats: Sequence[str
 
 
 # ------------------------------------------------------------------------ ERRATA M4
-def _scenario_from_data(data: dict, name: str):
-    """A Scenario from a data dict, through the public loader (a temporary TOML file)."""
-    import tomli_w
-
-    from mobman.scenarios import load_scenario
-
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / f"{name}.toml"
-        path.write_text(tomli_w.dumps(data))
-        return load_scenario(path)
-
-
 def m4_items(base: str = "case1", mismatch: float = M4_MISMATCH) -> list[ItemSpec]:
     """The ERRATA M4 comparison on the chapter-5 robot and the reference of ``base``.
 
@@ -385,7 +372,7 @@ def m4_items(base: str = "case1", mismatch: float = M4_MISMATCH) -> list[ItemSpe
     this robot too.
     """
     from mobman.model import Model
-    from mobman.scenarios import load_scenario
+    from mobman.scenarios import load_scenario, scenario_from_data
 
     seed = load_scenario(base)
     data = json.loads(json.dumps(seed.data))
@@ -408,7 +395,7 @@ def m4_items(base: str = "case1", mismatch: float = M4_MISMATCH) -> list[ItemSpe
         d["name"] = f"{base}-known"
         d["summary"] = f"{base} with the known-parameter (computed-torque) torque level"
         d["controller"] = {"kind": "backstepping_known", **known, "mismatch": mm}
-        specs.append(ItemSpec(base, label=label, note=note, scenario=_scenario_from_data(d, d["name"])))
+        specs.append(ItemSpec(base, label=label, note=note, scenario=scenario_from_data(d, f"<{d['name']}>")))
     for mm, label, note in ((0.0, "chapter-4 computed torque on mbc-5dof, exact", "zeta reference, exact model"),
                             (mismatch, f"chapter-4 computed torque on mbc-5dof, +{pct}",
                              f"zeta reference, every parameter {pct} too large")):

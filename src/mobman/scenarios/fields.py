@@ -18,7 +18,8 @@ Setting values (:func:`set_fields`) works on a deep copy and creates missing int
 tables (``noise.seed`` on a scenario without ``[noise]``); indices must exist. A number
 put where the scenario holds a string (an expression of t: ``reference.ee_z``,
 ``disturbance.torque[0]``) becomes the text of that number, a constant expression. The
-result is not validated here: the caller validates it once (``mobman.scenarios._validated``).
+result is not validated here: the caller validates it once
+(:func:`mobman.scenarios.scenario_from_data`, which builds the typed configuration).
 """
 
 from __future__ import annotations

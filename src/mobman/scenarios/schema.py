@@ -1,13 +1,17 @@
-"""The scenario file's schema: every table, key, type, shape and range, checked at load time.
+"""The checks of scenario values: each says what it expected and what came, with the field path.
 
 A scenario file is data from somebody else (a colleague, a paper's supplement), so its
 content is checked completely before anything is built or run, and every problem is
 reported at once with its field path (``controller.K1: expected a number or a matrix of
-numbers, got a table``). Unknown keys are errors everywhere; booleans and strings are
-not numbers; sizes are bounded. Checks that need the robot (the length of ``initial.q``,
-a gain matrix's size) happen when the scenario is built, still before anything runs.
+numbers, got a table``). Booleans and strings are not numbers; sizes are bounded.
 
-The schema is a table of :class:`Spec` objects; :func:`check_scenario` walks it.
+A :class:`Spec` checks one value and returns it in its typed form (a float, an int, a
+tuple for an array, a :class:`FrozenTable` for an open table of numbers); the fields of
+the typed configuration (:mod:`mobman.scenarios.config`) each carry one. :class:`Table`
+is the base of the configuration's dataclasses: it checks every field when a table is made
+(by keyword or from a mapping, unknown and missing keys included) and reports every problem
+at once. The tables themselves, their keys and the rules that join fields (``robot``:
+exactly one of preset, file or spec) are the configuration's.
 """
 
 from __future__ import annotations
@@ -15,12 +19,14 @@ from __future__ import annotations
 import math
 import numbers
 import re
-from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from dataclasses import MISSING, dataclass, field, fields, replace
+from typing import Any, Callable, ClassVar, Iterator, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["Spec", "check_scenario", "SCENARIO", "MAX_LIST", "NAME_PATTERN", "is_number"]
+__all__ = ["Spec", "FrozenTable", "MAX_LIST", "NAME_PATTERN", "is_number", "type_name", "fail", "number",
+           "boolean", "string", "array", "matrix", "either", "expression", "numbers_table", "anything", "Table",
+           "option", "required"]
 
 MAX_LIST = 64
 """Longest array accepted anywhere in a scenario (coordinates, gains' rows, expressions)."""
@@ -30,11 +36,30 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 
 
 def is_number(value: Any) -> bool:
-    """True for a real number that is not a boolean (numpy scalars included)."""
+    """True for a real number that is not a boolean (numpy scalars included).
+
+    Parameters
+    ----------
+    value : object
+
+    Returns
+    -------
+    bool
+    """
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def _type_name(value: Any) -> str:
+def type_name(value: Any) -> str:
+    """What a value is, for the ``got ...`` part of a message (``a table``, ``a string 'x'``).
+
+    Parameters
+    ----------
+    value : object
+
+    Returns
+    -------
+    str
+    """
     if isinstance(value, Mapping):
         return "a table"
     if isinstance(value, (bool, np.bool_)):
@@ -48,21 +73,98 @@ def _type_name(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
+class FrozenTable(Mapping):
+    """An immutable table of named numbers (a preset's overrides, a nominal robot's).
+
+    Compares equal to any mapping with the same items; its :meth:`to_dict` is a plain dict.
+
+    Parameters
+    ----------
+    items : mapping or iterable of (key, value)
+    """
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping[str, Any] | Sequence[tuple[str, Any]] = ()) -> None:
+        self._items = dict(items)
+
+    def __getitem__(self, key: str) -> Any:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(tuple(sorted(self._items.items())))
+
+    def __repr__(self) -> str:
+        return f"FrozenTable({self._items!r})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The items as a plain dict.
+
+        Returns
+        -------
+        dict
+        """
+        return dict(self._items)
+
+
 @dataclass(frozen=True)
 class Spec:
-    """How one value is checked: ``check(value, path, errors)`` appends messages to ``errors``."""
+    """How one value is checked and typed.
 
-    check: Callable[[Any, str, list[str]], None]
+    ``check(value, path, errors)`` appends ``path: expected X, got Y`` messages to
+    ``errors`` and returns the value in its typed form (what to keep when it is valid).
+    """
+
+    check: Callable[[Any, str, list[str]], Any]
     what: str = ""
 
 
-def _fail(errors: list[str], path: str, expected: str, value: Any) -> None:
-    errors.append(f"{path}: expected {expected}, got {_type_name(value)}")
+def fail(errors: list[str], path: str, expected: str, value: Any) -> Any:
+    """Append ``path: expected EXPECTED, got WHAT VALUE IS`` to ``errors``; return ``value``.
+
+    Parameters
+    ----------
+    errors : list of str
+    path : str
+        The field path.
+    expected : str
+    value : object
+
+    Returns
+    -------
+    object
+        ``value``, unchanged.
+    """
+    errors.append(f"{path}: expected {expected}, got {type_name(value)}")
+    return value
 
 
 def number(*, lo: float | None = None, hi: float | None = None, gt: float | None = None,
            integer: bool = False, allow_inf: bool = False) -> Spec:
-    """A real number (not a boolean, not a string) in a range; ``integer`` for whole numbers."""
+    """A real number (not a boolean, not a string) in a range; ``integer`` for whole numbers.
+
+    Parameters
+    ----------
+    lo, hi : float, optional
+        Inclusive bounds.
+    gt : float, optional
+        Exclusive lower bound.
+    integer : bool
+        Whole numbers only (typed as int).
+    allow_inf : bool
+        Accept +inf.
+
+    Returns
+    -------
+    Spec
+        Typing the value as float (int for ``integer``).
+    """
     parts = ["an integer" if integer else "a number"]
     if gt is not None:
         parts.append(f"> {gt:g}")
@@ -72,288 +174,380 @@ def number(*, lo: float | None = None, hi: float | None = None, gt: float | None
         parts.append(f"<= {hi:g}")
     what = " ".join(parts)
 
-    def check(value: Any, path: str, errors: list[str]) -> None:
+    def check(value: Any, path: str, errors: list[str]) -> Any:
         if not is_number(value):
-            return _fail(errors, path, what, value)
+            return fail(errors, path, what, value)
         try:
             x = float(value)
         except OverflowError:
-            return errors.append(f"{path}: expected {what}, got an integer of {len(str(abs(int(value))))} digits")
+            errors.append(f"{path}: expected {what}, got an integer of {len(str(abs(int(value))))} digits")
+            return value
         if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
-            return errors.append(f"{path}: expected a finite {what[2:]}, got {x!r}")
-        if integer and not (math.isinf(x) or x.is_integer()):
-            return errors.append(f"{path}: expected {what}, got {x!r}")
-        if (gt is not None and not x > gt) or (lo is not None and x < lo) or (hi is not None and x > hi):
-            return errors.append(f"{path}: expected {what}, got {x!r}")
+            errors.append(f"{path}: expected a finite {what[2:]}, got {x!r}")
+        elif integer and not (math.isinf(x) or x.is_integer()):
+            errors.append(f"{path}: expected {what}, got {x!r}")
+        elif (gt is not None and not x > gt) or (lo is not None and x < lo) or (hi is not None and x > hi):
+            errors.append(f"{path}: expected {what}, got {x!r}")
+        elif integer and not math.isinf(x):
+            return int(value) if isinstance(value, numbers.Integral) else int(x)
+        return x
 
     return Spec(check, what)
 
 
 def boolean() -> Spec:
-    """true or false."""
-    def check(value: Any, path: str, errors: list[str]) -> None:
+    """true or false.
+
+    Returns
+    -------
+    Spec
+    """
+    def check(value: Any, path: str, errors: list[str]) -> Any:
         if not isinstance(value, bool):
-            _fail(errors, path, "true or false", value)
+            return fail(errors, path, "true or false", value)
+        return bool(value)
 
     return Spec(check, "true or false")
 
 
 def string(*, choices: Sequence[str] | None = None, max_len: int = 1000, pattern: re.Pattern | None = None) -> Spec:
-    """A string, one of ``choices`` if given."""
+    """A string, one of ``choices`` if given, at most ``max_len`` characters, matching ``pattern``.
+
+    Parameters
+    ----------
+    choices : sequence of str, optional
+    max_len : int
+    pattern : re.Pattern, optional
+
+    Returns
+    -------
+    Spec
+    """
     what = f"one of {', '.join(repr(c) for c in choices)}" if choices else "a string"
 
-    def check(value: Any, path: str, errors: list[str]) -> None:
+    def check(value: Any, path: str, errors: list[str]) -> Any:
         if not isinstance(value, str):
-            return _fail(errors, path, what, value)
+            return fail(errors, path, what, value)
         if choices is not None and value not in choices:
-            return errors.append(f"{path}: expected {what}, got {value[:40]!r}")
-        if len(value) > max_len:
-            return errors.append(f"{path}: expected at most {max_len} characters, got {len(value)}")
-        if pattern is not None and not pattern.fullmatch(value):
+            errors.append(f"{path}: expected {what}, got {value[:40]!r}")
+        elif len(value) > max_len:
+            errors.append(f"{path}: expected at most {max_len} characters, got {len(value)}")
+        elif pattern is not None and not pattern.fullmatch(value):
             errors.append(f"{path}: expected letters, digits, '_', '.' or '-' (not starting with '.', '_' or '-', "
                           f"at most 100), got {value[:40]!r}")
+        return str(value)
 
     return Spec(check, what)
 
 
 def array(item: Spec, *, min_len: int = 0, max_len: int = MAX_LIST, length: int | None = None) -> Spec:
-    """An array of items, each checked by ``item``."""
+    """An array of items, each checked by ``item``; typed as a tuple.
+
+    Parameters
+    ----------
+    item : Spec
+    min_len, max_len : int
+    length : int, optional
+        The one length accepted.
+
+    Returns
+    -------
+    Spec
+    """
     size = f"{length}" if length is not None else (f"{min_len} to {max_len}" if min_len else f"at most {max_len}")
     what = f"an array of {size} ({item.what})"
 
-    def check(value: Any, path: str, errors: list[str]) -> None:
+    def check(value: Any, path: str, errors: list[str]) -> Any:
         if not isinstance(value, (list, tuple)):
-            return _fail(errors, path, what, value)
+            return fail(errors, path, what, value)
         n = len(value)
         if (length is not None and n != length) or n < min_len or n > max_len:
-            return errors.append(f"{path}: expected {what}, got an array of {n}")
-        for i, v in enumerate(value):
-            item.check(v, f"{path}[{i}]", errors)
+            errors.append(f"{path}: expected {what}, got an array of {n}")
+            return tuple(value)
+        return tuple(item.check(v, f"{path}[{i}]", errors) for i, v in enumerate(value))
 
     return Spec(check, what)
 
 
 def either(*options: Spec, what: str) -> Spec:
-    """The first option whose check passes; else one message saying ``what`` was expected."""
-    def check(value: Any, path: str, errors: list[str]) -> None:
+    """The first option whose check passes; else one message saying ``what`` was expected.
+
+    Parameters
+    ----------
+    *options : Spec
+    what : str
+
+    Returns
+    -------
+    Spec
+    """
+    def check(value: Any, path: str, errors: list[str]) -> Any:
         trials = []
         for opt in options:
             errs: list[str] = []
-            opt.check(value, path, errs)
+            typed = opt.check(value, path, errs)
             if not errs:
-                return
+                return typed
             trials.append(errs)
         # an option of the value's own kind gives the precise message (a range, an entry)
-        mismatch = f"got {_type_name(value)}"
+        mismatch = f"got {type_name(value)}"
         for errs in trials:
             if not (len(errs) == 1 and errs[0].startswith(f"{path}: expected") and errs[0].endswith(mismatch)):
                 errors.extend(errs)
-                return
-        _fail(errors, path, what, value)
+                return value
+        return fail(errors, path, what, value)
 
     return Spec(check, what)
 
 
 def expression() -> Spec:
-    """An expression of t in :mod:`mobman.expr`'s language (a string, or a number)."""
-    def check(value: Any, path: str, errors: list[str]) -> None:
+    """An expression of t in :mod:`mobman.expr`'s language (a string, or a number).
+
+    Returns
+    -------
+    Spec
+        Typing a number as float; the text of a string is kept.
+    """
+    def check(value: Any, path: str, errors: list[str]) -> Any:
         from mobman import expr
 
         try:
             expr.parse(value, path)
         except ValueError as exc:
             errors.append(str(exc))
+            return value
+        return float(value) if is_number(value) else value
 
     return Spec(check, "an expression in t")
 
 
-@dataclass(frozen=True)
-class Table:
-    """A table with known keys; unknown keys are errors. ``values`` checks the entries of an
-    open table (a preset's overrides) instead."""
-
-    keys: Mapping[str, Spec | "Table"] = field(default_factory=dict)
-    required: tuple[str, ...] = ()
-    values: Spec | None = None
-    what: str = "a table"
-
-    def check(self, value: Any, path: str, errors: list[str]) -> None:
-        """Append the problems of ``value`` at ``path`` to ``errors``."""
-        if not isinstance(value, Mapping):
-            return _fail(errors, path, self.what, value)
-        pre = f"{path}." if path else ""
-        for k in self.required:
-            if k not in value:
-                errors.append(f"{pre}{k}: missing")
-        for k, v in value.items():
-            if not isinstance(k, str):  # pragma: no cover - TOML keys are strings
-                errors.append(f"{pre}{k!r}: expected a string key")
-                continue
-            if self.values is not None:
-                self.values.check(v, f"{pre}{k}", errors)
-                continue
-            spec = self.keys.get(k)
-            if spec is None:
-                shown = ", ".join(sorted(self.keys))
-                errors.append(f"{pre}{k}: unknown key (allowed: {shown})")
-                continue
-            spec.check(v, f"{pre}{k}", errors)
-
-
 def matrix(item: Spec, *, max_len: int = MAX_LIST, n_rows: int | None = None) -> Spec:
-    """A matrix: an array of rows (arrays of ``item``), all rows of one length (``n_rows`` rows)."""
+    """A matrix: an array of rows (arrays of ``item``), all rows of one length (``n_rows`` rows).
+
+    Parameters
+    ----------
+    item : Spec
+    max_len : int
+    n_rows : int, optional
+
+    Returns
+    -------
+    Spec
+        Typing the value as a tuple of tuples.
+    """
     rows = array(array(item, min_len=1, max_len=max_len), min_len=1, max_len=max_len, length=n_rows)
     what = f"a matrix ({n_rows or 'an array of'} equally long arrays of {item.what})"
 
-    def check(value: Any, path: str, errors: list[str]) -> None:
+    def check(value: Any, path: str, errors: list[str]) -> Any:
         n = len(errors)
-        rows.check(value, path, errors)
+        typed = rows.check(value, path, errors)
         if len(errors) == n and len({len(r) for r in value}) > 1:
             errors.append(f"{path}: expected {what}, got rows of lengths {[len(r) for r in value][:8]}")
+        return typed
 
     return Spec(check, what)
 
 
-_POS = number(gt=0)
-_NONNEG = number(lo=0)
-_REAL = number()
-_GAIN = either(_REAL, array(_REAL, min_len=1), matrix(_REAL),
-               what="a number, an array of numbers or a matrix (array of arrays) of numbers")
-_KGAIN = either(_NONNEG, array(_NONNEG, min_len=1),
-                what="a non-negative number or an array of them (one per end-effector row)")
-_PSET = string(choices=("standard", "minimal", "thesis6", "thesis8"))
-_P_HAT0 = either(string(choices=("zero",)), array(_REAL), what="'zero' or an array of numbers")
-
-_SIM = Table(keys={
-    "t_final": number(gt=0), "dt": number(gt=0), "method": string(choices=("RK45", "DOP853", "LSODA", "RK4")),
-    "rtol": number(gt=0, hi=1), "atol": either(number(gt=0), array(number(gt=0), min_len=1, max_len=4096),
-                                               what="a positive number or an array of them"),
-    "max_step": number(gt=0, allow_inf=True), "substeps": number(lo=1, hi=100_000, integer=True),
-    "max_nfev": number(lo=1, integer=True), "max_wall_time": number(gt=0), "min_step": number(lo=0),
-})
-
-_ROBOT = Table(keys={
-    "preset": string(max_len=100), "overrides": Table(values=_REAL, what="a table of numbers"),
-    "file": string(max_len=4096), "spec": Table(values=Spec(lambda v, p, e: None), what="a robot description table"),
-})
-
-_KIN = {"rows": array(string(choices=("x_dot", "y_dot", "x", "y", "z")), min_len=1, max_len=5),
-        "inverse": string(choices=("exact", "pinv", "dls")), "damping": _NONNEG, "K": _KGAIN}
-_CONTROLLER = {
-    "backstepping_adaptive": Table(keys={"kind": string(), **_KIN, "K1": _GAIN, "Gamma": _GAIN,
-                                         "parameter_set": _PSET, "p_hat0": _P_HAT0}),
-    "backstepping_known": Table(keys={"kind": string(), **_KIN, "K1": _GAIN, "mismatch": _GAIN}),
-    "computed_torque": Table(keys={"kind": string(), "Kp": _GAIN, "Kzeta": _GAIN, "Ki": _GAIN, "mismatch": _GAIN}),
-}
-CONTROLLER_KINDS = tuple(_CONTROLLER)
-
-
-def _check_controller(value: Any, path: str, errors: list[str]) -> None:
-    if not isinstance(value, Mapping):
-        return _fail(errors, path, "a table", value)
-    kind = value.get("kind")
-    if "kind" not in value:
-        return errors.append(f"{path}.kind: missing (one of {', '.join(CONTROLLER_KINDS)})")
-    if not isinstance(kind, str) or kind not in _CONTROLLER:
-        return _fail(errors, f"{path}.kind", f"one of {', '.join(CONTROLLER_KINDS)}", kind)
-    sub: list[str] = []
-    _CONTROLLER[kind].check(value, path, sub)
-    errors += [e.replace("unknown key (", f"unknown key for {kind} (", 1) for e in sub]
-
-_IMPROVED = Table(keys={
-    "ee_rows": array(string(choices=("x", "y", "z")), min_len=1, max_len=3),
-    **{k: _NONNEG for k in ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max",
-                            "k_objective", "ramp", "sigma", "dead_zone")},
-    "objective": string(choices=("none", "manipulability", "joint_limits")),
-    "joint_limits": array(array(_REAL, length=2)),
-    "fd_step": _POS, "fd_order": number(integer=True, lo=2, hi=4),
-    "K1": _GAIN, "Gamma": _GAIN, "parameter_set": _PSET,
-    "p_hat0": either(string(choices=("zero", "nominal")), array(_REAL), what="'zero', 'nominal' or an array of numbers"),
-    "e_modification": boolean(), "bounds": matrix(_REAL, n_rows=2),
-    "sim": _SIM, "torque": string(choices=("adaptive", "known")),
-    "nominal": Table(values=_REAL, what="a table of numbers (the preset's overrides)"),
-})
-
-_SIM_TOP = Table(keys=_SIM.keys, required=("t_final",))
-
-SCENARIO = Table(required=("name", "robot", "reference", "initial", "controller", "sim"), keys={
-    "name": string(pattern=NAME_PATTERN, max_len=100),
-    "summary": string(max_len=2000),
-    "robot": _ROBOT,
-    "model": Table(keys={"velocities": string(choices=("wheels", "vw"))}),
-    "reference": Table(keys={**{k: expression() for k in ("x_dot", "y_dot", "ee_x", "ee_y", "ee_z")},
-                             "zeta": array(expression(), min_len=1)}),
-    "initial": Table(required=("q",), keys={"q": array(_REAL, min_len=4), "eta": array(_REAL, min_len=3)}),
-    "controller": Spec(_check_controller, "a controller table"),
-    "sim": _SIM_TOP,
-    "disturbance": Table(required=("torque",), keys={"torque": array(expression(), min_len=1)}),
-    "noise": Table(keys={"q_std": _NONNEG, "eta_std": _NONNEG, "bandwidth": number(gt=0.1, hi=1e6),
-                         "components": number(lo=1, hi=1000, integer=True),
-                         "seed": number(lo=0, hi=2**63 - 1, integer=True)}),
-    "actuators": Table(required=("saturation",), keys={"saturation": either(
-        _POS, array(_POS, min_len=1), what="a positive number or an array of them")}),
-    "improved": _IMPROVED,
-})
-"""The schema of a scenario file (the [controller] table's keys depend on its kind)."""
-
-
-def _finite(value: Any) -> float | None:
-    """``value`` as a finite float, or None (not a number, overflowing, NaN or infinite)."""
-    if not is_number(value):
-        return None
-    try:
-        x = float(value)
-    except OverflowError:
-        return None
-    return x if math.isfinite(x) else None
-
-
-def check_scenario(data: Any, *, max_samples: int | None = None) -> list[str]:
-    """Every problem of a scenario's content, each as ``field.path: message``.
+def numbers_table(what: str) -> Spec:
+    """An open table of numbers (any keys); typed as a :class:`FrozenTable` of floats.
 
     Parameters
     ----------
-    data : mapping
-        The parsed TOML.
-    max_samples : int, optional
-        Largest number of output samples (t_final / dt) accepted.
+    what : str
+        What the table is, for the message (``a table of numbers``).
 
     Returns
     -------
-    list of str
-        Empty when the content is valid.
+    Spec
     """
-    errors: list[str] = []
-    if not isinstance(data, Mapping):
-        return [f"scenario: expected a table, got {_type_name(data)}"]
-    SCENARIO.check(data, "", errors)
-    rob = data.get("robot")
-    if isinstance(rob, Mapping):
-        given = [k for k in ("preset", "file", "spec") if k in rob]
-        if len(given) != 1:
-            errors.append(f"robot: expected exactly one of preset, file or spec, got "
-                          f"{', '.join(given) if given else 'none'}")
-        if "overrides" in rob and "preset" not in rob:
-            errors.append("robot.overrides: only with robot.preset")
-    ref = data.get("reference")
-    if isinstance(ref, Mapping):
-        if ("x_dot" in ref) != ("y_dot" in ref):
-            errors.append("reference.x_dot, reference.y_dot: expected both or neither")
-        if not ref:
-            errors.append("reference: expected at least one of x_dot/y_dot, ee_x, ee_y, ee_z, zeta")
-    for where, sim in (("sim", data.get("sim")),
-                       ("improved.sim", (data.get("improved") or {}).get("sim")
-                        if isinstance(data.get("improved"), Mapping) else None)):
-        if not isinstance(sim, Mapping):
-            continue
-        base = data.get("sim") if isinstance(data.get("sim"), Mapping) else {}
-        merged = {**base, **sim}
-        tf, dt = _finite(merged.get("t_final")), _finite(merged.get("dt", 0.01))
-        if tf is not None and dt is not None and tf > 0 and dt > 0:
-            n = tf / dt
-            if dt > tf:
-                errors.append(f"{where}.dt: expected at most t_final = {tf:g}, got {dt:g}")
-            elif max_samples is not None and n > max_samples:
-                errors.append(f"{where}.t_final, {where}.dt: {n:.3g} output samples, at most {max_samples:,} "
-                              "(raise dt or shorten t_final)")
-    return errors
+    real = number()
+
+    def check(value: Any, path: str, errors: list[str]) -> Any:
+        if not isinstance(value, Mapping):
+            return fail(errors, path, what, value)
+        return FrozenTable({str(k): real.check(v, f"{path}.{k}", errors) for k, v in value.items()})
+
+    return Spec(check, what)
+
+
+def anything(what: str) -> Spec:
+    """Any value, unchecked (for a value that a later stage checks as a whole).
+
+    Parameters
+    ----------
+    what : str
+
+    Returns
+    -------
+    Spec
+    """
+    return Spec(lambda value, path, errors: value, what)
+
+
+# ------------------------------------------------------------------------ tables of checked fields
+def option(spec: Spec, default: Any = None) -> Any:
+    """A :class:`Table` field checked and typed by ``spec``, with a default (None: not given).
+
+    Parameters
+    ----------
+    spec : Spec
+    default : object
+
+    Returns
+    -------
+    dataclasses.Field
+    """
+    return field(default=default, metadata={"spec": spec})
+
+
+def required(spec: Spec) -> Any:
+    """A :class:`Table` field checked and typed by ``spec``, without a default: a required key.
+
+    Parameters
+    ----------
+    spec : Spec
+
+    Returns
+    -------
+    dataclasses.Field
+    """
+    return field(metadata={"spec": spec})
+
+
+def _plain(value: Any) -> Any:
+    """A typed value as TOML-ready data: tables as dicts, tuples as lists."""
+    if hasattr(value, "to_dict"):      # a Table, a FrozenTable, a RobotSpec
+        return value.to_dict()
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+@dataclass(frozen=True, kw_only=True)
+class Table:
+    """A scenario table: checks and types its fields at construction, every problem at once.
+
+    Subclasses declare fields with a :class:`~mobman.scenarios.schema.Spec` in their metadata;
+    a field without a default is a required key. ``PATH`` is where the table sits in a
+    scenario (messages name ``PATH.key``); ``WHAT`` is what a wrong value was expected to be.
+
+    Raises
+    ------
+    ValueError
+        On construction with invalid values: every problem, each with its field path.
+    """
+
+    PATH: ClassVar[str] = ""
+    WHAT: ClassVar[str] = "a table"
+
+    def __post_init__(self) -> None:
+        errors: list[str] = []
+        self._normalize(self.PATH, errors)
+        if errors:
+            raise ValueError(_join(errors))
+
+    def _normalize(self, path: str, errors: list[str]) -> None:
+        pre = f"{path}." if path else ""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is not None:
+                object.__setattr__(self, f.name, f.metadata["spec"].check(value, pre + f.name, errors))
+        self._check(path, errors)
+
+    def _check(self, path: str, errors: list[str]) -> None:
+        """Rules that join fields (override in a table that has them)."""
+
+    @classmethod
+    def build(cls, data: Any, path: str, errors: list[str]) -> Any:
+        """The table from ``data`` (a mapping, or an instance, returned as it is), problems appended.
+
+        Parameters
+        ----------
+        data : mapping or Table
+        path : str
+            The table's field path, for the messages.
+        errors : list of str
+            Where every problem goes, as ``field.path: message``.
+
+        Returns
+        -------
+        Table or None
+            None when ``data`` is not a table at all.
+        """
+        if isinstance(data, cls):
+            return data
+        if not isinstance(data, Mapping):
+            fail(errors, path, cls.WHAT, data)
+            return None
+        pre = f"{path}." if path else ""
+        known = {f.name: f for f in fields(cls)}
+        for f in known.values():
+            if f.default is MISSING and f.name not in data:
+                errors.append(f"{pre}{f.name}: missing")
+        obj = cls.__new__(cls)
+        for f in known.values():
+            object.__setattr__(obj, f.name, None if f.default is MISSING else f.default)
+        for key, value in data.items():
+            if key not in known:
+                errors.append(f"{pre}{key}: unknown key (allowed: {', '.join(sorted(known))})")
+            else:
+                object.__setattr__(obj, key, value)
+        obj._normalize(path, errors)
+        return obj
+
+    @classmethod
+    def as_field(cls) -> Spec:
+        """The :class:`~mobman.scenarios.schema.Spec` of this table as a field of another.
+
+        Returns
+        -------
+        Spec
+        """
+        return Spec(cls.build, cls.WHAT)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> Any:
+        """The table from a mapping (the parsed TOML), at ``PATH``.
+
+        Parameters
+        ----------
+        data : mapping
+
+        Returns
+        -------
+        Table
+
+        Raises
+        ------
+        ValueError
+            Every problem at once, each ``field.path: expected X, got Y``, on one line.
+        """
+        errors: list[str] = []
+        obj = cls.build(data, cls.PATH, errors)
+        if errors:
+            raise ValueError(_join(errors))
+        return obj
+
+    def to_dict(self) -> dict[str, Any]:
+        """The table as plain TOML-ready data (fields at None left out).
+
+        Returns
+        -------
+        dict
+        """
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self) if getattr(self, f.name) is not None}
+
+    def replace(self, **changes: Any) -> Any:
+        """A copy with some fields changed (validated again).
+
+        Returns
+        -------
+        Table
+        """
+        return replace(self, **changes)
+
+
+def _join(errors: Sequence[str]) -> str:
+    from mobman.robot import join_errors
+
+    return join_errors(errors)

@@ -55,7 +55,7 @@ def run_task(task: Mapping[str, Any]) -> dict:
     dict
         {"run", "grid_index", "sample", "inputs", "status", "message", "metrics", "timing"}.
     """
-    from mobman.scenarios import Scenario
+    from mobman.scenarios import scenario_from_data
 
     for name in ("mobman", "numba"):
         logging.getLogger(name).setLevel(logging.ERROR)
@@ -65,7 +65,7 @@ def run_task(task: Mapping[str, Any]) -> dict:
     try:
         from mobman.runner import run_scenario
 
-        scn = Scenario(task["data"], task["source"]).with_overrides(task["inputs"])
+        scn = scenario_from_data(task["data"], task["source"], task["inputs"])
         result, metrics = run_scenario(scn, None, controller=task["controller"], figures=False)
         flat: dict = {}
         timing = {k: metrics.pop(k, None) for k in TIMING_KEYS}

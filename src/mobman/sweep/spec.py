@@ -233,9 +233,7 @@ class SweepSpec:
         if cached is None:
             from mobman.scenarios import load_scenario
 
-            cached = load_scenario(self.scenario)
-            if self.overrides:
-                cached = cached.with_overrides(self.overrides)
+            cached = load_scenario(self.scenario, self.overrides)   # validated once, overrides included
             object.__setattr__(self, "_base", cached)   # not a field: no effect on eq, repr, digest
         return cached
 

@@ -1,0 +1,239 @@
+"""From a typed scenario configuration to the parts of a run: plant, controller, reference, arguments.
+
+The configuration (:mod:`mobman.scenarios.config`) has checked every value on its own;
+here the values meet the robot: the length of ``initial.q``, a gain's size, the task rows'
+references, a reference that is not finite on the run's span. Every such problem names its
+field and is raised before anything runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+from mobman.scenarios.config import ImprovedConfig, ScenarioConfig
+
+__all__ = ["robot_spec", "build_seed", "build_improved"]
+
+
+def robot_spec(cfg: ScenarioConfig, source: str) -> Any:
+    """The plant's RobotSpec.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+    source : str
+        The scenario file (``robot.file`` is relative to it), or ``<...>`` for none.
+
+    Returns
+    -------
+    RobotSpec
+
+    Raises
+    ------
+    ValueError
+        Naming ``robot.preset``, ``robot.overrides.*`` or ``robot.file``.
+    """
+    from mobman import robots
+    from mobman.robot import RobotSpec
+
+    r = cfg.robot
+    if r.preset is not None:
+        return robots.get(r.preset, **dict(r.overrides or {}))
+    if r.file is not None:
+        path = Path(source).parent / r.file if not str(source).startswith("<") else Path(r.file)
+        return RobotSpec.load(path, what="robot.file")
+    return r.spec
+
+
+def _common(cfg: ScenarioConfig, source: str, sim_extra: Mapping[str, Any] | None = None):
+    """(plant, reference, simulate() keyword arguments), checked against the robot."""
+    from mobman.model import Model
+    from mobman.reference import Reference
+    from mobman.sim.effects import Effects
+
+    robot = robot_spec(cfg, source)
+    velocities = cfg.model.velocities if cfg.model is not None else None
+    plant = Model(robot) if velocities is None else Model(robot, velocities=velocities)
+    reference = Reference.from_dict(cfg.reference.to_dict())
+    sim = {**cfg.sim.to_dict(), **dict(sim_extra or {})}
+    t_final = float(sim.get("t_final", 0.0))
+    errors = []
+    q0 = np.asarray(cfg.initial.q, float)
+    if q0.shape != (plant.nq,):
+        errors.append(f"initial.q: expected {plant.nq} numbers (x, y, theta_b and {plant.nq - 3} joint "
+                      f"coordinates of robot {robot.name!r}), got {q0.size}")
+    eta0 = np.zeros(plant.n_eta) if cfg.initial.eta is None else np.asarray(cfg.initial.eta, float)
+    if eta0.shape != (plant.n_eta,):
+        errors.append(f"initial.eta: expected {plant.n_eta} numbers, got {eta0.size}")
+    if reference.zeta is not None and len(reference.zeta) != plant.n_eta:
+        errors.append(f"reference.zeta: expected {plant.n_eta} expressions [y, theta_b, theta_1..], "
+                      f"got {len(reference.zeta)}")
+    try:
+        reference.check_span(t_final)
+    except ValueError as exc:
+        errors.append(str(exc))
+    effects = Effects()
+    tables = {k: getattr(cfg, k).to_dict() for k in ("disturbance", "noise", "actuators")
+              if getattr(cfg, k) is not None}
+    try:
+        effects = Effects.from_dict(tables, plant.n_eta)
+        if effects.disturbance is not None:
+            effects.disturbance.check_span(t_final)
+    except ValueError as exc:
+        errors.append(str(exc))
+    if errors:
+        raise ValueError("; ".join(errors))
+    kwargs = dict(q0=q0, eta0=eta0, effects=effects if effects.active else None, **sim)
+    return plant, reference, kwargs
+
+
+def _p_hat0(value: Any) -> Any:
+    """The constructors' p_hat0: None for "zero", an array otherwise."""
+    return None if isinstance(value, str) else np.asarray(value, dtype=float)
+
+
+def build_seed(cfg: ScenarioConfig, source: str):
+    """Plant model, the [controller] table's controller, reference and simulate() arguments.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+    source : str
+
+    Returns
+    -------
+    plant : Model
+    controller
+    reference : Reference
+    kwargs : dict
+        simulate()'s keyword arguments.
+
+    Raises
+    ------
+    ValueError
+        For content that does not fit the robot, naming the field.
+    """
+    from mobman.control import AdaptiveController, BacksteppingKinematic, ComputedTorqueController
+    from mobman.control import KnownParameterController
+
+    plant, reference, kwargs = _common(cfg, source)
+    c = cfg.controller
+    ref = cfg.reference
+    if c.kind == "computed_torque":
+        if ref.zeta is None:
+            raise ValueError("reference.zeta: missing (computed_torque tracks zeta = [y, theta_b, theta_1..])")
+    else:
+        need = {"x_dot": "x_dot", "y_dot": "y_dot", "x": "ee_x", "y": "ee_y", "z": "ee_z"}
+        missing = [need[r] for r in c.rows if getattr(ref, need[r]) is None]
+        if missing:
+            raise ValueError(f"reference.{missing[0]}: missing (controller.rows needs "
+                             f"{', '.join('reference.' + m for m in missing)})")
+    with _field_errors("controller"):
+        mismatch = np.asarray(getattr(c, "mismatch", 0.0), dtype=float)
+        if mismatch.ndim and mismatch.shape != (plant.n_p,):
+            raise ValueError(f"controller.mismatch: expected a number or {plant.n_p} numbers "
+                             f"(standard parameters {', '.join(plant.param_names)}), got {mismatch.size}")
+        ctrl_model = plant.with_parameters(plant.parameter_vector() * (1.0 + mismatch))
+        if c.kind == "computed_torque":
+            return plant, ComputedTorqueController(ctrl_model, Kp=c.Kp, Kzeta=c.Kzeta, Ki=c.Ki), reference, kwargs
+        kin = BacksteppingKinematic(ctrl_model, rows=c.rows, inverse=c.inverse, damping=c.damping, gain=c.K)
+        if c.kind == "backstepping_adaptive":
+            ctrl = AdaptiveController(ctrl_model, kin, K1=c.K1, Gamma=c.Gamma, parameter_set=c.parameter_set,
+                                      p_hat0=_p_hat0(c.p_hat0))
+        else:
+            ctrl = KnownParameterController(ctrl_model, kin, K1=c.K1)
+    return plant, ctrl, reference, kwargs
+
+
+def build_improved(cfg: ScenarioConfig, source: str):
+    """Plant model, the [improved] table's controller, reference and simulate() arguments.
+
+    The task-priority kinematic level with the (robust) adaptive or known-parameter torque
+    level; [improved.sim] replaces the [sim] values it names.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+    source : str
+
+    Returns
+    -------
+    plant, controller, reference, kwargs
+        As :func:`build_seed`.
+
+    Raises
+    ------
+    ValueError
+        No [improved] table, or content that does not fit the robot, naming the field.
+    """
+    from mobman.control import AdaptiveController, KnownParameterController
+    from mobman.control.priority import TaskPriorityKinematic
+    from mobman.model import Model
+
+    imp: ImprovedConfig | None = cfg.improved
+    if imp is None:
+        raise ValueError(f"scenario {cfg.name!r}: no [improved] table; --controller improved needs one")
+    plant, reference, kwargs = _common(cfg, source, imp.sim.to_dict() if imp.sim is not None else None)
+    ref = cfg.reference
+    rows = imp.ee_rows or tuple(r for r in ("x", "y", "z") if getattr(ref, f"ee_{r}") is not None)
+    missing = [f"ee_{r}" for r in rows if getattr(ref, f"ee_{r}") is None]
+    if missing or not rows:
+        raise ValueError(f"reference.{missing[0] if missing else 'ee_x'}: missing (the improved controller "
+                         "tracks an end-effector reference: improved.ee_rows, or ee_x/ee_y/ee_z)")
+    with _field_errors("improved"):
+        # the controller's own model: the plant's robot, or a nominal robot (preset overrides)
+        ctrl_model = plant
+        if imp.nominal is not None:
+            if cfg.robot.preset is None:
+                raise ValueError("improved.nominal: needs robot.preset (nominal = the preset with these overrides)")
+            from mobman import robots
+
+            try:
+                nominal = robots.get(cfg.robot.preset, **dict(imp.nominal))
+            except ValueError as exc:
+                raise ValueError(f"improved.nominal: {exc}") from None
+            ctrl_model = Model(nominal, velocities=plant.velocities)
+        kin = TaskPriorityKinematic(
+            ctrl_model, reference, ee_rows=rows, K=imp.K, K_theta=imp.K_theta, w_speed=imp.w_speed,
+            w_heading=imp.w_heading, w_yaw=imp.w_yaw, epsilon=imp.epsilon, lambda_max=imp.lambda_max,
+            objective=imp.objective, k_objective=imp.k_objective, joint_limits=imp.joint_limits,
+            fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=imp.ramp)
+        if imp.torque == "known":
+            ctrl = KnownParameterController(ctrl_model, kin, K1=imp.K1)
+        else:
+            p0 = (ctrl_model.parameter_vector(imp.parameter_set) if imp.p_hat0 == "nominal"
+                  else _p_hat0(imp.p_hat0))
+            ctrl = AdaptiveController(ctrl_model, kin, K1=imp.K1, Gamma=imp.Gamma, parameter_set=imp.parameter_set,
+                                      p_hat0=p0, sigma=imp.sigma, e_modification=imp.e_modification,
+                                      dead_zone=imp.dead_zone, bounds=imp.bounds)
+    return plant, ctrl, reference, kwargs
+
+
+@contextlib.contextmanager
+def _field_errors(table: str) -> Iterator[None]:
+    """Name the scenario table in a controller's ValueError (its constructor names the option only)."""
+    try:
+        yield
+    except np.linalg.LinAlgError as exc:
+        raise ValueError(f"{table}: {exc}") from None
+    except ValueError as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid value"
+        for pre in ("controller.", "improved."):
+            if msg.startswith(pre):
+                msg = msg[len(pre):]
+                break
+        key = msg.split(":", 1)[0]
+        if key in _CONSTRUCTOR_NAMES:            # the law's argument name -> the scenario's key
+            msg = _CONSTRUCTOR_NAMES[key] + msg[len(key):]
+        elif not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.\[\]]*", key):   # a message naming no field (numpy's)
+            msg = f"invalid values ({msg})"
+        raise ValueError(f"{table}.{msg}" if not msg.startswith("invalid values") else f"{table}: {msg}") from None
+
+
+_CONSTRUCTOR_NAMES = {"gain": "K"}
+"""Constructor arguments whose scenario key differs (BacksteppingKinematic's gain is controller.K)."""
