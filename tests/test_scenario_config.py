@@ -149,3 +149,13 @@ def test_scenario_holds_the_config():
     again = scn.with_overrides({"controller.K1": 250, "robot.m2": 2.5})
     assert again.config.controller.K1 == 250.0 and dict(again.config.robot.overrides) == {"m2": 2.5}
     assert scn.config.controller.K1 == 80.0                  # the original is untouched
+
+
+def test_an_empty_improved_table_is_no_improved_controller():
+    data = load_scenario("case1").data
+    data["improved"] = {}
+    scn = scenario_from_data(data, "<test>")
+    assert scn.config.improved == C.ImprovedConfig() and not scn.config.has_improved
+    with pytest.raises(ValueError, match=r"no \[improved\] table \(or an empty one\)"):
+        scn.build("improved")
+    assert load_scenario("case1").config.has_improved

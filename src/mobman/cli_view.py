@@ -102,7 +102,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             if not is_run:
                 scn = load_scenario(spec.target)  # fail early on unknown names and bad overrides
                 scn.with_overrides({**dict(args.set_all or []), **spec.overrides})
-                if spec.controller == "improved" and not scn.data.get("improved"):
+                if spec.controller == "improved" and not scn.config.has_improved:
                     raise ValueError(f"item {text!r}: scenario {scn.name!r} has no [improved] table")
             specs.append(spec)
             if args.set and not is_run:

@@ -176,8 +176,9 @@ def build_improved(cfg: ScenarioConfig, source: str):
     from mobman.model import Model
 
     imp: ImprovedConfig | None = cfg.improved
-    if imp is None:
-        raise ValueError(f"scenario {cfg.name!r}: no [improved] table; --controller improved needs one")
+    if imp is None or not cfg.has_improved:
+        raise ValueError(f"scenario {cfg.name!r}: no [improved] table (or an empty one); --controller improved "
+                         "needs one")
     plant, reference, kwargs = _common(cfg, source, imp.sim.to_dict() if imp.sim is not None else None)
     ref = cfg.reference
     rows = imp.ee_rows or tuple(r for r in ("x", "y", "z") if getattr(ref, f"ee_{r}") is not None)

@@ -477,6 +477,11 @@ class ScenarioConfig(Table):
     actuators: ActuatorsConfig | None = _opt(ActuatorsConfig.as_field())
     improved: ImprovedConfig | None = _opt(ImprovedConfig.as_field())
 
+    @property
+    def has_improved(self) -> bool:
+        """True if the [improved] table configures the improved controller (an empty table does not)."""
+        return self.improved is not None and self.improved != ImprovedConfig()
+
     def _check(self, path: str, errors: list[str]) -> None:
         from mobman.sim.arguments import MAX_SAMPLES   # the limit simulate() applies
 
