@@ -3,7 +3,8 @@
 :func:`try_simulate` has the semantics and output of :func:`mobman.sim.simulate` (same
 SimResult fields, metadata, nfev counting right-hand-side calls, divergence handling)
 and returns None where the fast path does not apply: an unknown controller, plant or
-reference type, an unsupported option, a method other than RK45 and RK4, or arguments
+reference type, an unsupported option, a method other than RK45, RK4 and ROS34PW2
+(:mod:`mobman.fast.stiff`), or arguments
 simulate() would reject (so that simulate() reports them). The environment variable
 ``MOBMAN_FAST=0`` turns the fast path off.
 
@@ -199,6 +200,9 @@ class FastLoop:
                     self.rd, z2, z2.copy(), z2.copy(), z2.copy(), z3, z3.copy(), np.zeros((2, 2)), np.zeros((2, 2)),
                     zz, zz.copy(), np.zeros(2), self.sat, self.eff)
         kn.bench_rhs(self.rhs_c, 0, 0.0, x, self.P, W, np.empty(self.nx))
+        from mobman.fast import stiff
+
+        stiff.compile_for(self.rhs_c, self.P, W, self.nx)
 
 
 def _names(plan, idx: int) -> str:
@@ -343,8 +347,8 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
 
     if os.environ.get("MOBMAN_FAST", "1") == "0":
         return no("disabled by MOBMAN_FAST=0")
-    if not isinstance(method, str) or method not in ("RK45", "RK4"):
-        return no(f"method {method!r} (fast path: RK45, RK4)")
+    if not isinstance(method, str) or method not in ("RK45", "RK4", "ROS34PW2"):
+        return no(f"method {method!r} (fast path: RK45, RK4, ROS34PW2)")
     from mobman.sim.simulate import budget_of, check_arguments, run_metadata
 
     # arguments simulate() rejects: let it report them
@@ -364,6 +368,7 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
                   f"{'' if kin is None else ' (' + type(kin).__name__ + ')'}, {type(reference).__name__}"
                   f"{'' if effects is None else ', effects'}")
     from mobman.fast import kernels as kn
+    from mobman.fast import stiff
 
     f = loop.rhs_c
     x0 = a["x0"]
@@ -408,6 +413,11 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
                     if progress is not None and (kend - 1) % 50 == 0:
                         progress(grid[kend])
                     k = kend
+        elif method == stiff.METHOD:
+            n_ok, out_of_time, t_reached = stiff.drive(
+                stiff.ros34pw2_run, f, grid, xs, info, rtol=a["rtol"], atol=a["atol"], bound=bound_, P=P, W=W,
+                max_step=a["max_step"], max_nfev=max_nfev_, min_step=a["min_step"], progress=progress,
+                max_wall_time=wall_max, t_start=t_start)
         else:
             rtol_ = a["rtol"]
             if rtol_ < 100 * _EPS:

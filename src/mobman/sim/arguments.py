@@ -26,6 +26,7 @@ INTEGRATORS = {
     "DOP853": "scipy solve_ivp DOP853 (Dormand-Prince 8(5,3))",
     "LSODA": "scipy solve_ivp LSODA (Adams/BDF switching)",
     "RK4": "classical fixed-step Runge-Kutta 4, step = dt / substeps",
+    "ROS34PW2": "Rosenbrock-W ROS34PW2 (order 3(2), L-stable; finite-difference Jacobian reused) for stiff loops",
 }
 
 #: Most output samples (t_final / dt + 1) a run may have; checked before anything is

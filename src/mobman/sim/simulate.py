@@ -93,6 +93,15 @@ def state_check(nq: int, ne: int, bound: float) -> Callable[[float, np.ndarray],
     return check
 
 
+def _state_name(nq: int, ne: int) -> Callable[[int], str]:
+    """Index of x = [q, eta, z] -> its name as :func:`state_check` words it (``eta[1]``)."""
+    def name(i: int) -> str:
+        part = 0 if i < nq else (1 if i < nq + ne else 2)
+        return f"{('q', 'eta', 'z')[part]}[{i - (0, nq, nq + ne)[part]}]"
+
+    return name
+
+
 class _Stop(Exception):
     """Raised by the guarded right-hand side (:func:`_guarded`): a budget is exhausted or the
     closed loop met a singular matrix or an arithmetic error. ``t`` is the time of the
@@ -270,7 +279,9 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     t_final, dt : float
         Final time and output grid spacing (s); ``t_final / dt + 1`` output samples, at
         most :data:`MAX_SAMPLES` (2,000,000).
-    method : {"RK45", "DOP853", "LSODA", "RK4"}
+    method : {"RK45", "DOP853", "LSODA", "RK4", "ROS34PW2"}
+        See :data:`INTEGRATORS`; ROS34PW2 (:mod:`mobman.fast.stiff`) is for stiff loops
+        (high velocity-loop gains) and runs the same kernel on both paths.
     rtol : float
         solve_ivp relative tolerance (adaptive methods).
     atol : float or array_like
@@ -357,6 +368,13 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     with np.errstate(all="ignore"):   # overflow and the like show as a non-finite state
         if method == "RK4":
             xs, n_ok, msg = _rk4(rhs, x0, grid, a["substeps"], progress, check)
+        elif method == "ROS34PW2":    # the compiled path's kernel, run as Python (its py_func)
+            from mobman.fast import stiff
+
+            xs, n_ok, msg, _ = stiff.run_python(rhs, x0, grid, rtol=a["rtol"], atol=a["atol"], bound=a["bound"],
+                                                max_step=a["max_step"], max_nfev=a["max_nfev"],
+                                                min_step=a["min_step"], names=_state_name(nq, ne),
+                                                progress=progress)
         else:
             xs, n_ok, msg = _scipy(rhs, x0, grid, method, a["rtol"], a["atol"], a["max_step"], progress, check,
                                    a["min_step"])
