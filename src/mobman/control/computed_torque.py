@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 from mobman import status as st
+from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.linalg import matrix_view, solve
 from mobman.model import Model
@@ -162,7 +163,7 @@ class ComputedTorqueController:
         Gains of Eq. 4.5 (Kp, Kzeta positive definite; Ki positive semi-definite).
     """
 
-    def __init__(self, model: Model, *, Kp=1.0, Kzeta=1.0, Ki=0.0) -> None:
+    def __init__(self, model: Model, *, Kp=defaults.KP, Kzeta=defaults.KZETA, Ki=defaults.KI) -> None:
         n = model.n_eta
         self.model = model
         self.Kp = as_gain_matrix(Kp, n, "controller.Kp")
