@@ -11,8 +11,17 @@ from enum import IntEnum
 
 import numpy as np
 
-__all__ = ["Status", "OK", "DIVERGED", "ZETA_SINGULAR", "SINGULAR", "STEP_TOO_SMALL", "REF_MISSING",
+__all__ = ["Diverged", "Status", "OK", "DIVERGED", "ZETA_SINGULAR", "SINGULAR", "STEP_TOO_SMALL", "REF_MISSING",
            "EXACT_SINGULAR", "REF_EE_MISSING", "MAX_NFEV", "MIN_STEP", "LAW_FAILED", "error_of"]
+
+
+class Diverged(Exception):
+    """Raised inside the closed loop's right-hand side when the state leaves sane bounds."""
+
+    def __init__(self, t: float, what: str) -> None:
+        super().__init__(f"diverged at t = {t:.6g} s: {what}")
+        self.t = t
+        self.what = what
 
 
 class Status(IntEnum):

@@ -154,7 +154,7 @@ def _names(plan, idx: int) -> str:
 def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray | None = None,
            x: np.ndarray | None = None):
     from mobman import status
-    from mobman.sim.simulate import Diverged
+    from mobman.status import Diverged
 
     if st == status.DIVERGED:
         raise Diverged(a, f"{_names(loop.plan, int(b))} = {c:.6g}")
@@ -278,11 +278,7 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
         log.debug("fast path not used: %s", reason)
         return None
 
-    if os.environ.get("MOBMAN_FAST", "1") == "0":
-        return no("disabled by MOBMAN_FAST=0")
-    if not isinstance(method, str) or method not in ("RK45", "RK4", "ROS34PW2"):
-        return no(f"method {method!r} (fast path: RK45, RK4, ROS34PW2)")
-    from mobman.sim.simulate import budget_of, check_arguments, run_metadata
+    from mobman.sim.arguments import check_arguments
 
     # arguments simulate() rejects: let it report them
     try:
@@ -292,6 +288,47 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
                             progress=progress, effects=effects)
     except (ValueError, TypeError, AttributeError) as exc:
         return no(f"invalid arguments ({exc})")
+    return run_checked(plant, controller, reference, a, dict(method=method, rtol=rtol, atol=atol, dt=dt,
+                                                             substeps=substeps, max_step=max_step, t_final=t_final),
+                       metadata=metadata, effects=effects, progress=progress, require=require)
+
+
+def run_checked(plant, controller, reference, a: dict, options: dict, *, metadata: dict | None = None, effects=None,
+                progress: Callable[[float], None] | None = None, require: bool = False):
+    """The compiled back end (registered in :mod:`mobman.sim.backends` as "fast").
+
+    Parameters
+    ----------
+    plant, controller, reference : Any
+        As :func:`mobman.sim.simulate` takes them.
+    a : dict
+        The checked arguments (:func:`mobman.sim.arguments.check_arguments`).
+    options : dict
+        The caller's method, rtol, atol, dt, substeps, max_step and t_final as given.
+    metadata, effects, progress : Any
+        As :func:`mobman.sim.simulate` takes them.
+    require : bool
+        Raise a ValueError naming the reason instead of returning None.
+
+    Returns
+    -------
+    SimResult or None
+        None where the compiled path does not apply.
+    """
+    def no(reason: str):
+        if require:
+            raise ValueError(f"fast path: {reason}")
+        log.debug("fast path not used: %s", reason)
+        return None
+
+    method = a["method"]
+    if os.environ.get("MOBMAN_FAST", "1") == "0":
+        return no("disabled by MOBMAN_FAST=0")
+    if method not in ("RK45", "RK4", "ROS34PW2"):
+        return no(f"method {method!r} (fast path: RK45, RK4, ROS34PW2)")
+    from mobman.sim.arguments import budget_of
+    from mobman.sim.simulate import run_metadata
+
     if effects is not None and not effects.active:
         effects = None
     loop = get_loop(plant, controller, reference, plant_params=a["p_plant"], bound=a["bound"], effects=effects)
@@ -396,8 +433,7 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
     res = _assemble(loop, grid[:n_ok], xs[:n_ok], P, W)
     res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
     res.nfev, res.wall_time = int(info[0]), wall
-    res.metadata = run_metadata(controller, effects, metadata, method=method, rtol=rtol, atol=atol, dt=dt,
-                                substeps=substeps, max_step=max_step, t_final=t_final, budget=budget_of(a))
+    res.metadata = run_metadata(controller, effects, metadata, **options, budget=budget_of(a))
     return res
 
 
@@ -434,3 +470,12 @@ def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: n
             zeta[:good.size], zeta_d[:good.size] = zz, zd
     return SimResult(t=t[:N], q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
                      ee=ee, ee_d=ee_d, base_vel=bv, base_vel_d=bv_d, zeta=zeta, zeta_d=zeta_d)
+
+
+def _register() -> None:
+    from mobman.sim import backends
+
+    backends.register("fast", run_checked)
+
+
+_register()

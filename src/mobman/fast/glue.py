@@ -377,7 +377,7 @@ def _control_source(plan, S: _Slots) -> str:
 
 def _priority_source(plan, S: _Slots) -> str:
     """``priority_command``: eta_c = f(q, t) and its central difference along (H eta, 1)."""
-    nq, ne = plan.nq, plan.ne
+    nq = plan.nq
     obj = plan.prio[1] == "joint_limits"
     at = ["    T = Ts", f"    for k in range(2, {nq}):", "        T[k] = math.sin(qq[k])", f"        T[{nq} + k] = math.cos(qq[k])",
           "    reference(tt, Rs)", "    ctrl_task_at(qq, T, J, pe)"]
@@ -451,7 +451,7 @@ def _output_source(plan, S: _Slots) -> str:
          f"    T = {S.w('Tp')}", f"    for k in range(2, {nq}):", "        T[k] = math.sin(x[k])",
          f"        T[{nq} + k] = math.cos(x[k])", f"    plant_ee(x, T, o[{o_ee}:{o_ee + 3}])",
          f"    H = {S.w('H')}", f"    HB = {S.w('HB')}", "    plant_basis(x, T, H, HB)",
-         f"    for i in range(2):", "        acc = 0.0", f"        for j in range({ne}):",
+         "    for i in range(2):", "        acc = 0.0", f"        for j in range({ne}):",
          f"            acc += H[i, j] * x[{nq} + j]", f"        o[{o_ee + 3} + i] = acc"]
     if noise:
         b += [f"    xm = {S.w('xm')}", f"    sensor_noise(t, x, {S.p('nw')}, {S.p('nph')}, {S.p('namp')}, xm)",

@@ -629,7 +629,7 @@ def run_python(rhs: Callable[[float, np.ndarray], np.ndarray], x0: np.ndarray, g
     tuple
         (xs, grid points done, "" or the stop message, right-hand-side calls of the kernel).
     """
-    from mobman.sim.simulate import Diverged
+    from mobman.status import Diverged
 
     last: list[BaseException | None] = [None]
 

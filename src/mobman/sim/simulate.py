@@ -25,6 +25,8 @@ import numpy as np
 from mobman.control.base import Controller
 from mobman.model import Model
 from mobman.plants.ode import ode_rhs
+from mobman.sim import backends
+from mobman.status import Diverged as Diverged
 from mobman.reference import Reference
 from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, _short, budget_of,  # noqa: F401
                                   check_arguments, default_max_nfev)
@@ -35,15 +37,6 @@ __all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged", "MAX_SAMPLE
            "default_max_nfev", "check_arguments", "numeric_failure"]
 
 log = logging.getLogger(__name__)
-
-class Diverged(Exception):
-    """Raised inside the right-hand side when the state leaves sane bounds."""
-
-    def __init__(self, t: float, what: str) -> None:
-        super().__init__(f"diverged at t = {t:.6g} s: {what}")
-        self.t = t
-        self.what = what
-
 
 def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, *,
                     plant_params: np.ndarray | None = None, bound: float = 1e6,
@@ -353,13 +346,13 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
                         max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
                         progress=progress, effects=effects)
     if backend != "reference":
-        from mobman.fast import try_simulate
-
-        res = try_simulate(plant, controller, reference, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method,
-                           rtol=rtol, atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params,
-                           bound=bound, metadata=metadata, effects=effects, progress=progress,
-                           require=backend == "fast", max_nfev=max_nfev, max_wall_time=max_wall_time,
-                           min_step=min_step)
+        runner = backends.get("fast")
+        res = None if runner is None else runner(
+            plant, controller, reference, a, dict(method=method, rtol=rtol, atol=atol, dt=dt, substeps=substeps,
+                                                  max_step=max_step, t_final=t_final),
+            metadata=metadata, effects=effects, progress=progress, require=backend == "fast")
+        if runner is None and backend == "fast":
+            raise ValueError("fast path: no compiled back end is registered")
         if res is not None:
             res.metadata["backend"] = "fast"
             return res
