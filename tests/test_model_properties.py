@@ -268,6 +268,10 @@ def test_input_matrix(model):
         np.testing.assert_allclose(htb, want, rtol=0, atol=1e-14)
         # virtual power: tau_wheels . phi_dot = tau_bar . eta, with phi_dot = wheel_map eta
         np.testing.assert_allclose(htb[:2, :2], model.wheel_map[:, :2].T, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(model.reduced_input_map(q), htb, rtol=0, atol=1e-14)
+    # (v, omega) of the base velocities, by hand: the wheels' mean rim speed and its difference / 2D
+    vw = np.eye(2) if model.velocities == "vw" else np.array([[R / 2, R / 2], [R / (2 * D), -R / (2 * D)]])
+    np.testing.assert_allclose(model.to_vw, vw, rtol=0, atol=1e-15)
 
 
 # ---------------------------------------------------------- kinematics

@@ -170,10 +170,8 @@ class ComputedTorqueController:
         self.Kzeta = as_gain_matrix(Kzeta, n, "controller.Kzeta")
         self.Ki = as_gain_matrix(Ki, n, "controller.Ki", positive_definite=False)
         self.n_state = n if np.any(self.Ki) else 0
-        R, D = model.robot.base.wheel_radius, model.robot.base.half_track
         self._W = np.eye(n)
-        if model.velocities == "wheels":
-            self._W[:2, :2] = [[1 / R, D / R], [1 / R, -D / R]]
+        self._W[:2, :2] = np.linalg.inv(model.to_vw)     # eta's base block from (v, omega)
 
     def initial_state(self) -> np.ndarray:
         """Integral of r, zero."""

@@ -23,7 +23,7 @@ _PARTS = {
     "kin": ("ee_position", "joint_points", "ee_jacobian", "ee_jacobian_dot"),
     "dyn": ("mass_matrix", "coriolis_matrix", "gravity"),
     "regressor": ("regressor_full",),
-    "basis": ("constraint_basis", "constraint_basis_dot", "input_matrix"),
+    "basis": ("constraint_basis", "constraint_basis_dot", "input_matrix", "wheel_rates"),
 }
 
 
@@ -85,6 +85,8 @@ def _sources(sm: SymbolicModel, part: str) -> list[str]:
                 "constraint_basis_dot(q, eta) -> (nq, n_eta): dH/dt along q_dot = H eta."),
             gen("input_matrix", [("q", q)], [], [O("B", (nq, ne), list(sm.B)), O("HB", (ne, ne), list(HB))],
                 "input_matrix(q) -> ((nq, n_eta), (n_eta, n_eta)): B(q) and H(q)^T B(q)."),
+            gen("wheel_rates", [("q", q)], [], [O("Hw", (2, ne), list(sm.Hw))],
+                "wheel_rates(q) -> (2, n_eta): the constant map Hw of eta to the wheel rates."),
         ]
     raise KeyError(part)  # pragma: no cover
 
@@ -127,13 +129,6 @@ class Model:
         self._fn: dict[str, Any] = {}
         self._sets: dict[str, ParameterSet] = {}
         self.timings: dict[str, float] = {}
-        R, D = robot.base.wheel_radius, robot.base.half_track
-        hw = np.zeros((2, self.n_eta))
-        hw[:, :2] = np.eye(2) if velocities == "wheels" else [[1 / R, D / R], [1 / R, -D / R]]
-        hw.setflags(write=False)
-        self.wheel_map = hw
-        self._to_vw = (np.array([[R / 2, R / 2], [R / (2 * D), -R / (2 * D)]]) if velocities == "wheels"
-                       else np.eye(2))
         for part in ("kin", "dyn"):
             self._load(part)
 
@@ -268,9 +263,21 @@ class Model:
         """H(q)^T B(q), shape (n_eta, n_eta): tau_bar = H^T B tau (derived)."""
         return self._f("input_matrix")(self._vec(q, "q", self.nq))[1]
 
+    @cached_property
+    def wheel_map(self) -> np.ndarray:
+        """Hw, (2, n_eta): the wheel rates [theta_R_dot, theta_L_dot] = Hw eta (derived, read-only)."""
+        hw = np.array(self._f("wheel_rates")(np.zeros(self.nq)), dtype=float)
+        hw.setflags(write=False)
+        return hw
+
+    @cached_property
+    def _to_vw(self) -> np.ndarray:
+        h = self.constraint_basis(np.zeros(self.nq))     # theta = 0: x_dot = v, theta_dot = omega
+        return np.array([h[0, :2], h[2, :2]], dtype=float)
+
     @property
     def to_vw(self) -> np.ndarray:
-        """The map of the base velocities in eta to (v, omega), (2, 2)."""
+        """The map of the base velocities in eta to (v, omega), (2, 2), read off the derived H."""
         return self._to_vw.copy()
 
     def base_velocity(self, q: Any, eta: Any) -> np.ndarray:
