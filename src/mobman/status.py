@@ -11,7 +11,7 @@ from enum import IntEnum
 
 import numpy as np
 
-__all__ = ["Diverged", "Status", "OK", "DIVERGED", "ZETA_SINGULAR", "SINGULAR", "STEP_TOO_SMALL", "REF_MISSING",
+__all__ = ["Diverged", "state_name", "Status", "OK", "DIVERGED", "ZETA_SINGULAR", "SINGULAR", "STEP_TOO_SMALL", "REF_MISSING",
            "EXACT_SINGULAR", "REF_EE_MISSING", "MAX_NFEV", "MIN_STEP", "LAW_FAILED", "error_of"]
 
 
@@ -22,6 +22,12 @@ class Diverged(Exception):
         super().__init__(f"diverged at t = {t:.6g} s: {what}")
         self.t = t
         self.what = what
+
+
+def state_name(i: int, nq: int, ne: int) -> str:
+    """The name of entry i of the closed-loop state x = [q, eta, z] (``eta[1]``)."""
+    part = 0 if i < nq else (1 if i < nq + ne else 2)
+    return f"{('q', 'eta', 'z')[part]}[{i - (0, nq, nq + ne)[part]}]"
 
 
 class Status(IntEnum):

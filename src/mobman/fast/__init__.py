@@ -145,10 +145,9 @@ class FastLoop:
 
 
 def _names(plan, idx: int) -> str:
-    nq, ne = plan.nq, plan.ne
-    part = 0 if idx < nq else (1 if idx < nq + ne else 2)
-    off = (0, nq, nq + ne)[part]
-    return f"{('q', 'eta', 'z')[part]}[{idx - off}]"
+    from mobman.status import state_name
+
+    return state_name(idx, plan.nq, plan.ne)
 
 
 def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray | None = None,

@@ -78,19 +78,8 @@ RK_P = np.ascontiguousarray(_RK45.P, dtype=np.float64)
 from mobman.linalg import jacobi_svd, lu_factor, lu_solve  # noqa: E402,F401
 
 
-# ---------------------------------------------------------------- state check (simulate.state_check)
-@njit(cache=True)
-def check_state(t, x, bound, W):
-    """False (and W[0:3] = t, index, value of the first bad entry) for a non-finite or
-    out-of-bounds state."""
-    for i in range(x.size):
-        v = x[i]
-        if not math.isfinite(v) or abs(v) > bound:
-            W[0] = t
-            W[1] = i
-            W[2] = v
-            return False
-    return True
+# ---------------------------------------------------------------- state check (one implementation, plants.ode)
+from mobman.plants.ode import check_state  # noqa: E402,F401
 
 
 @njit(cache=True)

@@ -12,7 +12,36 @@ from numba import njit
 from mobman import status as st
 from mobman.linalg import matvec, spd_solve
 
-__all__ = ["ode_rhs"]
+__all__ = ["ode_rhs", "check_state"]
+
+
+@njit(cache=True)
+def check_state(t: float, x: np.ndarray, bound: float, W: np.ndarray) -> bool:
+    """False (and W[0:3] = t, index, value of the first bad entry) for a non-finite or
+    out-of-bounds state: the divergence test of both paths.
+
+    Parameters
+    ----------
+    t : float
+    x : ndarray
+        The closed-loop state [q, eta, z].
+    bound : float
+        Largest magnitude of an entry.
+    W : (>= 3,) ndarray
+        Output on failure.
+
+    Returns
+    -------
+    bool
+    """
+    for i in range(x.size):
+        v = x[i]
+        if not np.isfinite(v) or abs(v) > bound:
+            W[0] = t
+            W[1] = i
+            W[2] = v
+            return False
+    return True
 
 
 @njit(cache=True, inline="always")

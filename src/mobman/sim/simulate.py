@@ -24,9 +24,9 @@ import numpy as np
 
 from mobman.control.base import Controller
 from mobman.model import Model
-from mobman.plants.ode import ode_rhs
+from mobman.plants.ode import check_state, ode_rhs
 from mobman.sim import backends
-from mobman.status import Diverged as Diverged
+from mobman.status import Diverged as Diverged, state_name
 from mobman.reference import Reference
 from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, _short, budget_of,  # noqa: F401
                                   check_arguments, default_max_nfev)
@@ -82,15 +82,12 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
 def state_check(nq: int, ne: int, bound: float) -> Callable[[float, np.ndarray], None]:
     """A function raising :class:`Diverged`, naming the quantity, for a non-finite or
     out-of-bounds closed-loop state x = [q, eta, z]."""
-    names = ("q", "eta", "z")
+    name = _state_name(nq, ne)
+    W = np.zeros(3)
 
     def check(t: float, x: np.ndarray) -> None:
-        if np.all(np.isfinite(x)) and (x.size == 0 or float(np.max(np.abs(x))) <= bound):
-            return
-        bad = int(np.argmax(~np.isfinite(x) | (np.abs(x) > bound)))
-        part = 0 if bad < nq else (1 if bad < nq + ne else 2)
-        off = (0, nq, nq + ne)[part]
-        raise Diverged(t, f"{names[part]}[{bad - off}] = {x[bad]:.6g}")
+        if not check_state(float(t), np.ascontiguousarray(x, dtype=float), float(bound), W):
+            raise Diverged(t, f"{name(int(W[1]))} = {W[2]:.6g}")
 
     return check
 
@@ -98,8 +95,7 @@ def state_check(nq: int, ne: int, bound: float) -> Callable[[float, np.ndarray],
 def _state_name(nq: int, ne: int) -> Callable[[int], str]:
     """Index of x = [q, eta, z] -> its name as :func:`state_check` words it (``eta[1]``)."""
     def name(i: int) -> str:
-        part = 0 if i < nq else (1 if i < nq + ne else 2)
-        return f"{('q', 'eta', 'z')[part]}[{i - (0, nq, nq + ne)[part]}]"
+        return state_name(i, nq, ne)
 
     return name
 
