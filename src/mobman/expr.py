@@ -35,7 +35,7 @@ from typing import Callable, Sequence
 import sympy
 
 __all__ = ["T", "FUNCTIONS", "NAMES", "MAX_LENGTH", "MAX_NODES", "MAX_DEPTH", "parse", "derivatives",
-           "compile_derivatives", "check_span", "expression_text"]
+           "compile_derivatives", "check_span", "check_expression_span", "expression_text"]
 
 T = sympy.Symbol("t", real=True)
 """The time symbol of every expression."""
@@ -243,18 +243,116 @@ def parse(text: object, field: str = "expression") -> sympy.Expr:
         raise ValueError(field + msg[len("expression"):] if msg.startswith("expression:") else msg) from None
 
 
-def derivatives(text: object, field: str = "expression", order: int = 2) -> list[sympy.Expr]:
-    """The parsed expression and its time derivatives up to ``order``."""
-    e = parse(text, field)
-    out = [e]
+@lru_cache(maxsize=1024)
+def _derivatives_cached(text: str, order: int) -> tuple[sympy.Expr, ...]:
+    out = [_parse_cached(text)]
     for _ in range(order):
         out.append(sympy.diff(out[-1], T))
-    return out
+    return tuple(out)
+
+
+def derivatives(text: object, field: str = "expression", order: int = 2) -> list[sympy.Expr]:
+    """The parsed expression and its time derivatives up to ``order``.
+
+    Parameters
+    ----------
+    text : str or number
+        The expression.
+    field : str
+        The field path named in errors.
+    order : int
+        Highest derivative.
+
+    Returns
+    -------
+    list of sympy.Expr
+        ``order + 1`` expressions (a new list; the expressions are shared, being immutable).
+
+    Raises
+    ------
+    ValueError
+        As :func:`parse`.
+    """
+    s = expression_text(text, field)
+    parse(s, field)   # the checks, with this field's name in an error
+    return list(_derivatives_cached(s.strip(), int(order)))
+
+
+@lru_cache(maxsize=1024)
+def _compiled(text: str, order: int) -> Callable[[float], list]:
+    return sympy.lambdify(T, list(_derivatives_cached(text, order)), modules="math")
 
 
 def compile_derivatives(text: object, field: str = "expression", order: int = 2) -> Callable[[float], list]:
-    """A function of t returning [value, first derivative, ..., ``order``-th] (math module)."""
-    return sympy.lambdify(T, derivatives(text, field, order), modules="math")
+    """A function of t returning [value, first derivative, ..., ``order``-th] (math module).
+
+    The function is made once per expression text and order in a process and shared
+    (sympy's ``lambdify`` costs milliseconds, the runs of a sweep build the same reference
+    again and again); it is a pure function of t, so sharing it changes no result.
+
+    Parameters
+    ----------
+    text : str or number
+        The expression.
+    field : str
+        The field path named in errors.
+    order : int
+        Highest derivative.
+
+    Returns
+    -------
+    callable
+        t -> list of ``order + 1`` floats.
+
+    Raises
+    ------
+    ValueError
+        As :func:`parse`.
+    """
+    s = expression_text(text, field)
+    parse(s, field)   # the checks, with this field's name in an error
+    return _compiled(s.strip(), int(order))
+
+
+@lru_cache(maxsize=4096)
+def _span_problem(text: str, order: int, t_final: float, samples: int) -> str | None:
+    try:
+        check_span(_compiled(text, order), "", t_final, samples)
+    except ValueError as exc:
+        return str(exc)[len(": "):]
+    return None
+
+
+def check_expression_span(text: object, field: str, t_final: float, order: int = 2, samples: int = 401) -> None:
+    """:func:`check_span` of the expression ``text`` (its :func:`compile_derivatives` function),
+    done once per text, order, span and number of samples in a process.
+
+    The verdict is a function of those four alone, so a sweep whose runs share a reference
+    checks it once.
+
+    Parameters
+    ----------
+    text : str or number
+        The expression.
+    field : str
+        Field path for the error message.
+    t_final : float
+        End of the run's time span (s).
+    order : int
+        Highest derivative checked.
+    samples : int
+        Number of evenly spaced times checked, both ends included.
+
+    Raises
+    ------
+    ValueError
+        As :func:`parse`, or as :func:`check_span`, naming ``field``.
+    """
+    s = expression_text(text, field)
+    parse(s, field)
+    problem = _span_problem(s.strip(), int(order), float(t_final), int(samples))
+    if problem is not None:
+        raise _err(field, problem)
 
 
 def check_span(fn: Callable[[float], Sequence[float] | float], field: str, t_final: float,

@@ -106,10 +106,11 @@ class Reference:
         ValueError
             Naming the field (e.g. ``reference.ee_z``) and the first offending time.
         """
-        for key, fn in self._fns.items():  # type: ignore[attr-defined]
-            _expr.check_span(fn, f"reference.{key}", t_final)
-        for i, fn in enumerate(self._zf):  # type: ignore[attr-defined]
-            _expr.check_span(fn, f"reference.zeta[{i}]", t_final)
+        # the verdict depends on the text and the span only: checked once per process
+        for key in self._fns:  # type: ignore[attr-defined]
+            _expr.check_expression_span(getattr(self, key), f"reference.{key}", t_final)
+        for i, text in enumerate(self.zeta or ()):
+            _expr.check_expression_span(text, f"reference.zeta[{i}]", t_final)
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML table of this reference."""
