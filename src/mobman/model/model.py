@@ -78,6 +78,28 @@ def _sources(sm: SymbolicModel, part: str) -> list[str]:
     raise KeyError(part)  # pragma: no cover
 
 
+_MODULES: dict[str, tuple[tuple[int, int, int], Any]] = {}
+"""Generated modules loaded in this process: path -> ((inode, size, mtime_ns) of the file, module)."""
+
+
+def _module(path: Any, name: str) -> Any:
+    """The generated module at ``path``, imported once per process while the file stays the same.
+
+    A module's content is a function of its cache key (geometry and generator version), so
+    every Model of that geometry shares one import: compiling the source costs milliseconds,
+    a sweep builds a model per run. A file replaced since (another inode, size or time) is
+    imported again.
+    """
+    st = path.stat()
+    sig = (st.st_ino, st.st_size, st.st_mtime_ns)
+    hit = _MODULES.get(str(path))
+    if hit is not None and hit[0] == sig:
+        return hit[1]
+    mod = codegen.load_module(path, name)
+    _MODULES[str(path)] = (sig, mod)
+    return mod
+
+
 class Model:
     """Numeric model of a mobile manipulator, generated from its symbolic derivation.
 
@@ -144,7 +166,7 @@ class Model:
             codegen.write_module(path, codegen.header(self.key, self.velocities), sources)
             self.timings[f"generate_{part}"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-        mod = codegen.load_module(path, f"mobman_generated_{self.key}_{part}")
+        mod = _module(path, f"mobman_generated_{self.key}_{part}")
         self.timings[f"load_{part}"] = time.perf_counter() - t0
         for name in _PARTS[part]:
             self._fn[name] = getattr(mod, name)

@@ -66,8 +66,33 @@ def random_states(model: "Model", count: int, seed: int = 0):
                rng.normal(size=model.n_eta))
 
 
+_REGRESSORS: dict[tuple[str, int, int], tuple[np.ndarray, ...]] = {}
+_MAX_REGRESSORS = 64
+
+
+def _regressors(model: "Model", count: int, seed: int) -> tuple[np.ndarray, ...]:
+    """The standard regressors at :func:`random_states` ``(model, count, seed)``, read-only.
+
+    They depend on the geometry only (the regressor has no parameters; the states are
+    seeded), so models of one geometry key share them within a process: a sweep over
+    masses and inertias builds a model and its parameter sets per run.
+    """
+    key = getattr(model, "key", None)
+    hit = _REGRESSORS.get((key, count, seed)) if isinstance(key, str) else None
+    if hit is not None:
+        return hit
+    ys = tuple(model.regressor(*s) for s in random_states(model, count, seed))
+    for y in ys:
+        y.setflags(write=False)
+    if isinstance(key, str):
+        if len(_REGRESSORS) >= _MAX_REGRESSORS:
+            _REGRESSORS.pop(next(iter(_REGRESSORS)))
+        _REGRESSORS[(key, count, seed)] = ys
+    return ys
+
+
 def _stacked(model: "Model", count: int = 40, seed: int = 12345) -> np.ndarray:
-    return np.vstack([model.regressor(*s) for s in random_states(model, count, seed)])
+    return np.vstack(_regressors(model, count, seed))
 
 
 def _combination_name(coeffs: dict[str, float]) -> str:
@@ -162,8 +187,7 @@ def named_set(model: "Model", name: str) -> ParameterSet:
     Pi[idx["Izz_1"], col["I1"]] = 1
     pset = ParameterSet(name, tuple(n for n, _ in rows), T, Pi)
     pi = model.parameter_vector()
-    for state in random_states(model, 8, seed=7):
-        y = model.regressor(*state)
+    for y in _regressors(model, 8, 7):
         ref = y @ pi
         got = y @ (Pi @ (T @ pi))
         if np.linalg.norm(got - ref) > 1e-9 * max(1.0, np.linalg.norm(ref)):
