@@ -19,6 +19,7 @@ Two checks, on a time grid:
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 
@@ -73,9 +74,46 @@ def check_reference(model: Model, reference: Reference, q0, t_final: float, *, n
     dict
         ``status`` ("feasible", "boundary" or "infeasible"), ``warnings`` (list of str),
         ``reach``, ``max_height_ratio`` and, with a base reference, ``max_distance`` and
-        ``time_of_max_distance``. JSON-ready.
+        ``time_of_max_distance``. JSON-ready (a fresh copy on every call).
+
+    Notes
+    -----
+    The verdict depends on the geometry, the reference's expressions, ``q0``, ``t_final``,
+    ``n`` and ``rtol`` only, not on inertial parameters: it is computed once per process
+    for each of those (a sweep over masses checks its reference once); the warnings are
+    logged on every call.
     """
     q0 = np.asarray(q0, dtype=float)
+    key = _cache_key(model, reference, q0, t_final, n, rtol)
+    out = _CHECKS.get(key) if key is not None else None
+    if out is None:
+        out = _check(model, reference, q0, t_final, n, rtol)
+        if key is not None:
+            if len(_CHECKS) >= _MAX_CHECKS:
+                _CHECKS.pop(next(iter(_CHECKS)))
+            _CHECKS[key] = out
+    for w in out["warnings"]:
+        log.warning("reference: %s", w)
+    return copy.deepcopy(out)
+
+
+_CHECKS: dict[tuple, dict] = {}
+_MAX_CHECKS = 256
+
+
+def _cache_key(model: Model, reference: Reference, q0: np.ndarray, t_final: float, n: int,
+               rtol: float) -> tuple | None:
+    """What the verdict depends on: the geometry (the model's key covers the shoulder, the reach
+    and joint_points), the reference's expressions, q0, the span and the options; None (no
+    caching) for a model or reference of another type."""
+    if type(model) is not Model or type(reference) is not Reference:
+        return None
+    ref = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in reference.to_dict().items()))
+    return (model.key, ref, q0.shape, q0.tobytes(), float(t_final), int(n), float(rtol))
+
+
+def _check(model: Model, reference: Reference, q0: np.ndarray, t_final: float, n: int, rtol: float) -> dict:
+    """check_reference's verdict, computed."""
     rows = reference.ee_rows
     out: dict = {"status": "feasible", "warnings": []}
     if not rows:
@@ -126,6 +164,4 @@ def check_reference(model: Model, reference: Reference, q0, t_final: float, *, n
             flag(1, f"with the base where its velocity reference takes it, the end-effector reference reaches "
                     f"the workspace boundary ({dist[k]:.4g} m from the shoulder, reach {reach:.4g} m)")
     out["status"] = ("feasible", "boundary", "infeasible")[level]
-    for w in out["warnings"]:
-        log.warning("reference: %s", w)
     return out
