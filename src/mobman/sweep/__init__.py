@@ -129,7 +129,8 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, executor: str = "processe
     if todo:   # one task per grid point: the compiled structure can depend on grid fields
         firsts = {t["grid_index"]: t for t in reversed(todo)}
         warm = [firsts[k] for k in sorted(firsts)]
-        warm_cache(warm)
+        if executor != "serial":   # one process never compiles a loop twice: nothing to do ahead
+            warm_cache(warm)
     n_workers = workers or os.cpu_count() or 1
     if batch is None:
         batch = max(1, min(20, len(todo) // (8 * n_workers) if todo else 1))

@@ -135,7 +135,8 @@ def _batches(tasks: list, size: int) -> list[list]:
 
 def _serial(tasks: list, **_: Any) -> Iterator[dict]:
     # in this process, in run order: every process runs the cached machine code of a loop
-    # (mobman.fast.loopgen compiles it in a child first), so this equals the workers' rows
+    # (mobman.fast.loopgen compiles it in a child first), so this equals the workers' rows;
+    # run_sweep does not compile ahead for it (one process compiles each loop once anyway)
     for task in tasks:
         yield run_task(task)
 
