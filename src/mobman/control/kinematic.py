@@ -138,7 +138,7 @@ def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.nda
     return st.OK
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def exact_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray,
                   eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
     """eta_c = J^-1 nu and eta_c_dot = J^-1 (nu_dot - J_dot eta_c) for a square J.

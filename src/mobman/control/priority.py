@@ -52,7 +52,7 @@ def pinv_work_size(m: int, n: int) -> int:
     return 2 * n * m + m * m + m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv: np.ndarray,
                           N: np.ndarray, work: np.ndarray) -> float:
     """Pseudo-inverse of J (m <= n, rank m) with variable damping and the null-space projector.
@@ -147,7 +147,7 @@ def velocity_work_size(m: int, n: int) -> int:
     return m + 2 * n * m + 3 * n * n + 5 * n + 9 * n + 18 + pinv_work_size(m, n) + pinv_work_size(3, n)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R: np.ndarray,
                       ee_idx: np.ndarray, K: float, K_theta: float, J2: np.ndarray, w: np.ndarray,
                       keep: np.ndarray, epsilon: float, lambda_max: float, grad: np.ndarray, k_objective: float,

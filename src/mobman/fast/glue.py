@@ -361,7 +361,7 @@ def _control_source(plan, S: _Slots) -> str:
               f"{S.p0('integral')} != 0.0, tb, work)",
               "    if s != 0:", "        return s", "    ec[:] = 0.0", "    ecd[:] = 0.0"]
         if nz:
-            b += ["    zd[:] = r"]
+            b += [f"    for i in range({nz}):", "        zd[i] = r[i]"]
     else:   # a user's law on the controller model's quantities
         b += [f"    Mb = {S.w('Mb')}", f"    bias = {S.w('bias')}", f"    ctrl_dyn(x, eta, T, {S.p('pc')}, Mb, bias)",
               f"    gbar = {S.w('gbar')}", f"    zero = {S.w('zero')}", "    zero[:] = 0.0",
@@ -463,14 +463,17 @@ def _output_source(plan, S: _Slots) -> str:
     b += [f"    o[{o_ee + 7 + i}] = W[{R + 4 + i}]" for i in range(3)]
     b += [f"    o[{o_ee + 10 + i}] = W[{R + 13 + i}]" for i in range(nzeta)]
     b += ["    if s != 0:", "        return s"]
-    b += [f"    o[0:{ne}] = {S.w('ec')}", f"    o[{ne}:{2 * ne}] = {S.w('ecd')}"]
+    # element copies: a slice assignment compiles numba's shape-mismatch error path (seconds)
+    b += [f"    ec = {S.w('ec')}", f"    ecd = {S.w('ecd')}", f"    for i in range({ne}):", "        o[i] = ec[i]",
+          f"        o[{ne} + i] = ecd[i]"]
     # tau = solve(H^T B, tau_bar), saturated; with saturation tau_bar is what reaches the plant
     b += [f"    d = {S.w('dist')}", "    d[:] = 0.0", f"    tba = {S.w('tba')}",
           f"    if actuate(HB, {S.w('tb')}, {S.p('sat') if sat else 'SAT_NONE'}, d, o[{3 * ne}:{4 * ne}], tba, "
           f"{S.w('work')}) != 0:", "        return st.SINGULAR"]
-    b += [f"    o[{2 * ne}:{3 * ne}] = {'tba' if plan.effects else S.w('tb')}"]   # as simulate._assemble
+    b += [f"    tbr = {'tba' if plan.effects else S.w('tb')}",     # as simulate._assemble records it
+          f"    for i in range({ne}):", f"        o[{2 * ne} + i] = tbr[i]"]
     if nzeta:
-        b += [f"    o[{4 * ne}:{4 * ne + nzeta}] = {S.w('zeta')}[0:{nzeta}]"]
+        b += [f"    zeta = {S.w('zeta')}", f"    for i in range({nzeta}):", f"        o[{4 * ne} + i] = zeta[i]"]
     text = _function("output(t, x, P, W, o)", "One row of the result; the controller's status.", b)
     text += "\n".join(["", "", "", "def _rhs_c(t, x, P, W, out):", "    return rhs(t, x, P, W, out)", "", "",
                        "def _output_c(t, x, P, W, o):", "    return output(t, x, P, W, o)", "", "",

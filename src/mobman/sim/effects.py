@@ -23,7 +23,7 @@ __all__ = ["Disturbance", "SensorNoise", "Effects", "sensor_noise", "actuate"]
 
 
 # ---------------------------------------------------------------- the laws (compiled, called from both paths)
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sensor_noise(t: float, x: np.ndarray, w: np.ndarray, ph: np.ndarray, amp: np.ndarray, xm: np.ndarray) -> None:
     """What the sensors report: xm_i = x_i + a_i sum_k sin(w_ik t + phi_ik) on the first
     ``amp.size`` entries (q and eta), the rest (the controller's own state) copied.
@@ -50,7 +50,7 @@ def sensor_noise(t: float, x: np.ndarray, w: np.ndarray, ph: np.ndarray, amp: np
         xm[i] = x[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def actuate(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray, disturbance: np.ndarray,
             tau: np.ndarray, tau_bar_applied: np.ndarray, work: np.ndarray) -> int:
     """The actuators: tau = clip(solve(H^T B, tau_bar), -s, s) and what reaches the plant,
