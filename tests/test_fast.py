@@ -327,8 +327,10 @@ IMPROVED = {
 # compiling a structure on a cold cache takes seconds: the default run covers each feature
 # once (heading/yaw rows, objective without rows, 2 rows with thesis8, robust options with
 # effects), the other structures run with -m slow
+# each variant compiles a loop of its own (5-10 s cold): the default run keeps one per kind of
+# structure (case1-z1's rows, the joint-limit objective without secondary rows, effects)
 _SLOW_VARIANTS = {"case1-z1-all-rows-ramp-fd4", "case1-z1-rows-joint-limits", "no-base-velocity",
-                  "no-base-velocity-speed-row-only", "known-torque"}
+                  "no-base-velocity-speed-row-only", "known-torque", "case3-2-rows-thesis8"}
 
 
 def _variants(names):

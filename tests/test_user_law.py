@@ -30,21 +30,15 @@ def pd_gravity(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_
 
 @njit(cache=True)
 def integral_law(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_bar, z_dot):
-    """PD plus an integral of the arm error (z), without gravity compensation."""
+    """PD plus an integral of the arm error (z), without gravity compensation; it refuses to
+    act after t = params[3] (a law's own failure)."""
     for i in range(eta.shape[0]):
         tau_bar[i] = -params[1] * eta[i]
     for k in range(z.shape[0]):
         e = q[k + 3] - ref[13 + k + 2]
         z_dot[k] = e
         tau_bar[k + 2] -= params[0] * e + params[2] * z[k]
-    return 0
-
-
-@njit(cache=True)
-def failing_law(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_bar, z_dot):
-    for i in range(eta.shape[0]):
-        tau_bar[i] = 0.0
-    return 1 if t > 0.5 else 0
+    return 1 if t > params[3] else 0
 
 
 REF = Reference(zeta=("0", "0", "0.6", "-0.4"))
@@ -74,8 +68,8 @@ def test_pd_gravity_runs_compiled_and_reaches_the_target(model):
 
 
 def test_internal_state_and_params_are_run_time_inputs(model):
-    c1 = LawController(model, integral_law, [30.0, 10.0, 5.0], n_state=2)
-    c2 = LawController(model, integral_law, [60.0, 12.0, 8.0], n_state=2)
+    c1 = LawController(model, integral_law, [30.0, 10.0, 5.0, 1e9], n_state=2)
+    c2 = LawController(model, integral_law, [60.0, 12.0, 8.0, 1e9], n_state=2)
     from mobman.fast.loopgen import make_plan
 
     p = model.parameter_vector()
@@ -90,7 +84,7 @@ def test_internal_state_and_params_are_run_time_inputs(model):
 
 
 def test_a_failing_law_ends_the_run_with_its_status(model):
-    c = LawController(model, failing_law, [0.0])
+    c = LawController(model, integral_law, [30.0, 10.0, 5.0, 0.5], n_state=2)   # the same compiled loop
     runs = [simulate(model, c, REF, q0=np.zeros(5), t_final=1.0, backend=b) for b in ("auto", "reference")]
     assert [r.metadata["backend"] for r in runs] == ["fast", "reference"]
     for r in runs:
