@@ -15,7 +15,7 @@ from numba import njit
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["unmanaged", "matrix_view", "lu_factor", "lu_solve", "spd_solve", "solve", "jacobi_svd", "matvec", "rmatvec",
+__all__ = ["unmanaged", "matrix_view", "lu_factor", "lu_solve", "ldl_factor", "ldl_solve", "spd_solve", "solve", "jacobi_svd", "matvec", "rmatvec",
            "matmul"]
 
 
@@ -169,6 +169,56 @@ def solve(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray, tol: fl
 
 
 @njit(cache=True, inline="always")
+def ldl_factor(A: np.ndarray, L: np.ndarray, d: np.ndarray) -> bool:
+    """LDL^T of a symmetric A (lower triangle read): True if every pivot is positive.
+
+    Parameters
+    ----------
+    A : (n, n) ndarray
+    L : (n, n) ndarray
+        Output: the unit lower factor (strictly lower part written).
+    d : (n,) ndarray
+        Output: the pivots.
+
+    Returns
+    -------
+    bool
+        False (also for a NaN pivot) if A is not positive definite; L, d are then partial.
+    """
+    n = d.shape[0]
+    for j in range(n):
+        acc = A[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k] * d[k]
+        d[j] = acc
+        if not acc > 0.0:   # also NaN
+            return False
+        inv = 1.0 / acc
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k] * d[k]
+            L[i, j] = acc * inv
+    return True
+
+
+@njit(cache=True, inline="always")
+def ldl_solve(L: np.ndarray, d: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
+    """x = (L D L^T)^-1 b with the factors of :func:`ldl_factor`."""
+    n = d.shape[0]
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * x[k]
+        x[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = x[i] / d[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * x[k]
+        x[i] = acc
+
+
+@njit(cache=True)
 def spd_solve(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) -> int:
     """x = A^-1 b for a symmetric A: LDL^T while the pivots are positive, else LU.
 
@@ -191,33 +241,9 @@ def spd_solve(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) -> 
     n = b.shape[0]
     L = matrix_view(work, n, n)
     d = work[n * n:n * n + n]
-    ok = True
-    for j in range(n):
-        acc = A[j, j]
-        for k in range(j):
-            acc -= L[j, k] * L[j, k] * d[k]
-        d[j] = acc
-        if not acc > 0.0:   # also NaN
-            ok = False
-            break
-        inv = 1.0 / acc
-        for i in range(j + 1, n):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k] * d[k]
-            L[i, j] = acc * inv
-    if not ok:
+    if not ldl_factor(A, L, d):
         return solve(A, b, x, work, 0.0)
-    for i in range(n):
-        acc = b[i]
-        for k in range(i):
-            acc -= L[i, k] * x[k]
-        x[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = x[i] / d[i]
-        for k in range(i + 1, n):
-            acc -= L[k, i] * x[k]
-        x[i] = acc
+    ldl_solve(L, d, b, x)
     return 0
 
 

@@ -51,7 +51,7 @@ def adaptive_torque(Y: np.ndarray, p_hat: np.ndarray, K1: np.ndarray, e: np.ndar
         tau_bar[i] = acc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: np.ndarray, dead_zone: float,
                     sigma: float, e_modification: bool, p_hat0: np.ndarray, bounded: bool, lo: np.ndarray,
                     hi: np.ndarray, update: np.ndarray, p_hat_dot: np.ndarray) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from mobman import status as st
-from mobman.linalg import matrix_view, rmatvec, solve, spd_solve
+from mobman.linalg import ldl_factor, ldl_solve, matrix_view, rmatvec, solve
 from mobman.control import defaults
 from mobman.model import Model
 from mobman.reference import RefSample
@@ -121,7 +121,13 @@ def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.nda
             for k in range(n):
                 acc += J[a, k] * J[b, k]
             S[a, b] = acc
-    if spd_solve(S, nu, w, scratch) != 0:
+    # S is factored once for both solves (LU where it is not positive definite: k = 0, J singular)
+    L = matrix_view(scratch, m, m)
+    dd = scratch[m * m:m * m + m]
+    spd = ldl_factor(S, L, dd)
+    if spd:
+        ldl_solve(L, dd, nu, w)
+    elif solve(S, nu, w, scratch, 0.0) != 0:
         return st.SINGULAR
     rmatvec(J, w, eta_c)
     rmatvec(J_dot, w, u)
@@ -130,7 +136,9 @@ def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.nda
         for k in range(n):
             acc -= J_dot[a, k] * eta_c[k] + J[a, k] * u[k]
         r[a] = acc
-    if spd_solve(S, r, w2, scratch) != 0:
+    if spd:
+        ldl_solve(L, dd, r, w2)
+    elif solve(S, r, w2, scratch, 0.0) != 0:
         return st.SINGULAR
     rmatvec(J, w2, eta_c_dot)
     for k in range(n):
