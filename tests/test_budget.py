@@ -321,7 +321,8 @@ def test_atol_per_state_entry_is_accepted():
     assert r.status == "success"
 
 
-@pytest.mark.parametrize("backend", ["reference", "fast"])
+# the compiled variant compiles a loop of its own (about 6 s cold): slow
+@pytest.mark.parametrize("backend", ["reference", pytest.param("fast", marks=pytest.mark.slow)])
 def test_controller_value_error_during_run_is_a_failed_run(backend):
     """The computed-torque zeta map is singular at theta_b = 0: the run fails with the message,
     on both backends alike, keeping the samples before."""

@@ -396,6 +396,7 @@ def test_computed_torque_storage_function(gain):
     assert vs[-1] < 0.05 * vs[0]
 
 
+@pytest.mark.slow   # two loops of their own (about 11 s of compilation on a cold cache)
 def test_computed_torque_on_thesis_robot_both_velocity_forms():
     """The law is written in zeta, so the closed loop does not depend on the velocity form."""
     a = ct_run("thesis_5dof", "wheels", 3.0)

@@ -86,6 +86,7 @@ def test_m4_items_describe_the_comparison():
     np.testing.assert_allclose(p0, 1.3 * np.array(specs[1].overrides["controller.p_hat0"]))
 
 
+@pytest.mark.slow   # a loop of its own (about 7 s of compilation on a cold cache)
 def test_m4_exact_adaptive_start_equals_the_known_parameter_torque():
     """With p_hat(0) = p, the adaptive torque Y p_hat - K1 e is the known-parameter torque at t = 0."""
     specs = m4_items()
