@@ -443,7 +443,9 @@ def test_robust_options_and_effects_rk45_match_reference():
     _assert_same_run(a, b, 1e-6, nfev_tol=0.05)
 
 
-@pytest.mark.parametrize("name", ["case1", pytest.param("mbc", marks=pytest.mark.slow)])
+# each compiles a loop of its own (about 8 s cold); the effects are covered in the default run by
+# the robust tests above (disturbance, noise, active saturation, every robust option)
+@pytest.mark.parametrize("name", [pytest.param("case1", marks=pytest.mark.slow), pytest.param("mbc", marks=pytest.mark.slow)])
 def test_effects_rk4_match_reference_for_the_seed_controllers(name):
     plant, ctrl, ref, kw = _case(name, t_final=0.5, method="RK4", dt=0.01, substeps=4)
     kw = _saturated(plant, kw, limits=(20.0, 20.0, 20.0, 20.0))

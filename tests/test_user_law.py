@@ -19,26 +19,18 @@ from mobman.sim import simulate
 
 
 @njit(cache=True)
-def pd_gravity(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_bar, z_dot):
-    kp, kd = params[0], params[1]
+def pid_law(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_bar, z_dot):
+    """Joint-space PID on the arm, params = [Kp, Kd, Ki, gravity (0/1), t_fail]: tau_bar =
+    gravity Gbar - Kd eta - Kp e - Ki z with z_dot = e (e = q_arm - q_arm_d from ref's zeta);
+    it refuses to act after t_fail (a law's own failure). One law serves every test here, so
+    the default run compiles one loop."""
     for i in range(eta.shape[0]):
-        tau_bar[i] = gbar[i] - kd * eta[i]
-    for i in range(2, eta.shape[0]):
-        tau_bar[i] -= kp * (q[i + 1] - ref[13 + i])
-    return 0
-
-
-@njit(cache=True)
-def integral_law(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_bar, z_dot):
-    """PD plus an integral of the arm error (z), without gravity compensation; it refuses to
-    act after t = params[3] (a law's own failure)."""
-    for i in range(eta.shape[0]):
-        tau_bar[i] = -params[1] * eta[i]
+        tau_bar[i] = params[3] * gbar[i] - params[1] * eta[i]
     for k in range(z.shape[0]):
         e = q[k + 3] - ref[13 + k + 2]
         z_dot[k] = e
         tau_bar[k + 2] -= params[0] * e + params[2] * z[k]
-    return 1 if t > params[3] else 0
+    return 1 if t > params[4] else 0
 
 
 REF = Reference(zeta=("0", "0", "0.6", "-0.4"))
@@ -50,7 +42,7 @@ def model():
 
 
 def test_pd_gravity_runs_compiled_and_reaches_the_target(model):
-    pd = LawController(model, pd_gravity, [40.0, 15.0], name="PD + gravity")
+    pd = LawController(model, pid_law, [40.0, 15.0, 0.0, 1.0, 1e9], n_state=2, name="PD + gravity")
     res = simulate(model, pd, REF, q0=np.zeros(5), t_final=10.0)
     assert res.metadata["backend"] == "fast" and res.status == "success"
     np.testing.assert_allclose(res.q[-1, 3:], [0.6, -0.4], atol=1e-4)
@@ -68,8 +60,8 @@ def test_pd_gravity_runs_compiled_and_reaches_the_target(model):
 
 
 def test_internal_state_and_params_are_run_time_inputs(model):
-    c1 = LawController(model, integral_law, [30.0, 10.0, 5.0, 1e9], n_state=2)
-    c2 = LawController(model, integral_law, [60.0, 12.0, 8.0, 1e9], n_state=2)
+    c1 = LawController(model, pid_law, [30.0, 10.0, 5.0, 0.0, 1e9], n_state=2)
+    c2 = LawController(model, pid_law, [60.0, 12.0, 8.0, 1.0, 1e9], n_state=2)
     from mobman.fast.loopgen import make_plan
 
     p = model.parameter_vector()
@@ -84,7 +76,7 @@ def test_internal_state_and_params_are_run_time_inputs(model):
 
 
 def test_a_failing_law_ends_the_run_with_its_status(model):
-    c = LawController(model, integral_law, [30.0, 10.0, 5.0, 0.5], n_state=2)   # the same compiled loop
+    c = LawController(model, pid_law, [30.0, 10.0, 5.0, 0.0, 0.5], n_state=2)   # the same compiled loop
     runs = [simulate(model, c, REF, q0=np.zeros(5), t_final=1.0, backend=b) for b in ("auto", "reference")]
     assert [r.metadata["backend"] for r in runs] == ["fast", "reference"]
     for r in runs:
@@ -97,8 +89,8 @@ def test_bad_arguments_are_named(model):
     with pytest.raises(ValueError, match=r"^law: expected a numba.njit function"):
         LawController(model, lambda *a: 0, [1.0])
     with pytest.raises(ValueError, match=r"^params: expected finite numbers"):
-        LawController(model, pd_gravity, [np.nan])
+        LawController(model, pid_law, [np.nan])
     with pytest.raises(ValueError, match=r"^n_state: expected a non-negative integer"):
-        LawController(model, pd_gravity, [1.0], n_state=-1)
+        LawController(model, pid_law, [1.0], n_state=-1)
     with pytest.raises(ValueError, match=r"^z0: expected 2 finite numbers"):
-        LawController(model, pd_gravity, [1.0], n_state=2, z0=[1.0])
+        LawController(model, pid_law, [1.0], n_state=2, z0=[1.0])
