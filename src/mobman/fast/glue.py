@@ -92,15 +92,18 @@ def _model_sources(plan) -> list[str]:
     nq = plan.nq
     cm, plant = plan.extra["ctrl_model"], plan.extra["plant"]
     out = []
+    def dyn_function(name: str, model, zero: tuple, whose: str) -> str:
+        def build():
+            sm = model.symbolic
+            blk = pc.dyn_block(sm, pc.specialisation(sm, zero))
+            return _emit(blk, _bind(blk, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", p=lambda k: f"p[{k}]",
+                                    **_trig(nq)), {"Mb": "Mb", "bias": "bias"}, "d_")
+        return _function(f"{name}(x, eta, T, p, Mb, bias)",
+                         f"The {whose} Mbar(q) and bias = Cbar(q, eta) eta + Gbar(q) for parameters p.",
+                         _piece("dyn", [model.key, zero], build))
+
     # plant: reduced dynamics, end effector, H and H^T B
-    def dyn():
-        sm = plant.symbolic
-        blk = pc.dyn_block(sm, pc.specialisation(sm, plan.plant_zero))
-        return _emit(blk, _bind(blk, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", p=lambda k: f"p[{k}]",
-                                **_trig(nq)), {"Mb": "Mb", "bias": "bias"}, "d_")
-    out.append(_function("plant_dyn(x, eta, T, p, Mb, bias)",
-                         "The plant's Mbar(q) and bias = Cbar(q, eta) eta + Gbar(q) for parameters p.",
-                         _piece("dyn", [plan.plant_key, plan.plant_zero], dyn)))
+    out.append(dyn_function("plant_dyn", plant, plan.plant_zero, "plant's"))
 
     def ee():
         sm = plant.symbolic
@@ -156,14 +159,7 @@ def _model_sources(plan) -> list[str]:
                              "The controller model's Mbar(q) a + Cbar(q, eta) v + Gbar(q) for parameters p.",
                              _piece("invdyn", [plan.ctrl_key, plan.ctrl_zero], invdyn)))
     if plan.kind == "user":
-        def cdyn():
-            sm = cm.symbolic
-            blk = pc.dyn_block(sm, pc.specialisation(sm, plan.ctrl_zero))
-            return _emit(blk, _bind(blk, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", p=lambda k: f"p[{k}]",
-                                    **_trig(nq)), {"Mb": "Mb", "bias": "bias"}, "d_")
-        out.append(_function("ctrl_dyn(x, eta, T, p, Mb, bias)",
-                             "The controller model's Mbar(q) and Cbar(q, eta) eta + Gbar(q).",
-                             _piece("dyn", [plan.ctrl_key, plan.ctrl_zero], cdyn)))
+        out.append(dyn_function("ctrl_dyn", cm, plan.ctrl_zero, "controller model's"))
 
         def ckin():
             sm = cm.symbolic
