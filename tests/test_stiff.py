@@ -16,7 +16,7 @@ import pytest
 from numba import cfunc
 
 from mobman.fast import kernels as kn
-from mobman.fast import stiff
+from mobman.fast import stiff, stiff_drive
 from mobman.scenarios import load_scenario
 from mobman.sim import simulate
 from mobman.sim.arguments import INTEGRATORS
@@ -41,7 +41,7 @@ def _run(rhs, L, x0, t_end, *, rtol, atol, max_step=np.inf, n=2, max_nfev=10**7,
     xs[0] = x0
     info = np.zeros(kn.N_INFO)
     P = np.asarray(L, float).ravel() if P is None else P
-    n_ok, _, _ = stiff.drive(stiff.ros34pw2_run, rhs, grid, xs, info, rtol=rtol, atol=atol, bound=1e6, P=P,
+    n_ok, _, _ = stiff_drive.drive(stiff.ros34pw2_run, rhs, grid, xs, info, rtol=rtol, atol=atol, bound=1e6, P=P,
                              W=np.zeros(3), max_step=max_step, max_nfev=max_nfev, min_step=0.0)
     return grid, xs, info, n_ok
 
@@ -123,7 +123,7 @@ def test_budget_stops_with_failed():
     _, _, info, n_ok = _run(_linear, [[-1.0, 0.0], [0.0, -1.0]], [1.0, 0.0], 1.0, rtol=1e-10, atol=1e-12,
                             max_nfev=50, n=11)
     assert info[1] == kn.ST_MAX_NFEV and info[0] == 50 and 1 <= n_ok < 11
-    assert stiff.stop_message(info, 50).endswith("50 right-hand-side evaluations (max_nfev) reached")
+    assert stiff_drive.stop_message(info, 50).endswith("50 right-hand-side evaluations (max_nfev) reached")
 
 
 @pytest.fixture(scope="module")
@@ -179,7 +179,7 @@ def test_python_path_runs_the_same_kernel(improved):
         xs = np.zeros((grid.size, loop.nx))
         xs[0] = x0
         info = np.zeros(kn.N_INFO)
-        stiff.drive(kernel, rhs, grid, xs, info, rtol=1e-6, atol=1e-9, bound=1e6, P=loop.P, W=loop.work(),
+        stiff_drive.drive(kernel, rhs, grid, xs, info, rtol=1e-6, atol=1e-9, bound=1e6, P=loop.P, W=loop.work(),
                     max_step=np.inf, max_nfev=10**6, min_step=1e-12)
         out.append((xs, info))
     assert out[0][1][1] == 0 and out[0][1][0] == out[1][1][0]

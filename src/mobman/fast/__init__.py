@@ -337,7 +337,7 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                   f"{'' if kin is None else ' (' + type(kin).__name__ + ')'}, {type(reference).__name__}"
                   f"{'' if effects is None else ', effects'}")
     from mobman.fast import kernels as kn
-    from mobman.fast import stiff
+    from mobman.fast import stiff, stiff_drive
 
     f = loop.rhs_c
     x0 = a["x0"]
@@ -383,7 +383,7 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                         progress(grid[kend])
                     k = kend
         elif method == stiff.METHOD:
-            n_ok, out_of_time, t_reached = stiff.drive(
+            n_ok, out_of_time, t_reached = stiff_drive.drive(
                 stiff.ros34pw2_run, f, grid, xs, info, rtol=a["rtol"], atol=a["atol"], bound=bound_, P=P, W=W,
                 max_step=a["max_step"], max_nfev=max_nfev_, min_step=a["min_step"], progress=progress,
                 max_wall_time=wall_max, t_start=t_start)

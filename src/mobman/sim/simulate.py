@@ -367,9 +367,9 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
         if method == "RK4":
             xs, n_ok, msg = _rk4(rhs, x0, grid, a["substeps"], progress, check)
         elif method == "ROS34PW2":    # the compiled path's kernel, run as Python (its py_func)
-            from mobman.fast import stiff
+            from mobman.fast import stiff_drive
 
-            xs, n_ok, msg, _ = stiff.run_python(rhs, x0, grid, rtol=a["rtol"], atol=a["atol"], bound=a["bound"],
+            xs, n_ok, msg, _ = stiff_drive.run_python(rhs, x0, grid, rtol=a["rtol"], atol=a["atol"], bound=a["bound"],
                                                 max_step=a["max_step"], max_nfev=a["max_nfev"],
                                                 min_step=a["min_step"], names=_state_name(nq, ne),
                                                 progress=progress)
