@@ -28,6 +28,7 @@ under the mobman cache folder, so later processes start in well under a second.
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 import os
 import time
 import warnings
@@ -126,22 +127,56 @@ class FastLoop:
 
     def compile_all(self) -> None:
         """Force compilation (or loading from the cache) of the kernels the simulations use."""
-        from mobman.fast import kernels as kn
+        compile_kernels(self.module)
 
-        x = np.zeros(self.nx)
-        W = self.work()
-        grid = np.array([0.0, 1e-3])
-        xs = np.zeros((2, self.nx))
-        info = np.zeros(kn.N_INFO)
-        kn.rk4_run(self.rhs_c, grid, 0, 0, 1, 1e6, self.P, W, xs, info, 1.0)
-        kn.rk45_run(self.rhs_c, grid, 1e-3, np.ones(self.nx), 1e6, self.P, W, xs, info,
-                    np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0, 0.0]), x.copy(), x.copy(), 0, np.zeros(3),
-                    np.array([1.0, 1e-12, np.inf]))
-        _assemble(self, grid, xs, self.P, W, n=0)
-        kn.bench_rhs(self.rhs_c, 0, 0.0, x, self.P, W, np.empty(self.nx))
-        from mobman.fast import stiff
 
-        stiff.compile_for(self.rhs_c, self.P, W, self.nx)
+def kernels_cached() -> bool:
+    """True if numba's on-disk cache holds the integrators and the result assembly (they take
+    any loop's first-class functions, one type for all loops, so one compile serves every
+    loop on the machine)."""
+    from mobman.fast import kernels as kn
+    from mobman.fast import stiff
+
+    try:
+        return all(any(Path(f._cache._cache_path).glob(f"*.{f.py_func.__name__}-*.nbi"))
+                   for f in (kn.rk4_run, kn.rk45_run, kn.assemble, kn.bench_rhs, stiff.ros34pw2_run))
+    except (AttributeError, OSError):   # pragma: no cover (numba internals): compile where needed
+        return False
+
+
+def compile_kernels(module) -> None:
+    """Compile (or load from numba's cache) the integrators and the result assembly for a loop
+    module's first-class functions, on a two-point grid from the zero state (results discarded).
+
+    Parameters
+    ----------
+    module : module
+        A generated loop module (:mod:`mobman.fast.glue`).
+    """
+    import json
+
+    from mobman.fast import kernels as kn
+    from mobman.fast import stiff
+
+    lay = json.loads(module.LAYOUT_JSON)
+    if not hasattr(module, "_mobman_cfuncs"):
+        module._mobman_cfuncs = module.make_cfuncs()
+    rhs_c, output_c = module._mobman_cfuncs
+    nx, ne, nzeta = module.NX, module.NE, module.NZETA
+    P, W = np.zeros(lay["P"]["size"]), np.zeros(lay["W"]["size"])
+    P[lay["P"]["slots"]["bound"][0]] = 1e6
+    x = np.zeros(nx)
+    grid = np.array([0.0, 1e-3])
+    xs = np.zeros((2, nx))
+    info = np.zeros(kn.N_INFO)
+    kn.rk4_run(rhs_c, grid, 0, 0, 1, 1e6, P, W, xs, info, 1.0)
+    kn.rk45_run(rhs_c, grid, 1e-3, np.ones(nx), 1e6, P, W, xs, info,
+                np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0, 0.0]), x.copy(), x.copy(), 0, np.zeros(3),
+                np.array([1.0, 1e-12, np.inf]))
+    z = [np.zeros((2, k)) for k in (ne, ne, ne, ne, 3, 3, 2, 2, nzeta, nzeta)]
+    kn.assemble(output_c, grid, xs, 0, P, W, np.zeros(module.N_OUT), *z, np.zeros(2))
+    kn.bench_rhs(rhs_c, 0, 0.0, x, P, W, np.empty(nx))
+    stiff.compile_for(rhs_c, P, W, nx)
 
 
 def _names(plan, idx: int) -> str:

@@ -382,8 +382,11 @@ def compile_in_child(path: Path, name: str) -> bool:
     import sys
 
     # a plain subprocess, not multiprocessing: Dask workers are daemonic and may not fork children
-    code = ("import sys; from pathlib import Path; from mobman.model import codegen; "
-            "codegen.load_module(Path(sys.argv[1]), sys.argv[2]).make_cfuncs()")
+    # the integrators too, the first time on this machine: else the first process would run
+    # freshly compiled integrator code and every later one the cached code
+    code = ("import sys; from pathlib import Path; from mobman.model import codegen; from mobman import fast; "
+            "m = codegen.load_module(Path(sys.argv[1]), sys.argv[2]); m._mobman_cfuncs = m.make_cfuncs(); "
+            "fast.kernels_cached() or fast.compile_kernels(m)")
     t0 = time.perf_counter()
     # the child sees this process's import path (a user's law may live in a module found only there)
     import os
