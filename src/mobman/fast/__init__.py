@@ -207,8 +207,6 @@ def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: st
     from mobman.sim.simulate import numeric_failure
 
     st, t = int(info[1]), float(info[5])
-    if st == kn.ST_ZETA_SINGULAR:
-        info[2] = W[0]   # the glue leaves theta_b in W[0]
     if st == kn.ST_DIVERGED:
         return f"diverged at t = {info[2]:.6g} s: {_names(loop.plan, int(info[3]))} = {info[4]:.6g}"
     if st == kn.ST_STEP_TOO_SMALL:

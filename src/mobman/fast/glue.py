@@ -277,14 +277,13 @@ from numba import njit
 from math import sin, cos, tan, exp, log, sqrt, asin, acos, atan, sinh, cosh, tanh
 
 from mobman import status as st
-from mobman.fast.kernels import check_state
 from mobman.linalg import matrix_view, matvec, unmanaged
 from mobman.control.kinematic import task_velocity, dls_command, exact_command, pinv_command
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
 from mobman.control.adaptive import adaptive_torque, adaptation_rate, known_torque
 from mobman.control.computed_torque import computed_torque_reference, computed_torque_output
 from mobman.sim.effects import sensor_noise, actuate
-from mobman.plants.ode import ode_rhs
+from mobman.plants.ode import check_state, ode_rhs
 {user_import}
 # re-association, contraction (FMA), no signed zeros, reciprocals; never "no NaN / no inf":
 # the divergence checks and the LDL pivot tests must see non-finite values

@@ -51,7 +51,6 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
     p = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
     check = state_check(nq, ne, bound)
 
-    nx = nq + ne + getattr(controller, "n_state", 0)
     work = np.zeros(ne * (ne + 2) + 4)
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
@@ -68,7 +67,7 @@ def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, 
             tau_bar = effects.actuate(t, plant.reduced_input_map(q), out.tau_bar)[1]
         mbar, cbar, gbar = plant.reduced_dynamics(q, eta, p)
         eta = np.ascontiguousarray(eta, dtype=float)
-        xdot = np.empty(x.size if x.size == nx else nq + ne + np.size(out.z_dot))
+        xdot = np.empty(nq + ne + np.size(out.z_dot))
         code = ode_rhs(plant.constraint_basis(q), eta, mbar, np.ascontiguousarray(cbar @ eta + gbar, dtype=float),
                        np.ascontiguousarray(tau_bar, dtype=float), np.ascontiguousarray(out.z_dot, dtype=float),
                        xdot, work)
