@@ -226,6 +226,7 @@ def test_reference_check_logs_its_warnings_on_every_call(caplog):
 
 
 # ---------------------------------------------------------------------------- a sweep's run
+@pytest.mark.slow   # compiles its loop into a cache of its own (about 12 s cold); the per-cache tests above run by default
 def test_a_run_gives_the_same_row_with_cold_and_warm_caches(monkeypatch):
     from mobman.sweep import SweepSpec, parse_sample, run_task
 

@@ -166,6 +166,7 @@ def test_bad_input(nominal, clean):
         load_data("/nonexistent/folder")
 
 
+@pytest.mark.slow   # runs case1-z1 first (a loop compile of about 8 s cold); the library tests run by default
 def test_cli_on_a_run_folder(tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["run", "case1-z1", "--set", "sim.t_final=3", "--out", str(run), "--quiet"]) == 0
