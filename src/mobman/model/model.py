@@ -23,6 +23,7 @@ _PARTS = {
     "kin": ("ee_position", "joint_points", "ee_jacobian", "ee_jacobian_dot"),
     "dyn": ("mass_matrix", "coriolis_matrix", "gravity"),
     "regressor": ("regressor_full",),
+    "momentum": ("momentum_full",),
     "basis": ("constraint_basis", "constraint_basis_dot", "input_matrix", "wheel_rates"),
 }
 
@@ -76,6 +77,16 @@ def _sources(sm: SymbolicModel, part: str) -> list[str]:
         return [gen("regressor_full", [("q", q), ("qd", qd), ("u", u), ("z", z)], defs,
                     [O("Yq", (nq, npar), yq)],
                     "regressor_full(q, qd, u, z) -> (nq, n_p): columns d/dp of M u + C(q, qd) z + G.")]
+    if part == "momentum":
+        # M qd and C(q, qd)^T qd = 1/2 d/dq (qd^T M qd) (Christoffel form), columns d/dp
+        mq = [sum((sm.M[i, j] * qd[j] for j in range(nq)), se.Integer(0)) for i in range(nq)]
+        kq = [sum((sm.dM[i][a, b] * qd[a] * qd[b] for a in range(nq) for b in range(nq)), se.Integer(0)) / 2
+              for i in range(nq)]
+        return [gen("momentum_full", [("q", q), ("qd", qd)], defs,
+                    [O("YM", (nq, npar), [se.diff(mq[i], p[k]) for i in range(nq) for k in range(npar)]),
+                     O("YK", (nq, npar), [se.diff(kq[i], p[k]) for i in range(nq) for k in range(npar)])],
+                    "momentum_full(q, qd) -> ((nq, n_p), (nq, n_p)): columns d/dp of M(q) qd and of "
+                    "C(q, qd)^T qd = 1/2 d/dq (qd^T M(q) qd).")]
     if part == "basis":
         HB = sm.H.T * sm.B
         return [
@@ -415,6 +426,47 @@ class Model:
         if parameter_set == "standard":
             return y
         return self.parameter_set(parameter_set).regressor(y)
+
+    def momentum_regressor(self, q: Any, eta: Any,
+                           parameter_set: str = "standard") -> tuple[np.ndarray, np.ndarray]:
+        """Regressors of the momentum form of the reduced dynamics: tau_bar = d/dt (Y_m p) + Y_r p.
+
+        Y_m(q, eta) p = Mbar(q) eta is the generalized momentum and
+        Y_r(q, eta) p = Gbar(q) - Cbar(q, H eta)^T eta the rest (Mbar_dot = Cbar + Cbar^T), so
+        the dynamics need no acceleration: a filtered version of this identity (composite
+        adaptation, identification) differentiates only Y_m p, inside the filter.
+
+        Parameters
+        ----------
+        q, eta : array_like
+            Coordinates (nq,) and reduced velocities (n_eta,).
+        parameter_set : str
+            See :meth:`parameter_vector`; the columns follow that set.
+
+        Returns
+        -------
+        Y_m, Y_r : (n_eta, n_params) ndarray
+
+        Notes
+        -----
+        Cbar^T eta = H_dot^T M q_dot + H^T C(q, q_dot)^T q_dot with C^T q_dot = 1/2 d/dq
+        (q_dot^T M q_dot), derived from the symbolic dM/dq; the wheels' constant inertia term
+        Iw Hw^T Hw adds to Mbar only.
+        """
+        q = self._vec(q, "q", self.nq)
+        eta = self._vec(eta, "eta", self.n_eta)
+        h = self.constraint_basis(q)
+        hd = self.constraint_basis_dot(q, eta)
+        ym_q, yk_q = self._f("momentum_full")(q, h @ eta)
+        zero = np.zeros(self.nq)
+        yg_q = self._f("regressor_full")(q, zero, zero, zero)
+        ym = h.T @ ym_q
+        ym[:, 4] += self.wheel_map.T @ (self.wheel_map @ eta)
+        yr = h.T @ (yg_q - yk_q) - hd.T @ ym_q
+        if parameter_set == "standard":
+            return ym, yr
+        ps = self.parameter_set(parameter_set)
+        return ps.regressor(ym), ps.regressor(yr)
 
     def to_urdf(self, *, wheels: bool = True) -> str:
         """The robot as URDF: the base as a planar x, y, yaw chain, then the arm.
