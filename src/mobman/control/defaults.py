@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
-           "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP"]
+           "ADAPTATION", "COMPOSITE_GAIN", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -34,6 +34,12 @@ E_MODIFICATION = False
 """e-modification: sigma scaled by |eta_e|."""
 DEAD_ZONE = 0.0
 """No adaptation while |eta_e| <= dead_zone (0: off)."""
+ADAPTATION = "gradient"
+"""Update law: "gradient" (the tracking error only, Eq. 3.34) or "composite" (with the prediction error)."""
+COMPOSITE_GAIN = 1.0
+"""Weight kappa of the prediction error of the filtered torque (composite adaptation)."""
+FILTER_BANDWIDTH = 5.0
+"""Bandwidth lam (1/s) of the first-order filter lam / (s + lam) of composite adaptation."""
 
 # -- computed torque (ComputedTorqueController; controller.Kp, Kzeta, Ki)
 KP = 1.0
