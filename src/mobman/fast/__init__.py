@@ -507,7 +507,10 @@ def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: n
 def _register() -> None:
     from mobman.sim import backends
 
+    from mobman.fast.sampled import sampled_parts
+
     backends.register("fast", run_checked)
+    backends.register("fast.sampled", sampled_parts)
 
 
 _register()

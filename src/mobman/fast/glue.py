@@ -228,6 +228,8 @@ def work_layout(plan):
     for name in ("ec", "ecd", "tb", "err", "tau", "tba", "dist", "bias", "taum", "v", "a", "r"):
         W.add(name, ne)
     W.add("zd", max(nz, 1))
+    W.add("hold", ne)                      # sampled control: the actuator torques held
+    W.add("zz", max(nz, 1))                # ... and the controller state's zero derivative between samples
     W.add("zeta", max(plan.nzeta, 1))
     W.add("upd", max(nz, 1))
     W.add("Mb", ne, ne)
@@ -282,7 +284,7 @@ from mobman.control.kinematic import task_velocity, dls_command, exact_command, 
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
 from mobman.control.adaptive import adaptive_torque, adaptation_rate, known_torque
 from mobman.control.computed_torque import computed_torque_reference, computed_torque_output
-from mobman.sim.effects import sensor_noise, actuate
+from mobman.sim.effects import sensor_noise, actuate, actuator_command, actuator_output
 from mobman.plants.ode import check_state, ode_rhs
 {user_import}
 # re-association, contraction (FMA), no signed zeros, reciprocals; never "no NaN / no inf":
@@ -480,6 +482,58 @@ def _output_source(plan, S: _Slots) -> str:
     return text
 
 
+def _sampled_source(plan, S: _Slots) -> str:
+    """Sampled-data control: ``sample`` (the controller once per control period) and
+    ``plant_rhs`` (the plant between samples, the actuator torques held)."""
+    nq, ne, nz, nzeta = plan.nq, plan.ne, plan.nz, plan.nzeta
+    noise = bool(plan.effects and plan.effects[1])
+    sat = bool(plan.effects and plan.effects[2])
+    b = ["    x = unmanaged(x)", "    P = unmanaged(P)", "    W = unmanaged(W)", "    out = unmanaged(out)"]
+    if noise:
+        b += [f"    xm = {S.w('xm')}", f"    sensor_noise(t, x, {S.p('nw')}, {S.p('nph')}, {S.p('namp')}, xm)",
+              "    s = control(t, xm, P, W)"]
+    else:
+        b += ["    xm = x", "    s = control(t, x, P, W)"]
+    b += ["    if s != 0:", "        return s",
+          # control() left sin/cos of the measured coordinates in W: H^T B where the controller sees the robot
+          f"    T = {S.w('T')}", f"    H = {S.w('H')}", f"    HB = {S.w('HB')}", "    plant_basis(xm, T, H, HB)",
+          f"    hold = {S.w('hold')}",
+          f"    if actuator_command(HB, {S.w('tb')}, {S.p('sat') if sat else 'SAT_NONE'}, hold, {S.w('work')}) != 0:",
+          "        return st.SINGULAR",
+          f"    zd = {S.w('zd')}", f"    ec = {S.w('ec')}", f"    ecd = {S.w('ecd')}",
+          f"    for i in range({ne}):", "        out[i] = hold[i]", f"        out[{ne + nz} + i] = ec[i]",
+          f"        out[{2 * ne + nz} + i] = ecd[i]",
+          f"    for i in range({nz}):", f"        out[{ne} + i] = zd[i]"]
+    if nzeta:
+        R = S.W.off("R")
+        b += [f"    zeta = {S.w('zeta')}", f"    for i in range({nzeta}):", f"        out[{3 * ne + nz} + i] = zeta[i]",
+              f"        out[{3 * ne + nz + nzeta} + i] = W[{R + 13} + i]"]
+    f1 = _function("sample(t, x, P, W, out)",
+                   "The sampled controller at (t, measured x): out = [tau held, z_dot, eta_c, eta_c_dot, zeta, "
+                   "zeta_d]; the torques also into W's hold slot; a status.", b)
+    c = ["    x = unmanaged(x)", "    P = unmanaged(P)", "    W = unmanaged(W)", "    out = unmanaged(out)",
+         f"    if not check_state(t, x, {S.p0('bound')}, W):", "        return st.DIVERGED",
+         f"    T = {S.w('Tp')}", f"    for k in range(2, {nq}):", "        T[k] = math.sin(x[k])",
+         f"        T[{nq} + k] = math.cos(x[k])", f"    eta = x[{nq}:{nq + ne}]",
+         f"    Mb = {S.w('Mb')}", f"    bias = {S.w('bias')}", f"    plant_dyn(x, eta, T, {S.p('pp')}, Mb, bias)",
+         f"    H = {S.w('H')}", f"    HB = {S.w('HB')}", "    plant_basis(x, T, H, HB)", f"    d = {S.w('dist')}"]
+    c += ["    disturbance(t, d)"] if plan.effects else ["    d[:] = 0.0"]
+    c += [f"    tba = {S.w('tba')}", f"    actuator_output(HB, {S.w('hold')}, d, tba, {S.w('work')})",
+          f"    zz = {S.w('zz')}", "    zz[:] = 0.0",
+          f"    return ode_rhs(H, eta, Mb, bias, tba, zz[0:{nz}], out, {S.w('work')})"]
+    f2 = "\n".join(["@njit(cache=True, error_model='numpy', fastmath=_FM)", "def plant_rhs(t, x, P, W, out):",
+                    '    """The plant between samples, the torques of W\'s hold slot applied (and the disturbance): '
+                    'x_dot with z_dot = 0; a status."""', *c])
+    tail = "\n".join(["", "", "", "def _sample_c(t, x, P, W, out):", "    return sample(t, x, P, W, out)", "", "",
+                      "def _plant_rhs_c(t, x, P, W, out):", "    return plant_rhs(t, x, P, W, out)", "", "",
+                      "def make_sampled_cfuncs():",
+                      '    """First-class (cfunc) versions of sample and plant_rhs for the sampled-data kernel."""',
+                      "    from numba import cfunc",
+                      "    from mobman.fast.kernels import RHS_SIG",
+                      "    return cfunc(RHS_SIG, cache=True)(_sample_c), cfunc(RHS_SIG, cache=True)(_plant_rhs_c)"])
+    return f1 + "\n\n\n" + f2 + tail
+
+
 def generate_source(plan) -> str:
     """The full source of a plan's module (see the module docstring)."""
     from mobman.fast.loopgen import FAST_VERSION
@@ -488,6 +542,7 @@ def generate_source(plan) -> str:
     S = _Slots(P, W)
     consts = [f"NQ = {plan.nq}", f"NE = {plan.ne}", f"NZ = {plan.nz}", f"NX = {plan.nq + plan.ne + plan.nz}",
               f"NZETA = {plan.nzeta}", f"N_OUT = {4 * plan.ne + 2 * plan.nzeta + 10}",
+              f"N_U = {3 * plan.ne + plan.nz + 2 * plan.nzeta}",
               f"LAYOUT_JSON = {json.dumps({'P': P.to_dict(), 'W': W.to_dict()})!r}",
               f"SAT_NONE = np.full({plan.ne}, np.inf)"]
     if plan.kind in ("adaptive", "known"):
@@ -507,5 +562,5 @@ def generate_source(plan) -> str:
              "\n".join(consts) + "\n", *_model_sources(plan), _reference_source(plan), _disturbance_source(plan)]
     if plan.kin == "priority":
         parts.append(_priority_source(plan, S))
-    parts += [_control_source(plan, S), _rhs_source(plan, S), _output_source(plan, S)]
+    parts += [_control_source(plan, S), _rhs_source(plan, S), _output_source(plan, S), _sampled_source(plan, S)]
     return "\n\n\n".join(parts) + "\n"

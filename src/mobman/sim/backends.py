@@ -9,6 +9,10 @@ A back end is a callable ``runner(plant, controller, reference, checked, options
 metadata, effects, progress, require) -> SimResult | None`` where ``checked`` is what
 :func:`mobman.sim.arguments.check_arguments` returned and ``options`` the caller's
 integrator options as given (for the metadata).
+
+``"fast.sampled"`` provides the compiled pieces of a sampled-data run
+(:func:`mobman.fast.sampled.sampled_parts`: the controller called once per control period
+and the ideal plant between samples), composed by :func:`mobman.sim.sampled.run_sampled`.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ __all__ = ["register", "get", "PROVIDERS"]
 Runner = Callable[..., Any]
 
 #: The module providing each back end (imported on first use; it calls :func:`register`).
-PROVIDERS = {"fast": "mobman.fast"}
+PROVIDERS = {"fast": "mobman.fast", "fast.sampled": "mobman.fast"}
 _BACKENDS: dict[str, Runner] = {}
 
 

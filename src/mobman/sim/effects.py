@@ -19,7 +19,8 @@ from mobman import expr as _expr
 from mobman import status as st
 from mobman.linalg import matvec, solve
 
-__all__ = ["Disturbance", "SensorNoise", "Effects", "sensor_noise", "actuate"]
+__all__ = ["Disturbance", "SensorNoise", "Effects", "sensor_noise", "actuate", "actuator_command",
+           "actuator_output"]
 
 
 # ---------------------------------------------------------------- the laws (compiled, called from both paths)
@@ -51,10 +52,68 @@ def sensor_noise(t: float, x: np.ndarray, w: np.ndarray, ph: np.ndarray, amp: np
 
 
 @njit(cache=True)
+def actuator_command(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray, tau: np.ndarray,
+                     work: np.ndarray) -> int:
+    """The actuator torques of a reduced input: tau = clip(solve(H^T B, tau_bar), -s, s).
+
+    The first half of :func:`actuate`; a sampled controller computes it once per control
+    period and the actuators hold it (zero-order hold).
+
+    Parameters
+    ----------
+    HB : (n, n) ndarray
+        H^T B, the map of actuator torques to the reduced input.
+    tau_bar : (n,) ndarray
+        The controller's reduced input.
+    saturation : (n,) ndarray
+        Limits |tau_i| <= s_i (inf: none).
+    tau : (n,) ndarray
+        Output: the saturated actuator torques.
+    work : (>= n * n + n,) ndarray
+
+    Returns
+    -------
+    int
+        OK, or SINGULAR (H^T B singular).
+    """
+    n = tau_bar.shape[0]
+    if solve(HB, tau_bar, tau, work, 0.0) != 0:
+        return st.SINGULAR
+    for i in range(n):
+        tau[i] = min(max(tau[i], -saturation[i]), saturation[i])
+    return st.OK
+
+
+@njit(cache=True)
+def actuator_output(HB: np.ndarray, tau: np.ndarray, disturbance: np.ndarray, tau_bar_applied: np.ndarray,
+                    work: np.ndarray) -> None:
+    """What reaches the plant from actuator torques tau: H^T B (tau + disturbance).
+
+    The second half of :func:`actuate`.
+
+    Parameters
+    ----------
+    HB : (n, n) ndarray
+    tau : (n,) ndarray
+        The (saturated) actuator torques.
+    disturbance : (n,) ndarray
+        Torques added at the actuators after saturation.
+    tau_bar_applied : (n,) ndarray
+        Output: the reduced input reaching the plant.
+    work : (>= n,) ndarray
+    """
+    n = tau.shape[0]
+    applied = work[0:n]
+    for i in range(n):
+        applied[i] = tau[i] + disturbance[i]
+    matvec(HB, applied, tau_bar_applied)
+
+
+@njit(cache=True)
 def actuate(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray, disturbance: np.ndarray,
             tau: np.ndarray, tau_bar_applied: np.ndarray, work: np.ndarray) -> int:
     """The actuators: tau = clip(solve(H^T B, tau_bar), -s, s) and what reaches the plant,
-    H^T B (tau + disturbance).
+    H^T B (tau + disturbance): :func:`actuator_command`, then :func:`actuator_output`.
 
     Parameters
     ----------
@@ -78,13 +137,9 @@ def actuate(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray, disturb
         OK, or SINGULAR (H^T B singular).
     """
     n = tau_bar.shape[0]
-    if solve(HB, tau_bar, tau, work[n:], 0.0) != 0:
+    if actuator_command(HB, tau_bar, saturation, tau, work[n:]) != st.OK:
         return st.SINGULAR
-    applied = work[0:n]
-    for i in range(n):
-        tau[i] = min(max(tau[i], -saturation[i]), saturation[i])
-        applied[i] = tau[i] + disturbance[i]
-    matvec(HB, applied, tau_bar_applied)
+    actuator_output(HB, tau, disturbance, tau_bar_applied, work)
     return st.OK
 
 

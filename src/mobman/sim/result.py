@@ -16,6 +16,7 @@ __all__ = ["SimResult"]
 
 _ARRAYS = ("t", "q", "eta", "eta_c", "eta_c_dot", "tau", "tau_bar", "p_hat", "ee", "ee_d",
            "base_vel", "base_vel_d", "zeta", "zeta_d")
+_EXTRA = "extra__"
 
 
 @dataclass
@@ -55,6 +56,11 @@ class SimResult:
         Seconds spent integrating.
     metadata : dict
         Scenario, robot, gains, integrator, tolerances, versions.
+    extras : dict of str to ndarray
+        What a plant records beyond the model's state, one row per sample (an engine
+        plant's roll and pitch, wheel slip, constraint violation, wheel loads: see
+        :mod:`mobman.plants.mujoco`); empty for the ideal plant. Saved as ``extra__NAME``
+        entries of ``result.npz``.
     """
 
     t: np.ndarray
@@ -76,6 +82,7 @@ class SimResult:
     nfev: int = 0
     wall_time: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -96,7 +103,8 @@ class SimResult:
         """Write ``result.npz`` and ``metadata.json`` into ``folder`` atomically."""
         folder = Path(folder)
         buf = io.BytesIO()
-        np.savez_compressed(buf, **{k: getattr(self, k) for k in _ARRAYS})
+        np.savez_compressed(buf, **{k: getattr(self, k) for k in _ARRAYS},
+                            **{f"{_EXTRA}{k}": np.asarray(v) for k, v in self.extras.items()})
         atomic_write_bytes(folder / "result.npz", buf.getvalue())
         meta = {"status": self.status, "message": self.message, "nfev": int(self.nfev),
                 "wall_time": float(self.wall_time), **self.metadata}
@@ -108,10 +116,12 @@ class SimResult:
         folder = Path(folder)
         with np.load(folder / "result.npz") as data:
             arrays = {k: data[k] for k in _ARRAYS}
+            extras = {k[len(_EXTRA):]: data[k] for k in data.files if k.startswith(_EXTRA)}
         meta = json.loads((folder / "metadata.json").read_text())
         status, message = meta.pop("status"), meta.pop("message")
         nfev, wall = meta.pop("nfev"), meta.pop("wall_time")
-        return cls(**arrays, status=status, message=message, nfev=nfev, wall_time=wall, metadata=meta)
+        return cls(**arrays, status=status, message=message, nfev=nfev, wall_time=wall, metadata=meta,
+                   extras=extras)
 
     # ------------------------------------------------------------------ exports
     def to_pandas(self):
@@ -155,8 +165,13 @@ class SimResult:
         metadata compared as JSON (tuples and lists alike).
         """
         out = []
-        for k in _ARRAYS:
-            a, b = np.asarray(getattr(self, k)), np.asarray(getattr(other, k))
+        if sorted(self.extras) != sorted(other.extras):
+            out.append(f"extras: {sorted(self.extras)} vs {sorted(other.extras)}")
+        pairs = [(k, getattr(self, k), getattr(other, k)) for k in _ARRAYS]
+        pairs += [(f"extras[{k!r}]", self.extras[k], other.extras[k]) for k in sorted(self.extras)
+                  if k in other.extras]
+        for k, a, b in pairs:
+            a, b = np.asarray(a), np.asarray(b)
             if a.shape != b.shape:
                 out.append(f"{k}: shape {a.shape} vs {b.shape}")
             elif not np.array_equal(a, b, equal_nan=True):

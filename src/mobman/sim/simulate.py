@@ -17,6 +17,7 @@ computed before it. The number of output samples is at most :data:`MAX_SAMPLES`.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from typing import Any, Callable
 
@@ -34,7 +35,7 @@ from mobman.sim.effects import Effects
 from mobman.sim.result import SimResult
 
 __all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged", "MAX_SAMPLES", "MIN_STEP",
-           "default_max_nfev", "check_arguments", "numeric_failure"]
+           "default_max_nfev", "check_arguments", "numeric_failure", "check_sampling"]
 
 log = logging.getLogger(__name__)
 
@@ -261,13 +262,15 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
              plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None,
              effects: Effects | None = None, progress: Callable[[float], None] | None = None,
              backend: str = "auto", max_nfev: int | None = None, max_wall_time: float | None = None,
-             min_step: float = MIN_STEP) -> SimResult:
+             min_step: float = MIN_STEP, control_rate: float | None = None, delay: float = 0.0) -> SimResult:
     """Simulate the closed loop.
 
     Parameters
     ----------
-    plant : Model
-        The plant's model; its parameter vector (or ``plant_params``) is the truth.
+    plant : Model or engine plant
+        The ideal plant: a Model, whose parameter vector (or ``plant_params``) is the
+        truth; or a plant that steps itself (:class:`mobman.plants.mujoco.MujocoPlant`),
+        always run with a sampled controller (``control_rate`` default: every step of it).
     controller : Controller
         Sees only (t, q, eta, its state z, reference sample).
     reference : Reference
@@ -317,6 +320,16 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
         with status "failed" (not the first step after a start or restart, which is the
         initial-step heuristic's guess, nor a last step ending at the final time). 0
         leaves only the integrator's own limit (10 spacings of t for RK45).
+    control_rate : float, optional
+        Sampled-data control (:mod:`mobman.sim.sampled`): the controller runs every
+        1 / control_rate s and its actuator torques are held in between (zero-order hold);
+        its state advances by z += z_dot / control_rate. The ideal plant is then advanced by
+        ``substeps`` RK4 steps per control period and ``method``, ``rtol``, ``atol``,
+        ``max_step`` and ``min_step`` are not used (the metadata says method "RK4"). None
+        (default): the controller acts continuously, as part of the ODE.
+    delay : float
+        Measurement delay of a sampled controller, s: a whole number of control periods
+        (default 0).
 
     Returns
     -------
@@ -336,6 +349,27 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     """
     if backend not in ("auto", "fast", "reference"):
         raise ValueError(f"backend: expected 'auto', 'fast' or 'reference', got {_short(backend)}")
+    engine = getattr(plant, "engine", None)
+    if engine is not None or control_rate is not None or delay != 0.0:
+        from mobman.sim import sampled
+
+        if engine is not None and plant_params is not None:
+            raise ValueError(f"plant_params: the {engine} plant's parameters are its model's; expected None, "
+                             f"got {_short(plant_params)}")
+        rate, delay_ = check_sampling(control_rate, delay, None if engine is None else plant.timestep)
+        model = plant.model if engine is not None else plant
+        a = check_arguments(model, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method="RK4", rtol=rtol,
+                            atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params,
+                            bound=bound, max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step,
+                            metadata=metadata, progress=progress, effects=effects)
+        if max_nfev is None:   # RK4 on the periods (or engine steps), not on the output grid
+            steps = (a["substeps"] if engine is None else 1) * int(math.ceil(a["t_final"] * rate))
+            a["max_nfev"] = (4 * (steps + a["n_samples"]) + 4 if engine is None   # + output samples between
+                             else int(math.ceil(a["t_final"] / plant.timestep)) + 1)
+        return sampled.simulate_sampled(plant, controller, reference, a, control_rate=rate, delay=delay_,
+                                        effects=effects, metadata=metadata, progress=progress, backend=backend,
+                                        options=dict(method=method, rtol=rtol, atol=atol, dt=dt, substeps=substeps,
+                                                     max_step=max_step, t_final=t_final))
     a = check_arguments(plant, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method, rtol=rtol,
                         atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params, bound=bound,
                         max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
@@ -388,6 +422,46 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
                                 substeps=substeps, max_step=max_step, t_final=t_final, budget=budget_of(a))
     res.metadata["backend"] = "reference"
     return res
+
+
+def check_sampling(control_rate: Any, delay: Any, timestep: float | None = None) -> tuple[float, float]:
+    """Check ``control_rate`` and ``delay`` of :func:`simulate`.
+
+    Parameters
+    ----------
+    control_rate : Any
+        None or a positive rate in Hz (at most 1 MHz); None with an engine plant of time
+        step ``timestep``: one sample per step.
+    delay : Any
+        A number >= 0 of seconds.
+    timestep : float, optional
+        An engine plant's time step, s.
+
+    Returns
+    -------
+    (float, float)
+        The rate and the delay.
+
+    Raises
+    ------
+    ValueError
+        ``control_rate: expected ..., got ...``.
+    """
+    from mobman.sim.arguments import _real
+
+    if control_rate is None:
+        if timestep is None:
+            raise ValueError("delay: a measurement delay needs a sampled controller (control_rate); "
+                             f"got delay = {_short(delay)} without one")
+        rate = 1.0 / timestep
+    else:
+        rate = _real("control_rate", control_rate, "a rate in Hz")
+        if not (math.isfinite(rate) and 0 < rate <= 1e6):
+            raise ValueError(f"control_rate: expected a rate in (0, 1e6] Hz, got {_short(control_rate)}")
+    d = _real("delay", delay, "a number of seconds")
+    if not (math.isfinite(d) and d >= 0):
+        raise ValueError(f"delay: expected a number of seconds >= 0, got {_short(delay)}")
+    return rate, d
 
 
 def run_metadata(controller: Any, effects: Effects | None, metadata: dict | None, *, method: str, rtol: Any,

@@ -1,0 +1,528 @@
+"""Sampled-data control: the controller runs every 1/control_rate s and the actuators hold its
+torques until the next sample (zero-order hold), on any plant.
+
+One driver (:func:`run_sampled`) serves every combination: the ODE plant advanced by fixed
+RK4 steps between samples or an engine that steps itself (MuJoCo,
+:mod:`mobman.plants.mujoco`), and a controller that is the compiled glue's ``sample``
+(:mod:`mobman.fast.sampled`) or the Python controller object (:class:`PythonSampler`).
+
+At each control instant t_j = j T (T = 1 / control_rate) the controller sees the sensor
+reading taken ``delay`` seconds earlier (an integer number of periods; before t = delay
+it sees the initial reading), its own state z_j and the reference at t_j. It returns the
+actuator torques tau_j = clip((H^T B)^-1 tau_bar) at the measured state, held over
+[t_j, t_j+1), and z_dot_j; its state advances as a discrete controller's does,
+z_j+1 = z_j + T z_dot_j. Between samples the plant sees H^T B (tau_j + disturbance(t)).
+
+The result is recorded on the output grid: the plant's state and end effector at each
+output time, the controller's outputs (eta_c, eta_c_dot, tau, zeta) of its latest sample
+at or before it, and tau_bar the reduced input reaching the plant then.
+
+Pieces a driver composes
+------------------------
+A **plant** (:class:`SampledPlant`) holds the true state and advances itself:
+``reset(q0, eta0)``, ``reading()`` (the sensors' [q, eta] before noise), ``hold(tau)``,
+``advance(t0, t1)`` (raising :class:`~mobman.status.Diverged` or :class:`PlantStop`),
+``state()`` ([q, eta] now), ``record(k)`` (its extra outputs at output sample k) and
+``evaluations`` (right-hand-side calls or engine steps so far).
+A **sampler** is ``sampler(t, xm, u) -> None`` filling u = [tau, z_dot, eta_c, eta_c_dot,
+zeta, zeta_d] for the measured state xm = [q, eta, z], raising what the controller raises.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from mobman.plants.ode import check_state, ode_rhs
+from mobman.status import Diverged, state_name
+
+__all__ = ["SampledPlant", "PlantStop", "OdePlant", "PythonSampler", "run_sampled", "u_size", "period_steps"]
+
+
+class PlantStop(Exception):
+    """A plant could not advance: a singular matrix, a budget; ``what`` says which
+    (``message``: the run's whole message, when the plant words it itself)."""
+
+    def __init__(self, t: float, what: str, message: str | None = None) -> None:
+        super().__init__(message or f"failed at t = {t:.6g} s: {what}")
+        self.t = t
+        self.what = what
+
+
+class SampledPlant(Protocol):
+    """What :func:`run_sampled` needs of a plant (see the module docstring)."""
+
+    nq: int
+    ne: int
+    evaluations: int
+
+    def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None: ...
+
+    def reading(self) -> np.ndarray: ...
+
+    def hold(self, tau: np.ndarray) -> None: ...
+
+    def advance(self, t0: float, t1: float) -> None: ...
+
+    def state(self) -> np.ndarray: ...
+
+    def record(self, k: int) -> None: ...
+
+
+def u_size(ne: int, nz: int, nzeta: int) -> int:
+    """Length of a sampler's output u = [tau, z_dot, eta_c, eta_c_dot, zeta, zeta_d]."""
+    return 3 * ne + nz + 2 * nzeta
+
+
+def period_steps(span: float, step: float, name: str) -> int:
+    """``span / step`` as a whole number of steps, or ValueError naming ``name``.
+
+    Parameters
+    ----------
+    span, step : float
+        Seconds.
+    name : str
+        What ``span`` is, for the message.
+
+    Returns
+    -------
+    int
+    """
+    n = span / step
+    k = int(round(n))
+    if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
+        raise ValueError(f"{name}: expected a whole multiple of {step:.6g} s, got {span:.6g} s ({n:.6g} steps)")
+    return k
+
+
+class OdePlant:
+    """The ideal plant (the reduced dynamics as an ODE) between samples, on the Python path:
+    ``substeps`` RK4 steps per control period of q_dot = H eta,
+    Mbar eta_dot = H^T B (tau + d(t)) - Cbar eta - Gbar (:func:`mobman.plants.ode.ode_rhs`).
+
+    Parameters
+    ----------
+    model : Model
+        The plant's model.
+    p : ndarray
+        Its true standard parameters.
+    step : float
+        Largest RK4 step, s (the control period / substeps).
+    bound : float
+        The divergence bound.
+    effects : Effects or None
+        Its disturbance reaches the plant.
+    max_nfev : int
+        Budget of right-hand-side evaluations.
+    """
+
+    def __init__(self, model: Any, p: np.ndarray, *, step: float, bound: float, effects: Any, max_nfev: int) -> None:
+        self.model, self.p, self.step, self.bound = model, np.asarray(p, dtype=float), float(step), float(bound)
+        self.nq, self.ne = model.nq, model.n_eta
+        self.dist = effects.disturbance if effects is not None and effects.disturbance is not None else None
+        self.max_nfev = int(max_nfev)
+        self.evaluations = 0
+        self._tau = np.zeros(self.ne)
+        self._x = np.zeros(self.nq + self.ne)
+        self._work = np.zeros(self.ne * (self.ne + 2) + 4)
+        self._W = np.zeros(3)
+        self._names = lambda i: state_name(i, self.nq, self.ne)
+
+    def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None:
+        self._x = np.concatenate([q0, eta0]).astype(float)
+
+    def reading(self) -> np.ndarray:
+        return self._x
+
+    def state(self) -> np.ndarray:
+        return self._x
+
+    def hold(self, tau: np.ndarray) -> None:
+        self._tau = np.array(tau, dtype=float)
+
+    def record(self, k: int) -> None:
+        pass
+
+    def _f(self, t: float, x: np.ndarray) -> np.ndarray:
+        if self.evaluations >= self.max_nfev:
+            raise PlantStop(t, f"{self.max_nfev:,} right-hand-side evaluations (max_nfev) reached")
+        self.evaluations += 1
+        if not check_state(float(t), x, self.bound, self._W):
+            raise Diverged(float(self._W[0]), f"{self._names(int(self._W[1]))} = {self._W[2]:.6g}")
+        m = self.model
+        nq, ne = self.nq, self.ne
+        q, eta = x[:nq], x[nq:]
+        mbar, cbar, gbar = m.reduced_dynamics(q, eta, self.p)
+        applied = self._tau if self.dist is None else self._tau + self.dist(t)
+        out = np.empty(nq + ne)
+        code = ode_rhs(m.constraint_basis(q), np.ascontiguousarray(eta), mbar,
+                       np.ascontiguousarray(cbar @ eta + gbar, dtype=float),
+                       np.ascontiguousarray(m.reduced_input_map(q) @ applied, dtype=float), np.zeros(0), out,
+                       self._work)
+        if code != 0:
+            raise PlantStop(t, "singular matrix in the plant (numpy.linalg.LinAlgError: Singular matrix)")
+        return out
+
+    def advance(self, t0: float, t1: float) -> None:
+        n = max(1, int(math.ceil((t1 - t0) / self.step * (1 - 1e-9))))
+        h = (t1 - t0) / n
+        x, t = self._x, t0
+        for _ in range(n):
+            k1 = self._f(t, x)
+            k2 = self._f(t + h / 2, x + h / 2 * k1)
+            k3 = self._f(t + h / 2, x + h / 2 * k2)
+            k4 = self._f(t + h, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t += h
+        if not check_state(float(t1), x, self.bound, self._W):
+            raise Diverged(float(t1), f"{self._names(int(self._W[1]))} = {self._W[2]:.6g}")
+        self._x = x
+
+
+class PythonSampler:
+    """The Python controller object as a sampler: ``controller(t, q, eta, z, reference(t))``
+    on the (noisy) measurement, its reduced input turned into held actuator torques by
+    :func:`mobman.sim.effects.actuator_command` at the measured state.
+
+    Parameters
+    ----------
+    model : Model
+        The robot's model (geometry: H^T B at the measured state).
+    controller : Controller
+    reference : Reference
+    effects : Effects or None
+        Its noise and saturation apply here.
+    """
+
+    def __init__(self, model: Any, controller: Any, reference: Any, effects: Any) -> None:
+        from mobman.sim.effects import actuator_command
+
+        self.model, self.controller, self.reference, self.effects = model, controller, reference, effects
+        self._command = actuator_command
+        self.nq, self.ne = model.nq, model.n_eta
+        ne = self.ne
+        self._sat = (np.full(ne, np.inf) if effects is None or effects.saturation is None
+                     else np.asarray(effects.saturation, dtype=float))
+        self._work = np.zeros(ne * ne + ne)
+        self.nzeta = -1
+
+    def __call__(self, t: float, xm: np.ndarray, u: np.ndarray) -> None:
+        from mobman import status as st
+
+        nq, ne = self.nq, self.ne
+        q, eta, z = xm[:nq], xm[nq:nq + ne], xm[nq + ne:]
+        if self.effects is not None:
+            q, eta = self.effects.measure(t, q, eta)
+        out = self.controller(t, q, eta, z, self.reference(t))
+        tau = np.zeros(ne)
+        code = self._command(np.ascontiguousarray(self.model.reduced_input_map(q), dtype=float),
+                             np.ascontiguousarray(out.tau_bar, dtype=float), self._sat, tau, self._work)
+        if code != st.OK:
+            raise st.error_of(code)
+        nz = z.size
+        u[:ne] = tau
+        u[ne:ne + nz] = out.z_dot
+        u[ne + nz:2 * ne + nz] = out.eta_c
+        u[2 * ne + nz:3 * ne + nz] = out.eta_c_dot
+        k = u.size - (3 * ne + nz)
+        if k:
+            u[3 * ne + nz:3 * ne + nz + k // 2] = out.zeta
+            u[3 * ne + nz + k // 2:] = out.zeta_d
+
+
+def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.ndarray], None], *, z0: np.ndarray,
+                grid: np.ndarray, period: float, delay_steps: int, u_len: int, bound: float = 1e6,
+                max_wall_time: float | None = None, progress: Callable[[float], None] | None = None,
+                describe_error: Callable[[BaseException], str] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, int, str, int]:
+    """Run a sampled-data closed loop over the output grid (see the module docstring).
+
+    Parameters
+    ----------
+    plant : SampledPlant
+        Already reset to the initial state.
+    sampler : callable
+        ``sampler(t, xm, u)``.
+    z0 : ndarray
+        The controller's initial state.
+    grid : ndarray
+        Output times from 0.
+    period : float
+        Control period T, s.
+    delay_steps : int
+        Measurement delay in control periods.
+    u_len : int
+        Length of the sampler's output (:func:`u_size`).
+    bound : float
+        The controller state's divergence bound (the plant checks its own).
+    max_wall_time : float, optional
+        Wall-clock budget, s (checked every control period).
+    progress : callable, optional
+        Called with the time reached, about every 1 % of the run.
+    describe_error : callable, optional
+        The words of a failed run for an exception of the sampler (default ``str``).
+
+    Returns
+    -------
+    tuple
+        (xs (N, nq + ne + nz) states at the output times reached, U (N, u_len) the
+        controller's outputs held at them, output samples done, "" or the stop message,
+        controller calls).
+    """
+    nq, ne = plant.nq, plant.ne
+    nz = z0.size
+    N = grid.size
+    xs = np.empty((N, nq + ne + nz))
+    U = np.zeros((N, u_len))
+    z = np.array(z0, dtype=float)
+    u = np.zeros(u_len)
+    xm = np.empty(nq + ne + nz)
+    ring = [plant.reading().copy() for _ in range(delay_steps + 1)]
+    head = 0
+    tol = 1e-9 * period
+    clock = time.perf_counter
+    t_start = clock()
+    every = max(1, N // 100)
+    calls = 0
+    Wz = np.zeros(3)
+    t = 0.0
+    j = 0
+    k = 0
+
+    def sample(t_now: float) -> None:
+        nonlocal head, calls
+        if delay_steps:
+            ring[head] = plant.reading().copy()       # the newest reading replaces the oldest
+            head = (head + 1) % len(ring)
+            xm[:nq + ne] = ring[head]                # ... which is delay_steps periods old
+        else:
+            xm[:nq + ne] = plant.reading()
+        xm[nq + ne:] = z
+        sampler(t_now, xm, u)
+        plant.hold(u[:ne])
+        calls += 1
+
+    def record(i: int) -> None:
+        xs[i, :nq + ne] = plant.state()
+        xs[i, nq + ne:] = z
+        U[i] = u
+        plant.record(i)
+
+    err = describe_error or (lambda e: str(e))
+    try:
+        try:
+            sample(0.0)
+        except (Diverged, PlantStop):
+            raise
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            return xs[:0], U[:0], 0, f"failed at t = 0 s: {err(exc)}", calls
+        record(0)
+        k = 1
+        while k < N:
+            if max_wall_time is not None and clock() - t_start > max_wall_time:
+                return xs[:k], U[:k], k, (f"failed at t = {t:.6g} s: wall time {max_wall_time:g} s "
+                                          "(max_wall_time) exceeded"), calls
+            t_c = (j + 1) * period
+            t_o = float(grid[k])
+            if t_c <= t_o + tol:
+                plant.advance(t, t_c)
+                t = t_c
+                j += 1
+                z += period * u[ne:ne + nz]
+                if nz and not check_state(t, z, bound, Wz):
+                    raise Diverged(t, f"z[{int(Wz[1])}] = {Wz[2]:.6g}")
+                try:
+                    sample(t)
+                except (Diverged, PlantStop):
+                    raise
+                except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                    return xs[:k], U[:k], k, f"failed at t = {t:.6g} s: {err(exc)}", calls
+                if abs(t_o - t_c) <= tol:
+                    record(k)
+                    k += 1
+            else:
+                plant.advance(t, t_o)
+                t = t_o
+                record(k)
+                k += 1
+            if progress is not None and k % every == 0:
+                progress(t)
+    except Diverged as exc:
+        return xs[:k], U[:k], k, str(exc), calls
+    except PlantStop as exc:
+        return xs[:k], U[:k], k, str(exc), calls
+    return xs, U, N, "", calls
+
+
+def assemble(model: Any, reference: Any, effects: Any, t: np.ndarray, xs: np.ndarray, U: np.ndarray, *,
+             nzeta: int, ee: np.ndarray | None = None, base_vel: np.ndarray | None = None) -> Any:
+    """The SimResult of a sampled run from its states and the controller's held outputs.
+
+    Parameters
+    ----------
+    model : Model
+        The robot's model: H^T B, the end effector and the base velocity where the plant
+        gives none.
+    reference : Reference
+    effects : Effects or None
+        Its disturbance is part of what reaches the plant.
+    t : (N,) ndarray
+    xs : (N, nq + ne + nz) ndarray
+    U : (N, u_len) ndarray
+        The sampler's outputs held at each output time.
+    nzeta : int
+    ee, base_vel : ndarray, optional
+        The plant's own end-effector positions (N, 3) and base velocities (N, 2) (an engine
+        plant's, which may rock off the model's plane).
+
+    Returns
+    -------
+    SimResult
+    """
+    from mobman.sim.result import SimResult
+
+    nq, ne = model.nq, model.n_eta
+    N = t.size
+    nz = xs.shape[1] - nq - ne
+    q, eta, z = xs[:N, :nq], xs[:N, nq:nq + ne], xs[:N, nq + ne:]
+    tau = U[:N, :ne]
+    eta_c, eta_c_dot = U[:N, ne + nz:2 * ne + nz], U[:N, 2 * ne + nz:3 * ne + nz]
+    zeta = U[:N, 3 * ne + nz:3 * ne + nz + nzeta]
+    zeta_d = U[:N, 3 * ne + nz + nzeta:3 * ne + nz + 2 * nzeta]
+    dist = effects.disturbance if effects is not None and effects.disturbance is not None else None
+    tau_bar = np.empty((N, ne))
+    ee_a = np.empty((N, 3)) if ee is None else ee[:N]
+    bv = np.empty((N, 2)) if base_vel is None else base_vel[:N]
+    ee_d, bv_d = np.empty((N, 3)), np.empty((N, 2))
+    for k in range(N):
+        applied = tau[k] if dist is None else tau[k] + dist(t[k])
+        tau_bar[k] = model.reduced_input_map(q[k]) @ applied
+        if ee is None:
+            ee_a[k] = model.ee_position(q[k])
+        if base_vel is None:
+            bv[k] = model.constraint_basis(q[k])[:2] @ eta[k]
+        ref = reference(t[k])
+        ee_d[k], bv_d[k] = ref.ee, ref.base_vel
+    return SimResult(t=t[:N].copy(), q=q.copy(), eta=eta.copy(), eta_c=eta_c.copy(), eta_c_dot=eta_c_dot.copy(),
+                     tau=tau.copy(), tau_bar=tau_bar, p_hat=z.copy(), ee=ee_a.copy(), ee_d=ee_d, base_vel=bv.copy(),
+                     base_vel_d=bv_d, zeta=zeta.copy(), zeta_d=zeta_d.copy())
+
+
+def _zeta_size(controller: Any, reference: Any, model: Any, x0: np.ndarray, effects: Any) -> int:
+    """The size of the controller's zeta output, from one evaluation at the initial state (0 if
+    it cannot act there: the run then stops at its first sample with the controller's words)."""
+    nq, ne = model.nq, model.n_eta
+    try:
+        q, eta = x0[:nq], x0[nq:nq + ne]
+        if effects is not None:
+            q, eta = effects.measure(0.0, q, eta)
+        return int(np.size(controller(0.0, q, eta, x0[nq + ne:], reference(0.0)).zeta))
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError, Diverged):
+        return 0
+
+
+def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, control_rate: float, delay: float,
+                     effects: Any, metadata: dict | None, progress: Callable[[float], None] | None, backend: str,
+                     options: dict) -> Any:
+    """:func:`mobman.sim.simulate` with a sampled controller (``control_rate`` given) or an
+    engine plant: the pieces of the run chosen and composed by :func:`run_sampled`.
+
+    Parameters
+    ----------
+    plant : Model or engine plant
+        A Model is the ideal plant (RK4, ``a["substeps"]`` steps per control period); an
+        engine plant (:class:`mobman.plants.mujoco.MujocoPlant`) steps itself.
+    controller, reference : Any
+    a : dict
+        The checked arguments (:func:`mobman.sim.arguments.check_arguments`).
+    control_rate : float
+        Hz.
+    delay : float
+        Measurement delay, s (a whole number of control periods).
+    effects, metadata, progress : Any
+        As :func:`mobman.sim.simulate` takes them.
+    backend : {"auto", "fast", "reference"}
+        The controller (and the ODE plant) compiled where possible, required, or Python.
+    options : dict
+        The caller's integrator options (for the metadata).
+
+    Returns
+    -------
+    SimResult
+    """
+    import logging
+
+    from mobman.sim import backends
+    from mobman.sim.arguments import budget_of
+    from mobman.sim.simulate import numeric_failure, run_metadata
+
+    engine = getattr(plant, "engine", None)
+    model = plant.model if engine else plant
+    ne = model.n_eta
+    period = 1.0 / control_rate
+    delay_steps = 0 if delay == 0 else period_steps(delay, period, "delay")
+    n = a["n_samples"]
+    grid = np.linspace(0.0, (n - 1) * a["dt"], n)
+    if engine:
+        period_steps(period, plant.timestep, "control_rate (its period)")
+        period_steps(a["dt"], plant.timestep, "dt")
+    x0 = a["x0"]
+    z0 = a["z0"]
+    parts = None
+    if backend != "reference":
+        make = backends.get("fast.sampled")
+        parts = None if make is None else make(model, controller, reference, a, effects=effects,
+                                               ode_plant=not engine, step=period / a["substeps"],
+                                               require=backend == "fast")
+        if make is None and backend == "fast":
+            raise ValueError("fast path: no compiled back end is registered")
+    if parts is not None:
+        sampler, ode, nzeta = parts
+    else:
+        sampler = PythonSampler(model, controller, reference, effects)
+        nzeta = _zeta_size(controller, reference, model, x0, effects)
+        ode = None if engine else OdePlant(model, a["p_plant"], step=period / a["substeps"], bound=a["bound"],
+                                           effects=effects, max_nfev=a["max_nfev"])
+
+    def describe(exc: BaseException) -> str:
+        if isinstance(exc, (np.linalg.LinAlgError, ArithmeticError)):
+            return numeric_failure(exc)
+        return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    target = plant if engine else ode
+    target.reset(a["q0"], a["eta0"])
+    if engine:
+        plant.set_disturbance(effects.disturbance if effects is not None else None)
+    t0 = time.perf_counter()
+    with np.errstate(all="ignore"):
+        xs, U, n_ok, msg, calls = run_sampled(target, sampler, z0=z0, grid=grid, period=period,
+                                              delay_steps=delay_steps, u_len=u_size(ne, z0.size, nzeta),
+                                              bound=a["bound"], max_wall_time=a["max_wall_time"], progress=progress,
+                                              describe_error=describe)
+    wall = time.perf_counter() - t0
+    extra = plant.recorded(n_ok) if engine else {}
+    res = assemble(model, reference, effects, grid[:n_ok], xs, U, nzeta=nzeta, ee=extra.pop("ee", None),
+                   base_vel=extra.pop("base_vel", None))
+    res.extras = extra
+    status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
+    if msg:
+        logging.getLogger("mobman.sim.simulate").warning("simulation stopped: %s", msg)
+    res.status = status
+    res.message = msg or f"reached t = {grid[n_ok - 1]:.6g} s"
+    res.nfev, res.wall_time = int(target.evaluations), wall
+    opts = dict(options)
+    if not engine:
+        opts["method"] = "RK4"
+    res.metadata = run_metadata(controller, effects, metadata, **opts, budget=budget_of(a))
+    res.metadata["sampled"] = {"control_rate": float(control_rate), "delay": float(delay), "samples": int(calls),
+                               "hold": "zero-order"}
+    if engine:
+        res.metadata["plant"] = plant.describe()
+        res.metadata["integrator"] = {"method": f"{engine} ({plant.integrator})", "timestep": plant.timestep,
+                                      "dt": a["dt"], **budget_of(a)}
+    else:
+        res.metadata["integrator"]["substeps_per_period"] = int(a["substeps"])
+    res.metadata["backend"] = "fast" if parts is not None else "reference"
+    return res
