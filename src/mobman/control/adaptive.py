@@ -17,11 +17,16 @@ from numba import njit
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.control.kinematic import BacksteppingKinematic
+from mobman.linalg import matrix_view, spd_solve
 from mobman.model import Model
 from mobman.reference import RefSample
+from mobman.status import SINGULAR, error_of
 
-__all__ = ["AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
-           "known_torque"]
+__all__ = ["ADAPTATIONS", "AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
+           "composite_rate", "composite_sizes", "known_torque"]
+
+ADAPTATIONS = ("gradient", "composite")
+"""Update laws of :class:`AdaptiveController`: the tracking-error gradient (Eq. 3.34) or composite."""
 
 _EMPTY = np.zeros(0)
 
@@ -108,6 +113,107 @@ def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: 
                 p_hat_dot[j] = 0.0
 
 
+def composite_sizes(n_eta: int, n_p: int) -> tuple[int, int, int, int]:
+    """Sizes of the composite law's state blocks: p_hat, tau_f, W_z (n_eta x n_p), Q (n_p x n_p).
+
+    Parameters
+    ----------
+    n_eta, n_p : int
+        Reduced velocities and estimated parameters.
+
+    Returns
+    -------
+    tuple of int
+        (n_p, n_eta, n_eta * n_p, n_p * n_p); z = [p_hat, tau_f, W_z, Q] flattened row-major.
+    """
+    return n_p, n_eta, n_eta * n_p, n_p * n_p
+
+
+@njit(cache=True)
+def composite_rate(Y: np.ndarray, e: np.ndarray, tau_bar: np.ndarray, Ym: np.ndarray, Yr: np.ndarray,
+                   z: np.ndarray, lam: float, kappa: float, work: np.ndarray, z_dot: np.ndarray) -> int:
+    """Composite adaptation (Slotine-Li) in the momentum form, with the least-squares gain.
+
+    With the momentum form of the reduced dynamics, tau_bar = d/dt (Y_m p) + Y_r p
+    (:meth:`mobman.model.Model.momentum_regressor`), the first-order filter
+    f = lam / (s + lam) gives, with no acceleration, the filtered regressor and torque
+
+        W = lam Y_m + W_z,   W_z_dot = lam (Y_r - lam Y_m - W_z),   tau_f_dot = lam (tau_bar - tau_f),
+
+    so that W p = tau_f (exactly from rest, W_z(0) = 0, tau_f(0) = 0; else up to
+    lam Mbar(q0) eta0 exp(-lam t)). The update uses the tracking error e = eta - eta_c and
+    the prediction error eps = W p_hat - tau_f:
+
+        p_hat_dot = -Q^-1 (Y^T e + kappa W^T eps),   Q_dot = kappa W^T W,   Q(0) = Gamma.
+
+    V = 1/2 e^T Mbar e + 1/2 e_p^T Q e_p (e_p = p_hat - p) then has
+    V_dot = -e^T K1 e - kappa/2 |W e_p|^2 <= 0 (d/dt Q = kappa W^T W), and the estimates
+    converge to the truth when W is persistently exciting (Q grows in every direction).
+
+    Parameters
+    ----------
+    Y : (n_eta, n_p) ndarray
+        The regressor at (q, eta, eta_c, eta_c_dot) (the tracking term).
+    e : (n_eta,) ndarray
+        eta - eta_c.
+    tau_bar : (n_eta,) ndarray
+        The law's reduced torque (what the plant is asked for).
+    Ym, Yr : (n_eta, n_p) ndarray
+        The momentum-form regressors at the measured (q, eta).
+    z : ndarray
+        The law's state [p_hat, tau_f, W_z, Q] (:func:`composite_sizes`).
+    lam, kappa : float
+        Filter bandwidth (1/s) and the weight of the prediction error.
+    work : (>= n_eta * n_p + n_eta + 3 n_p + n_p * n_p,) ndarray
+        Scratch space.
+    z_dot : ndarray
+        Output, the derivative of z.
+
+    Returns
+    -------
+    int
+        0, or :data:`mobman.status.SINGULAR` if Q is singular (numerically).
+    """
+    ne, n_p = Y.shape
+    o_tf, o_wz = n_p, n_p + ne
+    o_q = o_wz + ne * n_p
+    p_hat = z[0:n_p]
+    tau_f = z[o_tf:o_wz]
+    Wz = matrix_view(z[o_wz:], ne, n_p)
+    Q = matrix_view(z[o_q:], n_p, n_p)
+    W = matrix_view(work, ne, n_p)
+    eps = work[ne * n_p:ne * n_p + ne]
+    u = work[ne * n_p + ne:ne * n_p + ne + n_p]
+    sol = work[ne * n_p + ne + n_p:ne * n_p + ne + 2 * n_p]
+    scratch = work[ne * n_p + ne + 2 * n_p:]
+    for i in range(ne):
+        acc = 0.0
+        for j in range(n_p):
+            w = lam * Ym[i, j] + Wz[i, j]
+            W[i, j] = w
+            acc += w * p_hat[j]
+        eps[i] = acc - tau_f[i]
+        z_dot[o_tf + i] = lam * (tau_bar[i] - tau_f[i])
+        for j in range(n_p):
+            z_dot[o_wz + i * n_p + j] = lam * (Yr[i, j] - lam * Ym[i, j] - Wz[i, j])
+    for j in range(n_p):
+        acc = 0.0
+        for i in range(ne):
+            acc += Y[i, j] * e[i] + kappa * W[i, j] * eps[i]
+        u[j] = -acc
+    for j in range(n_p):
+        for k in range(n_p):
+            acc = 0.0
+            for i in range(ne):
+                acc += W[i, j] * W[i, k]
+            z_dot[o_q + j * n_p + k] = kappa * acc
+    if spd_solve(Q, u, sol, scratch) != 0:
+        return SINGULAR
+    for j in range(n_p):
+        z_dot[j] = sol[j]
+    return 0
+
+
 @njit(cache=True, inline="always")
 def known_torque(tau_model: np.ndarray, K1: np.ndarray, e: np.ndarray, tau_bar: np.ndarray) -> None:
     """tau_bar = (Mbar eta_c_dot + Cbar eta_c + Gbar) - K1 e (Eq. 3.31), the first term given.
@@ -157,6 +263,15 @@ class AdaptiveController:
         No adaptation while |eta_e| <= dead_zone; smooth ramp over [dz, 2 dz].
     bounds : (2, n_p) array_like, optional
         Box [lo, hi] onto which p_hat is projected (requires a diagonal Gamma).
+    adaptation : {"gradient", "composite"}
+        The update law: the tracking-error gradient (Eq. 3.34, with the robust options) or
+        composite adaptation (:func:`composite_rate`: tracking error plus the prediction error
+        of the filtered torque, least-squares gain Q with Q(0) = Gamma; the robust options do
+        not apply). Composite adds the filter and gain states to z: [p_hat, tau_f, W_z, Q].
+    composite_gain : float
+        kappa > 0, the weight of the prediction error (composite).
+    filter_bandwidth : float
+        lam > 0 (1/s), the bandwidth of the filter lam / (s + lam) (composite).
 
     Notes
     -----
@@ -165,7 +280,9 @@ class AdaptiveController:
 
     def __init__(self, model: Model, kinematic, *, K1=defaults.K1, Gamma=defaults.GAMMA,
                  parameter_set: str = defaults.PARAMETER_SET, p_hat0=None, adapt: bool = True, sigma: float = defaults.SIGMA,
-                 e_modification: bool = defaults.E_MODIFICATION, dead_zone: float = defaults.DEAD_ZONE, bounds=None) -> None:
+                 e_modification: bool = defaults.E_MODIFICATION, dead_zone: float = defaults.DEAD_ZONE, bounds=None,
+                 adaptation: str = defaults.ADAPTATION, composite_gain: float = defaults.COMPOSITE_GAIN,
+                 filter_bandwidth: float = defaults.FILTER_BANDWIDTH) -> None:
         self.model = model
         self.kinematic = kinematic
         self.parameter_set = parameter_set
@@ -196,9 +313,24 @@ class AdaptiveController:
             if np.any(p0 < b[0]) or np.any(p0 > b[1]):
                 raise ValueError("controller.p_hat0: must lie inside controller.bounds")
             self.bounds = b
+        if adaptation not in ADAPTATIONS:
+            raise ValueError(f"controller.adaptation: expected one of {', '.join(ADAPTATIONS)}, got {adaptation!r}")
+        for name, val in (("composite_gain", composite_gain), ("filter_bandwidth", filter_bandwidth)):
+            if not (isinstance(val, (int, float)) and np.isfinite(val) and val > 0):
+                raise ValueError(f"controller.{name}: expected a positive number, got {val!r}")
+        self.adaptation = adaptation
+        self.composite_gain, self.filter_bandwidth = float(composite_gain), float(filter_bandwidth)
+        if adaptation == "composite":
+            if self.sigma > 0 or self.dead_zone > 0 or self.bounds is not None:
+                raise ValueError("controller.adaptation: 'composite' does not combine with sigma, dead_zone or "
+                                 "bounds (its least-squares gain keeps the estimates bounded)")
+            self.n_state = sum(composite_sizes(model.n_eta, n_p))
 
     def initial_state(self) -> np.ndarray:
-        """p_hat(0)."""
+        """z(0): p_hat(0); for composite adaptation also tau_f(0) = 0, W_z(0) = 0 and Q(0) = Gamma."""
+        if self.adaptation == "composite":
+            n_p, n_tf, n_wz, _ = composite_sizes(self.model.n_eta, self._p0.size)
+            return np.concatenate([self._p0, np.zeros(n_tf + n_wz), self.Gamma.ravel()])
         return self._p0.copy()
 
     def parameter_names(self) -> list[str]:
@@ -209,12 +341,17 @@ class AdaptiveController:
 
     def describe(self) -> dict:
         """Gains and options, JSON-ready."""
-        return {"kind": "backstepping_adaptive", **self.kinematic.describe(), "K1": self.K1.tolist(),
+        kin = self.kinematic.describe()
+        kind = "zeta_adaptive" if kin.get("kinematic") == "zeta" else "backstepping_adaptive"
+        return {"kind": kind, **kin, "K1": self.K1.tolist(),
                 "Gamma": self.Gamma.tolist(), "parameter_set": self.parameter_set,
                 "p_hat0": self._p0.tolist(), "adapt": self.adapt, "sigma": self.sigma,
                 "e_modification": self.e_modification, "dead_zone": self.dead_zone,
                 "bounds": None if self.bounds is None else self.bounds.tolist(),
-                "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD"}
+                "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD",
+                **({"adaptation": "composite", "composite_gain": self.composite_gain,
+                    "filter_bandwidth": self.filter_bandwidth, "state": "[p_hat, tau_f, W_z, Q]"}
+                   if self.adaptation == "composite" else {})}
 
     @property
     def Gamma_inv(self) -> np.ndarray:
@@ -233,7 +370,9 @@ class AdaptiveController:
         return {"K1": self.K1, "Gi": self._Gamma_inv, "adapt": np.array([float(self.adapt)]),
                 "dz": np.array([self.dead_zone]), "sigma": np.array([self.sigma]),
                 "emod": np.array([float(self.e_modification)]), "p0": self._p0,
-                "bounded": np.array([float(self.bounds is not None)]), "lo": lo, "hi": hi}
+                "bounded": np.array([float(self.bounds is not None)]), "lo": lo, "hi": hi,
+                **({"kappa": np.array([self.composite_gain]), "lam": np.array([self.filter_bandwidth])}
+                   if self.adaptation == "composite" else {})}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
         eta_c, eta_c_dot = self.kinematic.command(q, eta, ref, t)
@@ -243,7 +382,15 @@ class AdaptiveController:
         tau_bar = np.zeros(e.size)
         adaptive_torque(Y, z, self.K1, e, tau_bar)
         z_dot = np.zeros_like(z)
-        if self.adapt:
+        if self.adapt and self.adaptation == "composite":
+            ne, n_p = Y.shape
+            ym, yr = self.model.momentum_regressor(q, eta, self.parameter_set)
+            work = np.zeros(ne * n_p + ne + 3 * n_p + n_p * n_p)
+            code = composite_rate(Y, e, tau_bar, np.ascontiguousarray(ym), np.ascontiguousarray(yr), z,
+                                  self.filter_bandwidth, self.composite_gain, work, z_dot)
+            if code != 0:
+                raise error_of(code)
+        elif self.adapt:
             lo, hi = (self._p0, self._p0) if self.bounds is None else self.bounds
             adaptation_rate(Y, e, z, self._Gamma_inv, self.dead_zone, self.sigma, self.e_modification, self._p0,
                             self.bounds is not None, lo, hi, np.zeros_like(z), z_dot)

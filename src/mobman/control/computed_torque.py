@@ -27,7 +27,7 @@ from mobman.linalg import matrix_view, solve
 from mobman.model import Model
 from mobman.reference import RefSample
 
-__all__ = ["ComputedTorqueController", "computed_torque_reference", "computed_torque_output"]
+__all__ = ["ComputedTorqueController", "ZetaKinematic", "computed_torque_reference", "computed_torque_output"]
 
 _EMPTY = np.zeros(0)
 
@@ -217,3 +217,58 @@ class ComputedTorqueController:
         z_dot = r if self.n_state else np.zeros(0)
         zeros = np.zeros(n)
         return ControlOutput(tau_bar, z_dot, zeros, zeros, zeta, ref.zeta)
+
+
+class ZetaKinematic:
+    """A kinematic level on zeta = [y, theta_b, theta_1..]: eta_c = v, eta_c_dot = a of Eq. 4.5.
+
+    The first half of the computed-torque law (:func:`computed_torque_reference`) as a
+    kinematic level for the adaptive torque level: eta_c = L zeta_r_dot is the reference
+    velocity and eta_c_dot = L zeta_r_ddot + L_dot zeta_r_dot its exact time derivative, so
+    that eta - eta_c = L r (r = e_dot + K_zeta e). With
+    :class:`~mobman.control.AdaptiveController` this is Slotine and Li's adaptive law on a
+    joint-space reference: the reference of an exciting trajectory
+    (:func:`mobman.identify.excite.exciting_trajectory`), for any robot.
+
+    Parameters
+    ----------
+    model : Model
+        The controller's model (only its geometry: the map of (v, omega) to eta).
+    Kzeta : float or array
+        Gain K_zeta (n_eta, n_eta), positive definite.
+    """
+
+    def __init__(self, model: Model, *, Kzeta=defaults.KZETA) -> None:
+        n = model.n_eta
+        self.model = model
+        self.Kzeta = as_gain_matrix(Kzeta, n, "controller.Kzeta")
+        self._W = np.eye(n)
+        self._W[:2, :2] = np.linalg.inv(model.to_vw)
+
+    def describe(self) -> dict:
+        """Options, JSON-ready."""
+        return {"kinematic": "zeta", "Kzeta": self.Kzeta.tolist(), "zeta": "[y, theta_b, theta_1..theta_n]"}
+
+    def law_inputs(self) -> dict[str, np.ndarray]:
+        """The run-time inputs of the law (the gain and the base map), by name."""
+        return {"Kz": self.Kzeta, "Wc": self._W}
+
+    def command(self, q: np.ndarray, eta: np.ndarray, ref: RefSample, t: float | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """eta_c (= v) and eta_c_dot (= a) at the measured state (``t`` unused).
+
+        Raises
+        ------
+        ValueError
+            If the reference has no zeta of n_eta entries, or at sin(theta_b) = 0.
+        """
+        n = self.model.n_eta
+        if ref.zeta.shape != (n,):
+            raise ValueError(f"reference.zeta: expected {n} expressions, got {ref.zeta.shape[0]}")
+        zeta, r, v, a = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        work = np.zeros(2 * n * n + 6 * n)
+        code = computed_torque_reference(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(eta, dtype=float),
+                                         ref.packed(), self._W, self.Kzeta, zeta, r, v, a, work)
+        if code != st.OK:
+            raise st.error_of(code, theta_b=float(q[2]))
+        return v, a

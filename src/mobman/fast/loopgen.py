@@ -302,6 +302,8 @@ def make_plan(plant, controller, reference, p_plant: np.ndarray, effects=None) -
         else:
             return None
         if kind == "adaptive":
+            if controller.adaptation != "gradient":
+                return None   # composite adaptation: the Python path (its glue is not generated yet)
             if controller.parameter_set == "standard":
                 Pi = np.eye(cm.n_p)
             else:
