@@ -329,7 +329,7 @@ class AdaptiveController:
     def initial_state(self) -> np.ndarray:
         """z(0): p_hat(0); for composite adaptation also tau_f(0) = 0, W_z(0) = 0 and Q(0) = Gamma."""
         if self.adaptation == "composite":
-            n_p, n_tf, n_wz, _ = composite_sizes(self.model.n_eta, self._p0.size)
+            _, n_tf, n_wz, _ = composite_sizes(self.model.n_eta, self._p0.size)
             return np.concatenate([self._p0, np.zeros(n_tf + n_wz), self.Gamma.ravel()])
         return self._p0.copy()
 

@@ -27,7 +27,7 @@ from mobman.linalg import matrix_view, solve
 from mobman.model import Model
 from mobman.reference import RefSample
 
-__all__ = ["ComputedTorqueController", "ZetaKinematic", "computed_torque_reference", "computed_torque_output"]
+__all__ = ["ComputedTorqueController", "ZetaKinematic", "computed_torque_output", "computed_torque_reference"]
 
 _EMPTY = np.zeros(0)
 
