@@ -54,7 +54,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         spec = SweepSpec(args.scenario, controller=args.controller, grid=args.grid or [],
                          samples=args.sample or [], n_samples=args.samples or 0, seed=args.seed,
-                         overrides=dict(args.set or []))
+                         overrides={**dict(args.set or []),
+                                    **({"plant.engine": args.plant} if args.plant is not None else {})})
         spec.base_scenario()
     except ValueError as exc:
         raise CLIError(str(exc).strip().splitlines()[0]) from None
@@ -109,6 +110,7 @@ def add_sweep_command(sub) -> None:
     sw.add_argument("--set", action="append", type=set_option, metavar="KEY=VALUE",
                     help="fixed override of every run, e.g. sim.t_final=5 (repeatable)")
     sw.add_argument("--controller", choices=("seed", "improved"), default="seed")
+    sw.add_argument("--plant", choices=("ode", "mujoco"), help="the plant of every run (sets plant.engine)")
     sw.add_argument("--executor", choices=EXECUTORS, default="processes",
                     help="serial, processes (local pool, the default) or dask (Dask distributed)")
     sw.add_argument("--workers", type=_positive_int, help="worker processes (default: all cores)")

@@ -16,7 +16,7 @@ import numpy as np
 from mobman._io import atomic_write_text
 from mobman.sim.result import SimResult
 
-__all__ = ["compute_metrics", "write_metrics", "settling_time", "error_norm", "error_summary",
+__all__ = ["compute_metrics", "slip_metrics", "write_metrics", "settling_time", "error_norm", "error_summary",
            "MAX_AFTER_TIMES"]
 
 #: Times T [s] for which ``max_after[T]`` = max of the error over t >= T is reported.
@@ -193,6 +193,8 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
           "total_variation": sum_k sum_j |tau[k+1, j] - tau[k, j]|}`` [N m].
         - ``"wall_time"``, ``"nfev"``, ``"status"``, ``"message"``, ``"t_final"`` (last
           time reached), ``"n_samples"``.
+        - ``"slip"`` (a plant that records wheel slip, :mod:`mobman.plants.mujoco`; absent
+          otherwise): see :func:`slip_metrics`.
 
         Non-finite numbers are reported as ``None``.
     """
@@ -213,7 +215,54 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
         "t_final": _float_or_none(t[-1]) if t.size else None,
         "n_samples": int(t.size),
     }
+    if "slip" in result.extras:
+        metrics["slip"] = slip_metrics(result)
     return metrics
+
+
+def slip_metrics(result: SimResult) -> dict[str, Any]:
+    """What the contact did in a run on a plant that records it (the MuJoCo plant).
+
+    Parameters
+    ----------
+    result : SimResult
+        With ``extras`` ``slip`` (N, 4), ``constraint`` (N,), ``wheel_load`` (N, 2) and
+        ``roll_pitch`` (N, 2).
+
+    Returns
+    -------
+    dict
+        ``longitudinal_max``, ``lateral_max``, ``longitudinal_rms``, ``lateral_rms`` (m/s,
+        over both wheels), ``constraint_max``, ``constraint_rms`` (|A(q) q_dot|, m/s),
+        ``contact_loss_time`` (s of output samples with a wheel unloaded, times the output
+        step), ``roll_pitch_max`` (rad), each also ``..._after_1s`` for the ones after the
+        start-up transient.
+    """
+    t = np.asarray(result.t, dtype=float)
+    ex = result.extras
+    slip = np.asarray(ex["slip"], dtype=float).reshape(-1, 4)
+    lon, lat = slip[:, [0, 2]], slip[:, [1, 3]]
+    con = np.asarray(ex.get("constraint", np.zeros(t.size)), dtype=float)
+    load = np.asarray(ex.get("wheel_load", np.ones((t.size, 2))), dtype=float).reshape(-1, 2)
+    rp = np.asarray(ex.get("roll_pitch", np.zeros((t.size, 2))), dtype=float).reshape(-1, 2)
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+
+    def part(mask: np.ndarray, tag: str) -> dict[str, Any]:
+        if not mask.any():
+            return {}
+        return {f"longitudinal_max{tag}": _float_or_none(np.abs(lon[mask]).max()),
+                f"lateral_max{tag}": _float_or_none(np.abs(lat[mask]).max()),
+                f"longitudinal_rms{tag}": _float_or_none(np.sqrt(np.mean(lon[mask] ** 2))),
+                f"lateral_rms{tag}": _float_or_none(np.sqrt(np.mean(lat[mask] ** 2))),
+                f"constraint_max{tag}": _float_or_none(con[mask].max()),
+                f"constraint_rms{tag}": _float_or_none(np.sqrt(np.mean(con[mask] ** 2))),
+                f"contact_loss_time{tag}": float(np.count_nonzero((load[mask] <= 0).any(axis=1)) * dt),
+                f"roll_pitch_max{tag}": _float_or_none(np.abs(rp[mask]).max())}
+
+    n = min(t.size, slip.shape[0])
+    t = t[:n]
+    lon, lat, con, load, rp = lon[:n], lat[:n], con[:n], load[:n], rp[:n]
+    return {**part(np.ones(n, dtype=bool), ""), **part(t >= 1.0, "_after_1s")}
 
 
 def write_metrics(result: SimResult, path: str | Path) -> dict[str, Any]:

@@ -68,9 +68,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
     plant, ctrl, reference, kwargs = scenario.build(controller)
     build_time = time.perf_counter() - t0
     with np.errstate(all="ignore"):   # a far-off reference may overflow in the check: it reports, not warns
-        feas = check_reference(plant, reference, kwargs["q0"], kwargs.get("t_final", 0.0))
+        feas = check_reference(getattr(plant, "model", plant), reference, kwargs["q0"], kwargs.get("t_final", 0.0))
     meta = {"scenario": scenario.name, "scenario_data": scenario.data, "robot": plant.robot.to_dict(),
-            "velocities": plant.velocities, "controller_choice": controller, "versions": _versions(),
+            "velocities": plant.model.velocities if hasattr(plant, "model") else plant.velocities, "controller_choice": controller, "versions": _versions(),
             "model_build_s": build_time}
     result = simulate(plant, ctrl, reference, metadata=meta, progress=progress, **kwargs)
     metrics = compute_metrics(result)

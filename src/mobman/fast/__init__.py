@@ -69,9 +69,22 @@ class FastLoop:
         self._Wlay = lay["W"]
         self.nx = plan.nq + plan.ne + plan.nz
         self.P = self.params(plant, controller, p_plant, bound, effects)
-        if not hasattr(module, "_mobman_cfuncs"):
-            module._mobman_cfuncs = module.make_cfuncs()
-        self.rhs_c, self.output_c = module._mobman_cfuncs
+
+    @property
+    def rhs_c(self):
+        """The closed-loop right-hand side as a first-class function (compiled on first use)."""
+        return self._cfuncs()[0]
+
+    @property
+    def output_c(self):
+        """The result row function as a first-class function (compiled on first use)."""
+        return self._cfuncs()[1]
+
+    def _cfuncs(self):
+        mod = self.module
+        if not hasattr(mod, "_mobman_cfuncs"):
+            mod._mobman_cfuncs = mod.make_cfuncs()
+        return mod._mobman_cfuncs
 
     # ---------------------------------------------------------------- arrays
     def params(self, plant, controller, p_plant: np.ndarray, bound: float, effects=None) -> np.ndarray:
@@ -226,7 +239,7 @@ def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: st
 
 
 def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: float = 1e6,
-             effects=None) -> FastLoop | None:
+             effects=None, continuous: bool = True) -> FastLoop | None:
     """The compiled loop of (plant, controller, reference, effects), or None if unsupported.
 
     Generates and compiles on first use (cached on disk across processes).
@@ -242,6 +255,9 @@ def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: f
         The divergence bound.
     effects : Effects, optional
         Disturbance, sensor noise and actuator saturation.
+    continuous : bool
+        Compile the continuous loop's first-class functions and the integrators now (a
+        sampled run, which calls the glue's ``sample`` only, passes False).
 
     Returns
     -------
@@ -259,10 +275,10 @@ def get_loop(plant, controller, reference, *, plant_params: Any = None, bound: f
         return None
     try:
         t0 = time.perf_counter()
-        mod = loopgen.load_loop(plan)
+        mod = loopgen.load_loop(plan, "continuous" if continuous else "sampled")
         first = not hasattr(mod, "_mobman_cfuncs")
         loop = FastLoop(plan, mod, plant, controller, p_plant, bound, effects)
-        if first:
+        if first and continuous:
             loop.compile_all()
             mod._mobman_compile_s = time.perf_counter() - t0
     except Exception as exc:  # generation or compilation problem: fall back to the reference path

@@ -321,8 +321,23 @@ def make_plan(plant, controller, reference, p_plant: np.ndarray, effects=None) -
 
 
 # ------------------------------------------------------------------ load
-def load_loop(plan: Plan):
-    """The compiled module of ``plan``: from this process, from disk, or generated now."""
+#: The first-class functions each use of a loop module compiles (numba cache entries), by part:
+#: the continuous loop's (the integrators call them) and the sampled-data run's.
+PART_FUNCTIONS = {"continuous": ("_rhs_c", "_output_c"), "sampled": ("_sample_c", "_plant_rhs_c", "sample")}
+
+#: What a child process runs to compile a part (see :func:`compile_in_child`).
+_CHILD_CODE = {
+    "continuous": "m._mobman_cfuncs = m.make_cfuncs(); fast.kernels_cached() or fast.compile_kernels(m)",
+    "sampled": ("m._mobman_sampled_cfuncs = m.make_sampled_cfuncs(); "
+                "m.sample.compile('(float64, float64[::1], float64[::1], float64[::1], float64[::1])'); "
+                "fast.kernels_cached() or fast.compile_kernels(m)"),
+}
+
+
+def load_loop(plan: Plan, part: str = "continuous"):
+    """The compiled module of ``plan``: from this process, from disk, or generated now; the
+    functions of ``part`` ("continuous" or "sampled", :data:`PART_FUNCTIONS`) compiled in a
+    child process the first time (:func:`compile_in_child`)."""
     key = plan.key
     with _LOCK:
         mod = _LOADED.get(key)
@@ -336,8 +351,8 @@ def load_loop(plan: Plan):
             atomic_write_text(path, generate_source(plan))
             log.info("generated fast loop %s in %.2f s", key, time.perf_counter() - t0)
         name = f"mobman_fast_loop_{key}"
-        if not _cfuncs_cached(path) and _child_can_compile(plan):
-            compile_in_child(path, name)
+        if not _cfuncs_cached(path, part) and _child_can_compile(plan):
+            compile_in_child(path, name, part)
             if not path.exists():   # the child failed to load it and removed it: write it again
                 from mobman.fast.glue import generate_source
 
@@ -356,13 +371,13 @@ def _child_can_compile(plan: Plan) -> bool:
     return importable(plan.user)
 
 
-def _cfuncs_cached(path: Path) -> bool:
-    """True if numba's cache beside the loop module ``path`` holds both first-class functions."""
+def _cfuncs_cached(path: Path, part: str = "continuous") -> bool:
+    """True if numba's cache beside the loop module ``path`` holds the functions of ``part``."""
     cache = path.parent / "__pycache__"
-    return all(any(cache.glob(f"{path.stem}.{name}-*.nbi")) for name in ("_rhs_c", "_output_c"))
+    return all(any(cache.glob(f"{path.stem}.{name}-*.nbi")) for name in PART_FUNCTIONS[part])
 
 
-def compile_in_child(path: Path, name: str) -> bool:
+def compile_in_child(path: Path, name: str, part: str = "continuous") -> bool:
     """Compile the loop module at ``path`` (imported as ``name``, as this process will: numba's
     cache records the module's name) into numba's on-disk cache in a child process.
 
@@ -387,8 +402,7 @@ def compile_in_child(path: Path, name: str) -> bool:
     # the integrators too, the first time on this machine: else the first process would run
     # freshly compiled integrator code and every later one the cached code
     code = ("import sys; from pathlib import Path; from mobman.model import codegen; from mobman import fast; "
-            "m = codegen.load_module(Path(sys.argv[1]), sys.argv[2]); m._mobman_cfuncs = m.make_cfuncs(); "
-            "fast.kernels_cached() or fast.compile_kernels(m)")
+            "m = codegen.load_module(Path(sys.argv[1]), sys.argv[2]); " + _CHILD_CODE[part])
     t0 = time.perf_counter()
     # the child sees this process's import path (a user's law may live in a module found only there)
     import os

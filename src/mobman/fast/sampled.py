@@ -146,7 +146,8 @@ def sampled_parts(model: Any, controller: Any, reference: Any, a: dict, *, effec
         return no("disabled by MOBMAN_FAST=0")
     if effects is not None and not effects.active:
         effects = None
-    loop = get_loop(model, controller, reference, plant_params=a["p_plant"], bound=a["bound"], effects=effects)
+    loop = get_loop(model, controller, reference, plant_params=a["p_plant"], bound=a["bound"], effects=effects,
+                    continuous=False)
     if loop is None:
         return no(f"unsupported combination {type(model).__name__}, {type(controller).__name__}, "
                   f"{type(reference).__name__}")

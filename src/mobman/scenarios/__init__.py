@@ -124,7 +124,9 @@ class Scenario:
 
         Returns
         -------
-        plant : Model
+        plant : Model or MujocoPlant
+            The ideal plant's model, or the MuJoCo plant of a [plant] table with
+            ``engine = "mujoco"`` (its ``model`` the equivalent mobman model).
         controller
         reference : Reference
         kwargs : dict
@@ -141,7 +143,17 @@ class Scenario:
 
         if controller not in ("seed", "improved"):
             raise ValueError(f"controller: expected 'seed' or 'improved', got {controller!r}")
-        return (build_seed if controller == "seed" else build_improved)(self.config, self.source)
+        plant, ctrl, reference, kwargs = (build_seed if controller == "seed" else build_improved)(self.config,
+                                                                                                  self.source)
+        cfg = self.config.plant
+        if cfg is not None and cfg.engine == "mujoco":
+            from mobman.plants.mujoco import MujocoPlant
+
+            try:
+                plant = MujocoPlant(plant, options=cfg.mujoco_options(), bound=kwargs.get("bound", 1e6))
+            except ValueError as exc:
+                raise ValueError(f"plant: {exc}") from None
+        return plant, ctrl, reference, kwargs
 
 
 def _validated(data: Any, source: str) -> Scenario:

@@ -33,7 +33,7 @@ from mobman.scenarios.schema import Table, option as _opt, required as _required
 __all__ = ["ScenarioConfig", "RobotConfig", "ModelConfig", "ReferenceConfig", "InitialConfig",
            "SimOptions", "SimConfig", "BacksteppingAdaptiveConfig", "BacksteppingKnownConfig",
            "ComputedTorqueConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
-           "ActuatorsConfig", "CONTROLLER_KINDS"]
+           "ActuatorsConfig", "PlantConfig", "CONTROLLER_KINDS"]
 
 
 # ------------------------------------------------------------------------ values used by several tables
@@ -193,6 +193,11 @@ class SimOptions(Table):
         Wall-time budget, s.
     min_step : float, optional
         Smallest step before the run fails.
+    control_rate : float, optional
+        Sampled-data control: the controller every 1 / control_rate s, zero-order hold (Hz);
+        absent: continuous.
+    delay : float, optional
+        Measurement delay of a sampled controller, s (a whole number of control periods).
     """
 
     PATH: ClassVar[str] = "improved.sim"
@@ -208,6 +213,8 @@ class SimOptions(Table):
     max_nfev: int | None = _opt(S.number(lo=1, integer=True))
     max_wall_time: float | None = _opt(S.number(gt=0))
     min_step: float | None = _opt(S.number(lo=0))
+    control_rate: float | None = _opt(S.number(gt=0, hi=1e6))
+    delay: float | None = _opt(S.number(lo=0, hi=1e3))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -434,6 +441,65 @@ class ActuatorsConfig(Table):
     saturation: float | tuple[float, ...] = _required(_POS_ARRAY)
 
 
+# ------------------------------------------------------------------------ the plant
+_FRICTION = S.either(S.number(lo=0, hi=100), S.array(S.number(lo=0, hi=100), length=3),
+                     what="a friction coefficient or 3 of them (sliding, torsional, rolling)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantConfig(Table):
+    """[plant]: what the controller drives: the ideal plant (the reduced model as an ODE) or
+    MuJoCo (:class:`mobman.plants.mujoco.MujocoPlant`: contact, slip, rocking).
+
+    Every MuJoCo field left out takes the MuJoCo plant's default
+    (:data:`mobman.plants.mujoco.PLANT_DEFAULTS`, then :class:`~mobman.plants.mjcf.MjcfOptions`'s).
+
+    Parameters
+    ----------
+    engine : {"ode", "mujoco"}
+        Default "ode".
+    friction : float or 3 floats, optional
+        Wheel-ground friction (one number: sliding, without torsional or rolling friction).
+    timestep : float, optional
+        MuJoCo's step, s.
+    cone : {"elliptic", "pyramidal"}, optional
+    noslip_iterations : int, optional
+    solref : 2 floats, optional
+        Contact reference (time constant, damping ratio).
+    wheel_shape : {"ellipsoid", "cylinder"}, optional
+    wheel_inertia : float, optional
+        The smallest wheel spin inertia written (MuJoCo's floor), kg m^2.
+    caster_clearance : float, optional
+        Gap between the casters and the ground with the base level, m.
+    """
+
+    PATH: ClassVar[str] = "plant"
+    engine: str = _opt(S.string(choices=("ode", "mujoco")), "ode")
+    friction: float | tuple[float, ...] | None = _opt(_FRICTION)
+    timestep: float | None = _opt(S.number(gt=0, hi=0.1))
+    cone: str | None = _opt(S.string(choices=("elliptic", "pyramidal")))
+    noslip_iterations: int | None = _opt(S.number(integer=True, lo=0, hi=1000))
+    solref: tuple[float, ...] | None = _opt(S.array(S.number(gt=0, hi=10), length=2))
+    wheel_shape: str | None = _opt(S.string(choices=("ellipsoid", "cylinder")))
+    wheel_inertia: float | None = _opt(S.number(gt=0, hi=1e6))
+    caster_clearance: float | None = _opt(S.number(lo=0, hi=10))
+
+    def _check(self, path: str, errors: list[str]) -> None:
+        if self.engine == "ode":
+            for k in self.mujoco_options():
+                errors.append(f"{path}.{k}: a MuJoCo option; expected engine = 'mujoco', got engine = 'ode'")
+
+    def mujoco_options(self) -> dict[str, Any]:
+        """The MuJoCo fields that are set, as :class:`~mobman.plants.mjcf.MjcfOptions` names them."""
+        out = {k: v for k, v in self.to_dict().items() if k != "engine"}
+        if "friction" in out:
+            f = out["friction"]
+            out["friction"] = (float(f), 0.0, 0.0) if isinstance(f, (int, float)) else tuple(f)
+        if "wheel_inertia" in out:
+            out["min_wheel_inertia"] = out.pop("wheel_inertia")
+        return out
+
+
 # ------------------------------------------------------------------------ the scenario
 @dataclass(frozen=True, kw_only=True)
 class ScenarioConfig(Table):
@@ -456,6 +522,8 @@ class ScenarioConfig(Table):
     actuators : ActuatorsConfig, optional
     improved : ImprovedConfig, optional
         ``--controller improved``.
+    plant : PlantConfig, optional
+        The plant (default: the ideal plant).
 
     Raises
     ------
@@ -476,6 +544,7 @@ class ScenarioConfig(Table):
     noise: NoiseConfig | None = _opt(NoiseConfig.as_field())
     actuators: ActuatorsConfig | None = _opt(ActuatorsConfig.as_field())
     improved: ImprovedConfig | None = _opt(ImprovedConfig.as_field())
+    plant: PlantConfig | None = _opt(PlantConfig.as_field())
 
     @property
     def has_improved(self) -> bool:
