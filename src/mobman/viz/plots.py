@@ -324,6 +324,37 @@ def _fig_p_hat(result: SimResult) -> Figure:
     return fig
 
 
+def _fig_contact(result: SimResult) -> Figure:
+    """What a contact plant recorded (:mod:`mobman.plants.mujoco`): slip, the rolling
+    constraint's violation, the wheel loads and the base's tilt."""
+    ex = result.extras
+    t = np.asarray(result.t, dtype=float)
+    fig, axes = _figure(2, 2, size=(11, 6.5))
+    ax = axes[0, 0]
+    slip = np.asarray(ex["slip"], dtype=float).reshape(-1, 4)
+    for j, lab in enumerate(("right, longitudinal", "right, lateral", "left, longitudinal", "left, lateral")):
+        ax.plot(t, slip[:, j], lw=1, label=lab)
+    ax.legend(loc="best", fontsize="x-small")
+    _finish(ax, ylabel="slip speed [m/s]")
+    ax = axes[0, 1]
+    ax.semilogy(t, np.maximum(np.asarray(ex["constraint"], dtype=float), 1e-12), lw=1)
+    _finish(ax, ylabel=r"$|A(q)\,\dot q|$ [m/s]")
+    ax = axes[1, 0]
+    load = np.asarray(ex["wheel_load"], dtype=float).reshape(-1, 2)
+    ax.plot(t, load[:, 0], lw=1, label="right")
+    ax.plot(t, load[:, 1], lw=1, label="left")
+    ax.legend(loc="best", fontsize="x-small")
+    _finish(ax, ylabel="wheel load [N]")
+    ax = axes[1, 1]
+    rp = np.asarray(ex["roll_pitch"], dtype=float).reshape(-1, 2)
+    ax.plot(t, rp[:, 0], lw=1, label="roll")
+    ax.plot(t, rp[:, 1], lw=1, label="pitch")
+    ax.legend(loc="best", fontsize="x-small")
+    _finish(ax, ylabel="base tilt [rad]")
+    _title(fig, "Contact: slip, rolling constraint, wheel loads, tilt", result)
+    return fig
+
+
 # --------------------------------------------------------------------------------------
 # figure sets
 # --------------------------------------------------------------------------------------
@@ -348,7 +379,7 @@ def plot_case(result: SimResult, out_dir: str | Path, *, formats: Sequence[str] 
     list of Path
         The files written: ``ee_x``, ``ee_y``, ``ee_z``, ``ee_error``, ``xy_path``,
         ``path_3d``, ``base_velocity``, ``eta``, ``eta_error``, ``p_hat`` and ``torques``,
-        each in every format.
+        and ``contact`` for a plant that records slip (MuJoCo), each in every format.
     """
     out_dir = Path(out_dir)
     formats = _check_formats(formats)
@@ -372,6 +403,8 @@ def plot_case(result: SimResult, out_dir: str | Path, *, formats: Sequence[str] 
         "p_hat": lambda: _fig_p_hat(result),
         "torques": lambda: _fig_torques(result),
     }
+    if "slip" in getattr(result, "extras", {}):
+        builders["contact"] = lambda: _fig_contact(result)
     return _write_all(builders, out_dir, formats, prefix)
 
 
