@@ -38,6 +38,7 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
+from numba import njit
 
 from mobman.plants.mjcf import MjcfOptions, equivalent_robot, robot_to_mjcf
 from mobman.status import Diverged
@@ -77,11 +78,54 @@ def _mujoco():
     return mujoco
 
 
-def _as_slice(idx: list[int]) -> slice | np.ndarray:
-    """Consecutive addresses as a slice (cheaper to index with), else an index array."""
-    if idx and idx == list(range(idx[0], idx[0] + len(idx))):
-        return slice(idx[0], idx[0] + len(idx))
-    return np.array(idx, dtype=int)
+@njit(cache=True)
+def read_sensors(qpos: np.ndarray, qvel: np.ndarray, qb: int, qa: np.ndarray, va: np.ndarray, vw: np.ndarray,
+                 F: np.ndarray, yaw: float, X: np.ndarray) -> tuple[float, float]:
+    """What the robot's sensors read off MuJoCo's state: X = [x, y, yaw, arm joints, base
+    velocities, arm rates] with the yaw unwrapped from ``yaw`` (the previous reading).
+
+    Parameters
+    ----------
+    qpos, qvel : ndarray
+        MuJoCo's state.
+    qb : int
+        qpos address of the free joint (position, then quaternion w, x, y, z).
+    qa, va : (n,) int ndarray
+        qpos and qvel addresses of the arm joints.
+    vw : (2,) int ndarray
+        qvel addresses of the right and the left wheel.
+    F : (2, 2) ndarray
+        The base velocities of eta from the wheel rates.
+    yaw : float
+        The previous reading's heading.
+    X : ndarray
+        Output, nq + n_eta.
+
+    Returns
+    -------
+    (float, float)
+        The heading, and the largest magnitude in X (NaN if one is not finite).
+    """
+    w, x, y, z = qpos[qb + 3], qpos[qb + 4], qpos[qb + 5], qpos[qb + 6]
+    raw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    yaw = yaw + (raw - yaw + math.pi) % (2 * math.pi) - math.pi
+    n = qa.shape[0]
+    nq = 3 + n
+    X[0] = qpos[qb]
+    X[1] = qpos[qb + 1]
+    X[2] = yaw
+    for i in range(n):
+        X[3 + i] = qpos[qa[i]]
+        X[nq + 2 + i] = qvel[va[i]]
+    wr, wl = qvel[vw[0]], qvel[vw[1]]
+    X[nq] = F[0, 0] * wr + F[0, 1] * wl
+    X[nq + 1] = F[1, 0] * wr + F[1, 1] * wl
+    big = 0.0
+    for i in range(X.shape[0]):
+        v = abs(X[i])
+        if not v <= big:          # a NaN stays
+            big = v
+    return yaw, big
 
 
 def plant_options(robot: Any, given: Mapping[str, Any] | None = None) -> MjcfOptions:
@@ -164,10 +208,10 @@ class MujocoPlant:
         jq = lambda n: int(m.jnt_qposadr[m.joint(n).id])   # noqa: E731
         jv = lambda n: int(m.jnt_dofadr[m.joint(n).id])    # noqa: E731
         self._qb, self._vb = jq("base"), jv("base")
-        self._vw = np.array([jv("wheel_right"), jv("wheel_left")])
+        self._vw = np.array([jv("wheel_right"), jv("wheel_left")], dtype=np.int64)
         names = [link.name for link in robot.links]
-        self._qa = _as_slice([jq(n) for n in names])
-        self._va = _as_slice([jv(n) for n in names])
+        self._qa = np.array([jq(n) for n in names], dtype=np.int64)
+        self._va = np.array([jv(n) for n in names], dtype=np.int64)
         self._wheel_body = [m.body("wheel_right").id, m.body("wheel_left").id]
         self._wheel_geom = [m.geom("wheel_right").id, m.geom("wheel_left").id]
         self._floor = m.geom("floor").id
@@ -232,22 +276,9 @@ class MujocoPlant:
     def _read(self) -> float:
         """The sensors' reading into self._x; the largest magnitude in it (NaN if non-finite)."""
         d = self.d
-        b = self._qb
-        qpos = d.qpos
-        px, py, _, w, x, y, z = qpos[b:b + 7].tolist()
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        self._yaw += (yaw - self._yaw + math.pi) % (2 * math.pi) - math.pi      # unwrapped
-        nq = self.nq
-        X = self._x
-        X[0], X[1], X[2] = px, py, self._yaw
-        X[3:nq] = qpos[self._qa]
-        qvel = d.qvel
-        wr, wl = qvel[self._vw].tolist()
-        F = self._from_wheels
-        X[nq] = F[0, 0] * wr + F[0, 1] * wl
-        X[nq + 1] = F[1, 0] * wr + F[1, 1] * wl
-        X[nq + 2:] = qvel[self._va]
-        return float(np.abs(X).max())
+        self._yaw, big = read_sensors(d.qpos, d.qvel, self._qb, self._qa, self._va, self._vw, self._from_wheels,
+                                      self._yaw, self._x)
+        return big
 
     def reading(self) -> np.ndarray:
         return self._x
@@ -255,12 +286,12 @@ class MujocoPlant:
     state = reading
 
     def hold(self, tau: np.ndarray) -> None:
-        self._tau = np.asarray(tau, dtype=float)
+        self._tau = tau
 
     def advance(self, t0: float, t1: float) -> None:
         n = int(round((t1 - t0) / self.timestep))
         d = self.d
-        d.ctrl[:] = self._tau if self._dist is None else self._tau + self._dist(t0)
+        d.ctrl[:] = self._tau if self._dist is None else self._tau + self._dist(t0)    # copied: held
         if n > 0:
             self._mj.mj_step(self.m, d, n)
         self.evaluations += n

@@ -280,6 +280,7 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
     z = np.array(z0, dtype=float)
     u = np.zeros(u_len)
     xm = np.empty(nq + ne + nz)
+    tau = u[:ne]                                      # a view: the plant copies what it holds
     ring = [plant.reading().copy() for _ in range(delay_steps + 1)]
     head = 0
     tol = 1e-9 * period
@@ -302,7 +303,7 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
             xm[:nq + ne] = plant.reading()
         xm[nq + ne:] = z
         sampler(t_now, xm, u)
-        plant.hold(u[:ne])
+        plant.hold(tau)
         calls += 1
 
     def record(i: int) -> None:
@@ -321,12 +322,13 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
             return xs[:0], U[:0], 0, f"failed at t = 0 s: {err(exc)}", calls
         record(0)
         k = 1
+        times = grid.tolist()
         while k < N:
             if max_wall_time is not None and clock() - t_start > max_wall_time:
                 return xs[:k], U[:k], k, (f"failed at t = {t:.6g} s: wall time {max_wall_time:g} s "
                                           "(max_wall_time) exceeded"), calls
             t_c = (j + 1) * period
-            t_o = float(grid[k])
+            t_o = times[k]
             if t_c <= t_o + tol:
                 plant.advance(t, t_c)
                 t = t_c
