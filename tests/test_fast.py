@@ -540,3 +540,18 @@ def test_bit_for_bit_whether_compiled_here_or_loaded(tmp_path):
     assert int(a["nfev"]) == int(b["nfev"])
     for k in ("q", "eta", "p"):
         assert np.array_equal(a[k], b[k]), k
+
+
+def test_rk45_tableau_is_scipys_bit_for_bit():
+    """The kernel's Dormand-Prince coefficients, written out from the papers, are the very
+    numbers scipy's RK45 steps with (scipy's private tableau used here as the oracle only)."""
+    from scipy.integrate._ivp.rk import RK45
+
+    from mobman.fast import kernels as kn
+
+    for name in "ABCEP":
+        ours, theirs = getattr(kn, f"RK_{name}"), np.asarray(getattr(RK45, name), dtype=float)
+        assert ours.shape == theirs.shape and np.array_equal(ours, theirs), name
+    # the weights of a 5th-order method sum to one, the nodes are the rows' sums
+    assert abs(kn.RK_B.sum() - 1) < 1e-15
+    np.testing.assert_allclose(kn.RK_A.sum(axis=1), kn.RK_C, atol=1e-15)

@@ -37,7 +37,6 @@ import math
 
 import numpy as np
 from numba import njit, types
-from scipy.integrate._ivp.rk import RK45 as _RK45
 
 from mobman import status as _st
 
@@ -68,11 +67,30 @@ N_LIM = 3
 _arr = types.float64[::1]
 RHS_SIG = types.int64(types.float64, _arr, _arr, _arr, _arr)
 
-RK_A = np.ascontiguousarray(_RK45.A, dtype=np.float64)
-RK_B = np.ascontiguousarray(_RK45.B, dtype=np.float64)
-RK_C = np.ascontiguousarray(_RK45.C, dtype=np.float64)
-RK_E = np.ascontiguousarray(_RK45.E, dtype=np.float64)
-RK_P = np.ascontiguousarray(_RK45.P, dtype=np.float64)
+# The Dormand-Prince 5(4) pair (J. R. Dormand, P. J. Prince, "A family of embedded Runge-Kutta
+# formulae", J. Comput. Appl. Math. 6, 1980) with Shampine's free 4th-order interpolant
+# (L. F. Shampine, "Some practical Runge-Kutta formulas", Math. Comp. 46, 1986), written as
+# scipy's RK45 uses them (E = b_hat - b with the FSAL stage appended, P the interpolant's
+# coefficients by power of the step fraction), so that the kernel steps as scipy does;
+# tests/test_fast.py checks them bit for bit against scipy's.
+RK_C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1], dtype=np.float64)
+RK_A = np.array([
+    [0, 0, 0, 0, 0],
+    [1 / 5, 0, 0, 0, 0],
+    [3 / 40, 9 / 40, 0, 0, 0],
+    [44 / 45, -56 / 15, 32 / 9, 0, 0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]], dtype=np.float64)
+RK_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84], dtype=np.float64)
+RK_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40], dtype=np.float64)
+RK_P = np.array([
+    [1, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+    [0, 0, 0, 0],
+    [0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
+    [0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+    [0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
+    [0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]], dtype=np.float64)
 
 # ---------------------------------------------------------------- linear algebra (one implementation, mobman.linalg)
 from mobman.linalg import jacobi_svd, lu_factor, lu_solve  # noqa: E402,F401
