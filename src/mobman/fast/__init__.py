@@ -372,10 +372,11 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
     method = a["method"]
     if os.environ.get("MOBMAN_FAST", "1") == "0":
         return no("disabled by MOBMAN_FAST=0")
-    if method not in ("RK45", "RK4", "ROS34PW2"):
-        return no(f"method {method!r} (fast path: RK45, RK4, ROS34PW2)")
-    from mobman.sim.arguments import budget_of
+    from mobman.sim.arguments import Integrator, budget_of
     from mobman.sim.simulate import run_metadata
+
+    if not method.compiled:
+        return no(f"method {method.value!r} (fast path: {', '.join(m.value for m in Integrator if m.compiled)})")
 
     if effects is not None and not effects.active:
         effects = None
@@ -406,7 +407,7 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
     t_start = clock()
     out_of_time = False
     with np.errstate(all="ignore"):
-        if method == "RK4":
+        if method is Integrator.RK4:
             sub = a["substeps"]
             nfev_cap = float(max_nfev_)
             if progress is None and wall_max is None:
@@ -431,7 +432,7 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                     if progress is not None and (kend - 1) % 50 == 0:
                         progress(grid[kend])
                     k = kend
-        elif method == stiff.METHOD:
+        elif method is Integrator.ROS34PW2:
             n_ok, out_of_time, t_reached = stiff_drive.drive(
                 stiff.ros34pw2_run, f, grid, xs, info, rtol=a["rtol"], atol=a["atol"], bound=bound_, P=P, W=W,
                 max_step=a["max_step"], max_nfev=max_nfev_, min_step=a["min_step"], progress=progress,
@@ -472,7 +473,7 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
     if out_of_time:
         msg = f"failed at t = {t_reached:.6g} s: wall time {wall_max:g} s (max_wall_time) exceeded"
     elif info[1] != 0:
-        msg = _stop_message(loop, info, W, method=method, max_nfev=max_nfev_)
+        msg = _stop_message(loop, info, W, method=method.value, max_nfev=max_nfev_)
     else:
         msg = ""
     status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from enum import Enum
 from typing import Any
 
 import numpy as np
@@ -17,17 +18,54 @@ from mobman.control.base import Controller
 from mobman.model import Model
 from mobman.sim.effects import Effects
 
-__all__ = ["INTEGRATORS", "MAX_SAMPLES", "MIN_STEP", "NFEV_PER_SECOND", "default_max_nfev", "check_arguments",
+__all__ = ["Integrator", "INTEGRATORS", "MAX_SAMPLES", "MIN_STEP", "NFEV_PER_SECOND", "default_max_nfev", "check_arguments",
            "budget_of"]
 
 
-INTEGRATORS = {
-    "RK45": "scipy solve_ivp RK45 (Dormand-Prince 5(4), MATLAB's ode45)",
+class Integrator(str, Enum):
+    """simulate()'s integrators, by name (a str: ``Integrator.RK45 == "RK45"``).
+
+    Attributes
+    ----------
+    description : str
+    adaptive : bool
+        Error-controlled steps (rtol, atol, max_step, min_step apply).
+    compiled : bool
+        The compiled path runs it (:mod:`mobman.fast`); the others run on the Python path.
+    """
+
+    RK45 = "RK45"
+    DOP853 = "DOP853"
+    LSODA = "LSODA"
+    RK4 = "RK4"
+    ROS34PW2 = "ROS34PW2"
+
+    @property
+    def description(self) -> str:
+        return _DESCRIPTIONS[self.value]
+
+    @property
+    def adaptive(self) -> bool:
+        return self is not Integrator.RK4
+
+    @property
+    def compiled(self) -> bool:
+        return self in (Integrator.RK45, Integrator.RK4, Integrator.ROS34PW2)
+
+    def __str__(self) -> str:
+        return self.value
+
+
+_DESCRIPTIONS = {
+    "RK45": "Dormand-Prince 5(4) as scipy's RK45 steps it (MATLAB's ode45)",
     "DOP853": "scipy solve_ivp DOP853 (Dormand-Prince 8(5,3))",
     "LSODA": "scipy solve_ivp LSODA (Adams/BDF switching)",
     "RK4": "classical fixed-step Runge-Kutta 4, step = dt / substeps",
     "ROS34PW2": "Rosenbrock-W ROS34PW2 (order 3(2), L-stable; finite-difference Jacobian reused) for stiff loops",
 }
+
+#: The integrators' names and what they are (:class:`Integrator`).
+INTEGRATORS = {m.value: m.description for m in Integrator}
 
 #: Most output samples (t_final / dt + 1) a run may have; checked before anything is
 #: allocated (2,000,000 samples of case 1's 23 states and outputs take about 1 GB).
@@ -67,7 +105,7 @@ def default_max_nfev(n_samples: int, t_final: float, method: str = "RK45", subst
     -------
     int
     """
-    if method == "RK4":
+    if not Integrator(method).adaptive:
         return 4 * int(substeps) * max(int(n_samples) - 1, 0) + 4
     return max(10_000, int(math.ceil(NFEV_PER_SECOND * float(t_final))))
 
@@ -141,7 +179,7 @@ def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any,
         The checked values: ``q0``, ``eta0``, ``p_plant``, ``z0``, ``x0`` (arrays),
         ``t_final``, ``dt``, ``rtol``, ``max_step``, ``bound``, ``min_step`` (floats),
         ``atol`` (float or (nx,) array), ``substeps``, ``n_samples``, ``max_nfev`` (ints),
-        ``max_wall_time`` (float or None), ``method``.
+        ``max_wall_time`` (float or None), ``method`` (:class:`Integrator`).
 
     Raises
     ------
@@ -150,6 +188,7 @@ def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any,
     """
     if not isinstance(method, str) or method not in INTEGRATORS:
         raise ValueError(f"method: expected one of {', '.join(INTEGRATORS)}, got {_short(method)}")
+    method = Integrator(method)
     t_final_ = _real("t_final", t_final)
     if not (math.isfinite(t_final_) and t_final_ > 0):
         raise ValueError(f"t_final: expected a positive number, got {_short(t_final)}")

@@ -29,7 +29,7 @@ from mobman.plants.ode import check_state, ode_rhs
 from mobman.sim import backends
 from mobman.status import Diverged as Diverged, state_name
 from mobman.reference import Reference
-from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, _short, budget_of,  # noqa: F401
+from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, Integrator, _short, budget_of,  # noqa: F401
                                   check_arguments, default_max_nfev)
 from mobman.sim.effects import Effects
 from mobman.sim.result import SimResult
@@ -256,6 +256,31 @@ def _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check, min_ste
     return xs, grid.size, ""
 
 
+def _run_rk4(rhs, x0, grid, a, progress, check, names) -> tuple[np.ndarray, int, str]:
+    return _rk4(rhs, x0, grid, a["substeps"], progress, check)
+
+
+def _run_ros34pw2(rhs, x0, grid, a, progress, check, names) -> tuple[np.ndarray, int, str]:
+    from mobman.fast import stiff_drive    # the compiled path's kernel, run as Python (its py_func)
+
+    xs, n_ok, msg, _ = stiff_drive.run_python(rhs, x0, grid, rtol=a["rtol"], atol=a["atol"], bound=a["bound"],
+                                              max_step=a["max_step"], max_nfev=a["max_nfev"],
+                                              min_step=a["min_step"], names=names, progress=progress)
+    return xs, n_ok, msg
+
+
+def _run_scipy(rhs, x0, grid, a, progress, check, names) -> tuple[np.ndarray, int, str]:
+    return _scipy(rhs, x0, grid, a["method"].value, a["rtol"], a["atol"], a["max_step"], progress, check,
+                  a["min_step"])
+
+
+#: The Python path's runner of each integrator: (rhs, x0, grid, checked arguments, progress,
+#: state check, state names) -> (states, samples done, "" or the stop message).
+_PYTHON_PATH = {Integrator.RK4: _run_rk4, Integrator.ROS34PW2: _run_ros34pw2, Integrator.RK45: _run_scipy,
+                Integrator.DOP853: _run_scipy, Integrator.LSODA: _run_scipy}
+assert set(_PYTHON_PATH) == set(Integrator)
+
+
 def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: Any, eta0: Any = None,
              t_final: float, dt: float = 0.01, method: str = "RK45", rtol: float = 1e-6,
              atol: Any = 1e-9, max_step: float = np.inf, substeps: int = 1,
@@ -397,18 +422,7 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     rhs = _guarded(rhs, counter, a["max_nfev"], a["max_wall_time"], t0)
     check = state_check(nq, ne, a["bound"])
     with np.errstate(all="ignore"):   # overflow and the like show as a non-finite state
-        if method == "RK4":
-            xs, n_ok, msg = _rk4(rhs, x0, grid, a["substeps"], progress, check)
-        elif method == "ROS34PW2":    # the compiled path's kernel, run as Python (its py_func)
-            from mobman.fast import stiff_drive
-
-            xs, n_ok, msg, _ = stiff_drive.run_python(rhs, x0, grid, rtol=a["rtol"], atol=a["atol"], bound=a["bound"],
-                                                max_step=a["max_step"], max_nfev=a["max_nfev"],
-                                                min_step=a["min_step"], names=_state_name(nq, ne),
-                                                progress=progress)
-        else:
-            xs, n_ok, msg = _scipy(rhs, x0, grid, method, a["rtol"], a["atol"], a["max_step"], progress, check,
-                                   a["min_step"])
+        xs, n_ok, msg = _PYTHON_PATH[a["method"]](rhs, x0, grid, a, progress, check, _state_name(nq, ne))
         wall = time.perf_counter() - t0
         res, msg_a = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], effects)
     msg = msg or msg_a
@@ -486,7 +500,7 @@ def run_metadata(controller: Any, effects: Effects | None, metadata: dict | None
     -------
     dict
     """
-    integ = {"method": method, "rtol": rtol, "atol": atol, "dt": dt, "substeps": int(substeps),
+    integ = {"method": str(method), "rtol": rtol, "atol": atol, "dt": dt, "substeps": int(substeps),
              "max_step": None if np.isinf(max_step) else max_step, **(budget or {})}
     out = {"integrator": integ, "controller": controller.describe(), "t_final": t_final,
            "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
