@@ -16,7 +16,14 @@ from scipy.integrate import solve_ivp
 
 from mobman import robots
 from mobman.cli import main
-from mobman.identify import IdentificationData, identify, load_data, true_minimal
+from mobman.identify import (
+    IdentificationData,
+    identify,
+    load_data,
+    true_minimal,
+    validate,
+)
+from mobman.identify.report import add_noise, write_report
 from mobman.model.model import Model
 
 TRUTH = {"m_b": 27.3, "m1": 2.2, "m2": 3.7, "I_b": 1.3, "I1": 0.6, "I2": 0.9, "lc2": 0.8}
@@ -24,21 +31,21 @@ FREQ = np.array([[0.31, 0.73, 1.27], [0.41, 0.89, 1.53], [0.37, 0.97, 1.61], [0.
 AMP = np.array([[1.0, 0.6, 0.4], [0.9, 0.7, 0.3], [0.96, 0.6, 0.48], [0.7, 0.5, 0.35]])
 
 
-def _tau(t: float, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
-    eta_d = np.sum(AMP * np.cos(2 * np.pi * FREQ * t), axis=1)
+def _tau(t: float, q: np.ndarray, eta: np.ndarray, freq: np.ndarray = FREQ) -> np.ndarray:
+    eta_d = np.sum(AMP * np.cos(2 * np.pi * freq * t), axis=1)
     tau = 8.0 * (eta_d - eta)
     tau[3] += 60.0 * (0.3 * np.sin(2 * np.pi * 0.23 * t) + 0.2 - q[4]) + 25.0   # keep link 2 near level
     return tau
 
 
-def _simulate(model: Model, t_final: float = 20.0, fs: float = 100.0):
+def _simulate(model: Model, t_final: float = 20.0, fs: float = 100.0, freq: np.ndarray = FREQ):
     nq, ne = model.nq, model.n_eta
 
     def rhs(t, x):
         q, eta = x[:nq], x[nq:]
         mbar, cbar, gbar = model.reduced_dynamics(q, eta)
         h = model.constraint_basis(q)
-        tau_bar = h.T @ model.input_matrix(q) @ _tau(t, q, eta)
+        tau_bar = h.T @ model.input_matrix(q) @ _tau(t, q, eta, freq)
         return np.concatenate([h @ eta, np.linalg.solve(mbar, tau_bar - cbar @ eta - gbar)])
 
     t = np.arange(round(t_final * fs) + 1) / fs
@@ -47,7 +54,7 @@ def _simulate(model: Model, t_final: float = 20.0, fs: float = 100.0):
     sol = solve_ivp(rhs, (0.0, t[-1]), x0, t_eval=t, method="DOP853", rtol=1e-8, atol=1e-8)
     assert sol.success
     q, eta = sol.y[:nq].T, sol.y[nq:].T
-    tau = np.array([_tau(tt, qq, ee) for tt, qq, ee in zip(t, q, eta)])
+    tau = np.array([_tau(tt, qq, ee, freq) for tt, qq, ee in zip(t, q, eta)])
     return t, q, eta, tau
 
 
@@ -185,3 +192,22 @@ def test_cli_on_a_run_folder(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("mobman: error: data:"), err
     assert main(["identify", str(run), "--robot", "no_such_robot", "--out", str(out)]) == 2
+
+
+def test_validation_run_torque_prediction(truth_model, nominal, clean_result, noisy_result, tmp_path):
+    """Another reference (other frequencies): the identified parameters predict its filtered torque."""
+    other = IdentificationData(*_simulate(truth_model, t_final=10.0, freq=FREQ * 1.17))
+    exact = validate(nominal, other, truth_model.parameter_vector("minimal"))
+    assert exact["relative_rms_error"] <= 1e-6          # the filtered equations hold with the truth
+    assert validate(nominal, other, clean_result.estimate)["relative_rms_error"] <= 1e-6
+    noisy_other = add_noise(other, 1e-3, 1e-3, 0.01, seed=5)
+    v = validate(nominal, noisy_other, noisy_result.estimate)
+    assert v["relative_rms_error"] <= 0.02                # issue 14's target
+    assert v["measured"].shape == v["predicted"].shape == (v["t"].size, nominal.n_eta)
+    # a wrong parameter vector predicts worse
+    assert validate(nominal, noisy_other, nominal.parameter_vector("minimal"))["relative_rms_error"] > 0.02
+    report = write_report(tmp_path, noisy_result, truth_model.parameter_vector("minimal"), v, "other")
+    text = report.read_text()
+    assert "RMS error" in text and (tmp_path / "validation.png").is_file() and (tmp_path / "estimates.png").is_file()
+    with pytest.raises(ValueError, match="estimate: expected 14"):
+        validate(nominal, other, np.zeros(3))

@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     for module, register in (("mobman.cli_run", "add_run_commands"), ("mobman.cli_bench", "add_bench_command"),
                              ("mobman.cli_sweep", "add_sweep_command"), ("mobman.cli_view", "add_view_commands"),
                              ("mobman.cli_robot", "add_robot_command"),
-                             ("mobman.cli_identify", "add_identify_command")):
+                             ("mobman.cli_identify", "add_identify_command"),
+                             ("mobman.cli_identify", "add_excite_command")):
         try:
             mod = importlib.import_module(module)
         except ImportError:  # pragma: no cover - during development

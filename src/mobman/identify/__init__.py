@@ -9,8 +9,9 @@ from mobman.identify.core import (
     identify,
     load_data,
     true_minimal,
+    validate,
 )
 from mobman.identify.physical import physical_parameters
 
 __all__ = ["IdentificationData", "IdentificationResult", "identify", "load_data", "physical_parameters",
-           "true_minimal"]
+           "true_minimal", "validate"]

@@ -45,6 +45,7 @@ __all__ = [
     "identify",
     "load_data",
     "true_minimal",
+    "validate",
 ]
 
 #: Least-squares variants of :func:`identify`.
@@ -287,27 +288,20 @@ def _model(model_or_robot: Any, velocities: str | None):
 
 
 def _samples(model, data: IdentificationData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per sample: momentum regressor Y_m, rest regressor Y_r (standard columns), tau_bar."""
+    """Per sample: momentum regressor Y_m, rest regressor Y_r (standard columns), tau_bar.
+
+    :meth:`Model.momentum_regressor`: Y_m p = Mbar eta, Y_r p = Gbar - Cbar^T eta
+    (= Cbar eta + Gbar - Mbar_dot eta), both derived.
+    """
     n = data.t.size
     ne, npar = model.n_eta, model.n_p
     ym = np.empty((n, ne, npar))
     yr = np.empty((n, ne, npar))
     tb = np.empty((n, ne))
-    zero = np.zeros(ne)
-    reg = model.regressor
     for k in range(n):
         q, e = data.q[k], data.eta[k]
-        h = model.constraint_basis(q)
-        tb[k] = h.T @ model.input_matrix(q) @ data.tau[k]
-        v = h @ e
-        eps = 1e-5 / max(1.0, float(np.abs(v).max()))
-
-        def mom(qq: np.ndarray, e: np.ndarray = e) -> np.ndarray:  # regressor of Mbar(qq) e; Gbar cancels
-            return 0.5 * (reg(qq, zero, zero, e) - reg(qq, zero, zero, -e))
-
-        mp, mn = mom(q + eps * v), mom(q - eps * v)
-        ym[k] = 0.5 * (mp + mn)                         # Mbar(q) e (error O(eps^2))
-        yr[k] = reg(q, e, e, zero) - (mp - mn) / (2 * eps)   # Cbar e + Gbar - Mbar_dot e
+        tb[k] = model.reduced_input_map(q) @ data.tau[k]
+        ym[k], yr[k] = model.momentum_regressor(q, e)
     return ym, yr, tb
 
 
@@ -321,6 +315,69 @@ def _derivative(x: np.ndarray, dt: float) -> np.ndarray:
             acc += c * x[j:n - 8 + j]
     out[4:n - 4] = acc / dt
     return out
+
+
+def _filtered_equations(model, data: IdentificationData, fc: float, order: int, n_trim: int,
+                        k_dec: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The filtered equations (L[D Y_m] + L[Y_r]) theta = L[tau_bar] at the kept samples.
+
+    Returns
+    -------
+    a : (m, n_eta, n_min) ndarray
+    b : (m, n_eta) ndarray
+    keep : (m,) ndarray
+        The kept samples' indices.
+    """
+    import scipy.signal
+
+    pset = model.parameter_set("minimal")
+    dt = float(np.mean(np.diff(data.t)))
+    ym, yr, tb = _samples(model, data)
+    sos = scipy.signal.butter(order, fc, fs=1.0 / dt, output="sos")
+    n, ne = tb.shape
+    inner = slice(4, n - 4)   # where the 8th-order difference exists
+    dym = _derivative((ym @ pset.Pi).reshape(n, -1), dt)[inner]
+
+    def filt(x: np.ndarray) -> np.ndarray:
+        return scipy.signal.sosfiltfilt(sos, x, axis=0)
+
+    yf = np.full((n, ne * pset.size), np.nan)
+    yf[inner] = filt(dym + (yr @ pset.Pi).reshape(n, -1)[inner])
+    yf = yf.reshape(n, ne, pset.size)
+    tb_f = np.full_like(tb, np.nan)
+    tb_f[inner] = filt(tb[inner])
+    keep = np.arange(n_trim, n - n_trim, k_dec)
+    return yf[keep], tb_f[keep], keep
+
+
+def _filter_settings(data: IdentificationData, cutoff: float | None, order: int, trim: float | None,
+                     decimate: int | None) -> tuple[float, float, int, int]:
+    """(dt, cut-off, trimmed samples, decimation) after checking them."""
+    dt = float(np.mean(np.diff(data.t)))
+    fs = 1.0 / dt
+    fc = float(cutoff) if cutoff is not None else min(5.0, 0.1 * fs)
+    if not 0 < fc < 0.5 * fs:
+        raise ValueError(f"cutoff: expected a frequency in (0, {0.5 * fs:g}) Hz, got {cutoff}")
+    if not (isinstance(order, int) and 1 <= order <= 8):
+        raise ValueError(f"order: expected an integer in 1..8, got {order!r}")
+    n_trim = math.ceil((1.0 / fc if trim is None else float(trim)) * fs) + 4
+    k_dec = int(decimate) if decimate is not None else max(1, round(fs / (2 * fc)))
+    if k_dec < 1:
+        raise ValueError(f"decimate: expected a positive integer, got {decimate!r}")
+    return dt, fc, n_trim, k_dec
+
+
+def _as_data(data: Any) -> IdentificationData:
+    from mobman.sim.result import SimResult
+
+    if isinstance(data, (str, Path)):
+        return load_data(data)
+    if isinstance(data, SimResult):
+        return IdentificationData(data.t, data.q, data.eta, data.tau, velocities=data.metadata.get("velocities"),
+                                  robot=data.metadata.get("robot"), source="SimResult")
+    if not isinstance(data, IdentificationData):
+        raise TypeError(f"data: expected IdentificationData, SimResult or a path, got {type(data).__name__}")
+    return data
 
 
 def identify(model_or_robot: Any, data: Any, *, method: str = "wls", cutoff: float | None = None,
@@ -368,54 +425,21 @@ def identify(model_or_robot: Any, data: Any, *, method: str = "wls", cutoff: flo
     ValueError
         On data that do not fit the model, too few samples or an unknown method.
     """
-    import scipy.signal
-
-    from mobman.sim.result import SimResult
-
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    if isinstance(data, (str, Path)):
-        data = load_data(data)
-    elif isinstance(data, SimResult):
-        data = IdentificationData(data.t, data.q, data.eta, data.tau, velocities=data.metadata.get("velocities"),
-                                  robot=data.metadata.get("robot"), source="SimResult")
-    elif not isinstance(data, IdentificationData):
-        raise TypeError(f"data: expected IdentificationData, SimResult or a path, got {type(data).__name__}")
+    data = _as_data(data)
     model = _model(model_or_robot, data.velocities)
     if data.q.shape[1] != model.nq:
         raise ValueError(f"data: expected q of width {model.nq} for robot {model.robot.name!r}, "
                          f"got {data.q.shape[1]}")
-    dt = float(np.mean(np.diff(data.t)))
+    dt, fc, n_trim, k_dec = _filter_settings(data, cutoff, order, trim, decimate)
     fs = 1.0 / dt
-    fc = float(cutoff) if cutoff is not None else min(5.0, 0.1 * fs)
-    if not 0 < fc < 0.5 * fs:
-        raise ValueError(f"cutoff: expected a frequency in (0, {0.5 * fs:g}) Hz, got {cutoff}")
-    if not (isinstance(order, int) and 1 <= order <= 8):
-        raise ValueError(f"order: expected an integer in 1..8, got {order!r}")
-    n_trim = math.ceil((1.0 / fc if trim is None else float(trim)) * fs) + 4
-    k_dec = int(decimate) if decimate is not None else max(1, round(fs / (2 * fc)))
-    if k_dec < 1:
-        raise ValueError(f"decimate: expected a positive integer, got {decimate!r}")
-
+    n = data.t.size
     pset = model.parameter_set("minimal")
-    ym, yr, tb = _samples(model, data)
-    sos = scipy.signal.butter(order, fc, fs=fs, output="sos")
-    n, ne = tb.shape
-    flat = lambda a: a.reshape(n, -1)
-    inner = slice(4, n - 4)   # where the 8th-order difference exists
-    dym = _derivative(flat(ym @ pset.Pi), dt)[inner]
-    filt = lambda x: scipy.signal.sosfiltfilt(sos, x, axis=0)
-    yf = np.full((n, ne * pset.size), np.nan)
-    yf[inner] = filt(dym + flat(yr @ pset.Pi)[inner])
-    yf = yf.reshape(n, ne, pset.size)
-    tb_f = np.full_like(tb, np.nan)
-    tb_f[inner] = filt(tb[inner])
-    keep = np.arange(n_trim, n - n_trim, k_dec)
-    if keep.size * ne < 3 * pset.size:
-        raise ValueError(f"data: expected a longer record; {keep.size} usable samples after trimming "
-                         f"{n_trim * dt:.3g} s at each end, need {math.ceil(3 * pset.size / ne)}")
-    a = yf[keep]                     # (m, ne, n_min)
-    b = tb_f[keep]                   # (m, ne)
+    a, b, _ = _filtered_equations(model, data, fc, order, n_trim, k_dec)
+    if a.shape[0] * model.n_eta < 3 * pset.size:
+        raise ValueError(f"data: expected a longer record; {a.shape[0]} usable samples after trimming "
+                         f"{n_trim * dt:.3g} s at each end, need {math.ceil(3 * pset.size / model.n_eta)}")
     tscale = np.sqrt(np.mean(b ** 2, axis=0))
 
     def solve(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -457,6 +481,58 @@ def identify(model_or_robot: Any, data: Any, *, method: str = "wls", cutoff: flo
         info["standard_fit"] = fit
     return IdentificationResult("minimal", tuple(pset.names), x, se, cond, std_est, tuple(model.param_names),
                                 res_rms, tscale, info)
+
+
+def validate(model_or_robot: Any, data: Any, estimate: Any, *, cutoff: float | None = None, order: int = 4,
+             trim: float | None = None) -> dict[str, Any]:
+    """The torque predicted by identified minimal parameters on other data, against the measured one.
+
+    Both go through the filter of :func:`identify` (the prediction needs no acceleration):
+    predicted L[tau_bar] = (L[D Y_m] + L[Y_r]) theta_hat, measured L[tau_bar], at every
+    sample after the edge trim.
+
+    Parameters
+    ----------
+    model_or_robot : Model or RobotSpec
+        The geometry (as for :func:`identify`).
+    data : IdentificationData, SimResult, str or Path
+        A validation run (another reference than the identification's).
+    estimate : (n_min,) array_like
+        Identified minimal parameters (:attr:`IdentificationResult.estimate`).
+    cutoff, order, trim
+        As for :func:`identify` (use the same values).
+
+    Returns
+    -------
+    dict
+        ``t`` (m,), ``measured`` and ``predicted`` (m, n_eta) filtered reduced torques,
+        ``rms_error`` and ``rms_torque`` per equation (n_eta,), and ``relative_rms_error``:
+        the RMS error over all equations divided by the RMS torque over all equations.
+
+    Raises
+    ------
+    ValueError
+        On data that do not fit the model, or an estimate of the wrong size.
+    """
+    data = _as_data(data)
+    model = _model(model_or_robot, data.velocities)
+    pset = model.parameter_set("minimal")
+    est = np.asarray(estimate, dtype=float)
+    if est.shape != (pset.size,) or not np.all(np.isfinite(est)):
+        raise ValueError(f"estimate: expected {pset.size} finite numbers (the minimal set), got shape {est.shape}")
+    if data.q.shape[1] != model.nq:
+        raise ValueError(f"data: expected q of width {model.nq} for robot {model.robot.name!r}, "
+                         f"got {data.q.shape[1]}")
+    _, fc, n_trim, _ = _filter_settings(data, cutoff, order, trim, 1)
+    a, b, keep = _filtered_equations(model, data, fc, order, n_trim, 1)
+    if keep.size < 2:
+        raise ValueError("data: expected a longer validation record (nothing left after the edge trim)")
+    pred = np.einsum("mij,j->mi", a, est)
+    err = pred - b
+    return {"t": data.t[keep], "measured": b, "predicted": pred,
+            "rms_error": np.sqrt(np.mean(err ** 2, axis=0)), "rms_torque": np.sqrt(np.mean(b ** 2, axis=0)),
+            "relative_rms_error": float(np.sqrt(np.mean(err ** 2)) / max(np.sqrt(np.mean(b ** 2)), 1e-300)),
+            "cutoff_hz": fc}
 
 
 def true_minimal(model: Any, robot: Mapping | Any) -> np.ndarray | None:

@@ -124,9 +124,9 @@ def build_seed(cfg: ScenarioConfig, source: str):
     plant, reference, kwargs = _common(cfg, source)
     c = cfg.controller
     ref = cfg.reference
-    if c.kind == "computed_torque":
+    if c.kind in ("computed_torque", "zeta_adaptive"):
         if ref.zeta is None:
-            raise ValueError("reference.zeta: missing (computed_torque tracks zeta = [y, theta_b, theta_1..])")
+            raise ValueError(f"reference.zeta: missing ({c.kind} tracks zeta = [y, theta_b, theta_1..])")
     else:
         need = {"x_dot": "x_dot", "y_dot": "y_dot", "x": "ee_x", "y": "ee_y", "z": "ee_z"}
         missing = [need[r] for r in c.rows if getattr(ref, need[r]) is None]
@@ -141,10 +141,19 @@ def build_seed(cfg: ScenarioConfig, source: str):
         ctrl_model = plant.with_parameters(plant.parameter_vector() * (1.0 + mismatch))
         if c.kind == "computed_torque":
             return plant, ComputedTorqueController(ctrl_model, Kp=c.Kp, Kzeta=c.Kzeta, Ki=c.Ki), reference, kwargs
+        if c.kind == "zeta_adaptive":
+            from mobman.control.computed_torque import ZetaKinematic
+
+            ctrl = AdaptiveController(ctrl_model, ZetaKinematic(ctrl_model, Kzeta=c.Kzeta), K1=c.K1, Gamma=c.Gamma,
+                                      parameter_set=c.parameter_set, p_hat0=_p_hat0(c.p_hat0),
+                                      adaptation=c.adaptation, composite_gain=c.composite_gain,
+                                      filter_bandwidth=c.filter_bandwidth)
+            return plant, ctrl, reference, kwargs
         kin = BacksteppingKinematic(ctrl_model, rows=c.rows, inverse=c.inverse, damping=c.damping, gain=c.K)
         if c.kind == "backstepping_adaptive":
             ctrl = AdaptiveController(ctrl_model, kin, K1=c.K1, Gamma=c.Gamma, parameter_set=c.parameter_set,
-                                      p_hat0=_p_hat0(c.p_hat0))
+                                      p_hat0=_p_hat0(c.p_hat0), adaptation=c.adaptation,
+                                      composite_gain=c.composite_gain, filter_bandwidth=c.filter_bandwidth)
         else:
             ctrl = KnownParameterController(ctrl_model, kin, K1=c.K1)
     return plant, ctrl, reference, kwargs
@@ -211,7 +220,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
                   else _p_hat0(imp.p_hat0))
             ctrl = AdaptiveController(ctrl_model, kin, K1=imp.K1, Gamma=imp.Gamma, parameter_set=imp.parameter_set,
                                       p_hat0=p0, sigma=imp.sigma, e_modification=imp.e_modification,
-                                      dead_zone=imp.dead_zone, bounds=imp.bounds)
+                                      dead_zone=imp.dead_zone, bounds=imp.bounds, adaptation=imp.adaptation,
+                                      composite_gain=imp.composite_gain, filter_bandwidth=imp.filter_bandwidth)
     return plant, ctrl, reference, kwargs
 
 

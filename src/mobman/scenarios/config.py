@@ -32,7 +32,7 @@ from mobman.scenarios.schema import Table, option as _opt, required as _required
 
 __all__ = ["ScenarioConfig", "RobotConfig", "ModelConfig", "ReferenceConfig", "InitialConfig",
            "SimOptions", "SimConfig", "BacksteppingAdaptiveConfig", "BacksteppingKnownConfig",
-           "ComputedTorqueConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
+           "ComputedTorqueConfig", "ZetaAdaptiveConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
            "ActuatorsConfig", "PlantConfig", "CONTROLLER_KINDS"]
 
 
@@ -44,6 +44,8 @@ _GAIN = S.either(_REAL, S.array(_REAL, min_len=1), S.matrix(_REAL),
 _KGAIN = S.either(_NONNEG, S.array(_NONNEG, min_len=1),
                   what="a non-negative number or an array of them (one per end-effector row)")
 _PSET = S.string(choices=("standard", "minimal", "thesis6", "thesis8"))
+_POS = S.number(gt=0)
+_ADAPTATION = S.string(choices=("gradient", "composite"))
 _POS_ARRAY = S.either(S.number(gt=0), S.array(S.number(gt=0), min_len=1),
                       what="a positive number or an array of them")
 
@@ -261,6 +263,10 @@ class BacksteppingAdaptiveConfig(_Backstepping):
     parameter_set : {"standard", "minimal", "thesis6", "thesis8"}
     p_hat0 : "zero" or tuple of float
         Initial estimates.
+    adaptation : {"gradient", "composite"}
+        The update law (:class:`~mobman.control.AdaptiveController`).
+    composite_gain, filter_bandwidth : float
+        Composite adaptation's weight of the prediction error and filter bandwidth (1/s).
     """
 
     kind: str = _opt(S.string(choices=("backstepping_adaptive",)), "backstepping_adaptive")
@@ -268,6 +274,9 @@ class BacksteppingAdaptiveConfig(_Backstepping):
     parameter_set: str = _opt(_PSET, D.PARAMETER_SET)
     p_hat0: str | tuple[float, ...] = _opt(S.either(S.string(choices=("zero",)), S.array(_REAL),
                                                     what="'zero' or an array of numbers"), "zero")
+    adaptation: str = _opt(_ADAPTATION, D.ADAPTATION)
+    composite_gain: float = _opt(_POS, D.COMPOSITE_GAIN)
+    filter_bandwidth: float = _opt(_POS, D.FILTER_BANDWIDTH)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -308,10 +317,42 @@ class ComputedTorqueConfig(Table):
     mismatch: Gain = _opt(_GAIN, 0.0)
 
 
-ControllerConfig = Union[BacksteppingAdaptiveConfig, BacksteppingKnownConfig, ComputedTorqueConfig]
+@dataclass(frozen=True, kw_only=True)
+class ZetaAdaptiveConfig(Table):
+    """[controller] of kind ``zeta_adaptive``: the adaptive torque level on a zeta reference.
+
+    The kinematic level is the computed-torque law's reference velocity on
+    zeta = [y, theta_b, theta_1..] (:class:`~mobman.control.computed_torque.ZetaKinematic`),
+    the torque level :class:`~mobman.control.AdaptiveController` (``mobman excite`` writes it).
+
+    Parameters
+    ----------
+    kind : "zeta_adaptive"
+    Kzeta : float, tuple or matrix
+        Gain on the zeta error.
+    K1, Gamma, parameter_set, p_hat0, adaptation, composite_gain, filter_bandwidth
+        As for :class:`BacksteppingAdaptiveConfig`.
+    """
+
+    PATH: ClassVar[str] = "controller"
+    kind: str = _opt(S.string(choices=("zeta_adaptive",)), "zeta_adaptive")
+    Kzeta: Gain = _opt(_GAIN, D.KZETA)
+    K1: Gain = _opt(_GAIN, D.K1)
+    Gamma: Gain = _opt(_GAIN, D.GAMMA)
+    parameter_set: str = _opt(_PSET, D.PARAMETER_SET)
+    p_hat0: str | tuple[float, ...] = _opt(S.either(S.string(choices=("zero",)), S.array(_REAL),
+                                                    what="'zero' or an array of numbers"), "zero")
+    adaptation: str = _opt(_ADAPTATION, D.ADAPTATION)
+    composite_gain: float = _opt(_POS, D.COMPOSITE_GAIN)
+    filter_bandwidth: float = _opt(_POS, D.FILTER_BANDWIDTH)
+
+
+ControllerConfig = Union[BacksteppingAdaptiveConfig, BacksteppingKnownConfig, ComputedTorqueConfig,
+                         ZetaAdaptiveConfig]
 _CONTROLLERS: dict[str, type] = {"backstepping_adaptive": BacksteppingAdaptiveConfig,
                                  "backstepping_known": BacksteppingKnownConfig,
-                                 "computed_torque": ComputedTorqueConfig}
+                                 "computed_torque": ComputedTorqueConfig,
+                                 "zeta_adaptive": ZetaAdaptiveConfig}
 CONTROLLER_KINDS = tuple(_CONTROLLERS)
 """The kinds of the [controller] table."""
 
@@ -350,7 +391,7 @@ class ImprovedConfig(Table):
         :class:`~mobman.control.priority.TaskPriorityKinematic`'s options (``fd_step`` None:
         set by ``fd_order``).
     torque : {"adaptive", "known"}
-    K1, Gamma, parameter_set, sigma, e_modification, dead_zone, bounds
+    K1, Gamma, parameter_set, sigma, e_modification, dead_zone, bounds, adaptation, composite_gain, filter_bandwidth
         :class:`~mobman.control.AdaptiveController`'s options (``known`` takes K1 only).
     p_hat0 : "zero", "nominal" or tuple of float
         Initial estimates ("nominal": the controller's model's parameters).
@@ -385,6 +426,9 @@ class ImprovedConfig(Table):
     e_modification: bool = _opt(S.boolean(), D.E_MODIFICATION)
     dead_zone: float = _opt(_NONNEG, D.DEAD_ZONE)
     bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = _opt(S.matrix(_REAL, n_rows=2))
+    adaptation: str = _opt(_ADAPTATION, D.ADAPTATION)
+    composite_gain: float = _opt(_POS, D.COMPOSITE_GAIN)
+    filter_bandwidth: float = _opt(_POS, D.FILTER_BANDWIDTH)
     nominal: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (the preset's overrides)"))
     sim: SimOptions | None = _opt(SimOptions.as_field())
 
@@ -514,7 +558,7 @@ class ScenarioConfig(Table):
     model : ModelConfig, optional
     reference : ReferenceConfig
     initial : InitialConfig
-    controller : BacksteppingAdaptiveConfig, BacksteppingKnownConfig or ComputedTorqueConfig
+    controller : BacksteppingAdaptiveConfig, BacksteppingKnownConfig, ComputedTorqueConfig or ZetaAdaptiveConfig
         The seed's controller, by its ``kind``.
     sim : SimConfig
     disturbance : DisturbanceConfig, optional
