@@ -61,9 +61,11 @@ def test_yaw_is_unwrapped_across_pi():
 
 def test_agrees_with_the_ideal_plant_under_the_same_torques(seed_z1):
     """With grip, the two plants driven by one torque history stay together over 5 s: base
-    within 1 mm, heading and arm within 5 mrad. What remains is MuJoCo's contact compliance
-    (a 2 ms soft constraint: creep under load, measured 2.5x larger at 20 ms) and the tilt onto a
-    caster (at most clearance / caster distance = 1e-4 rad)."""
+    within 1 mm, heading and arm within 5 mrad (measured 0.24 mm, 0.65 and 1.1 mrad; 4x margin).
+    What remains (benchmarks/mujoco_agreement.py): on the base, MuJoCo's first-order time
+    stepping (half the step halves it); on the heading and the arm, the contact's compliance
+    (a 2 ms soft constraint; 20 ms makes them 3x larger) and the tilt onto a caster (at most
+    clearance / caster distance, 1.6e-4 rad measured)."""
     plant, ref, mj, ideal, rec, run = seed_z1
     pb = TorquePlayback(ideal, rec.t, rec.tau)
     # the recording is the ideal plant's answer to these torques (replaying it reproduces it)
