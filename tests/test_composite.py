@@ -135,3 +135,21 @@ def test_converges_to_the_truth_on_an_exciting_trajectory_where_the_plain_law_do
         err[law] = np.linalg.norm(res.p_hat[-1, :p.size] - p) / np.linalg.norm(p)
     assert err["composite"] <= 0.05, err
     assert err["gradient"] > 4 * err["composite"], err
+
+
+@pytest.mark.slow   # compiles a loop of its own (about 10 s cold)
+def test_compiled_loop_runs_the_same_law():
+    """The improved controller with composite adaptation on case1-z1: the compiled glue hands the same
+    inputs to composite_rate as the Python class (RK4: the same steps on both paths)."""
+    from mobman.scenarios import load_scenario
+
+    sc = load_scenario("case1-z1", {"improved.adaptation": "composite", "improved.K1": 50.0, "sim.t_final": 0.5,
+                                    "improved.sim.method": "RK4", "improved.sim.substeps": 10})
+    plant, ctrl, ref, kw = sc.build("improved")
+    kw = {k: v for k, v in kw.items() if k != "backend"}
+    fast = simulate(plant, ctrl, ref, backend="fast", **kw)
+    slow = simulate(plant, ctrl, ref, backend="reference", **kw)
+    assert fast.success and slow.success and fast.metadata["backend"] == "fast"
+    scale = np.abs(slow.p_hat).max()
+    np.testing.assert_allclose(fast.p_hat, slow.p_hat, rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-10)

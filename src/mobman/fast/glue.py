@@ -148,6 +148,16 @@ def _model_sources(plan) -> list[str]:
         out.append(_function("ctrl_regressor(x, eta, T, v, a, Y)",
                              "The regressor Y(q, eta, v, a) of the controller model in its parameter set.",
                              _piece("reg", [plan.ctrl_key, plan.pi_digest], reg)))
+        if _composite(plan):
+            def mom():
+                sm = cm.symbolic
+                blk = pc.mom_block(sm, plan.extra["Pi"], pc.specialisation(sm, ()))
+                b = _bind(blk, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", **_trig(nq))
+                return _emit(blk, b, {"Ym": "Ym", "Yr": "Yr"}, "m_")
+            out.append(_function("ctrl_momentum(x, eta, T, Ym, Yr)",
+                                 "The momentum-form regressors Y_m (Mbar eta) and Y_r (Gbar - Cbar^T eta) of the "
+                                 "controller model in its parameter set.",
+                                 _piece("mom", [plan.ctrl_key, plan.pi_digest], mom)))
     if plan.kind in ("known", "computed_torque", "user"):
         def invdyn():
             sm = cm.symbolic
@@ -213,6 +223,11 @@ def _disturbance_source(plan) -> str:
     return _function("disturbance(t, d)", "The disturbance torques at t (zero without a disturbance).", body)
 
 
+def _composite(plan) -> bool:
+    """Composite adaptation: its controller hands the filter's inputs (``law_inputs()``: kappa, lam)."""
+    return any(name == "kappa" for name, _ in plan.inputs)
+
+
 # ------------------------------------------------------------------ work array
 def work_layout(plan):
     """The work array W of a plan: slots the glue hands to the laws as outputs and scratch."""
@@ -245,6 +260,11 @@ def work_layout(plan):
     W.add("nud", m)
     if plan.kind == "adaptive":
         W.add("Y", ne, plan.n_set)
+        if _composite(plan):
+            n_s = plan.n_set
+            W.add("Ym", ne, n_s)
+            W.add("Yr", ne, n_s)
+            W.add("cwork", ne * n_s + ne + 3 * n_s + n_s * n_s)
     if plan.kin == "priority":
         nsh = 2 if plan.prio[2] == 2 else 4
         W.add("F", nsh, ne)
@@ -282,7 +302,7 @@ from mobman import status as st
 from mobman.linalg import matrix_view, matvec, unmanaged
 from mobman.control.kinematic import task_velocity, dls_command, exact_command, pinv_command
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
-from mobman.control.adaptive import adaptive_torque, adaptation_rate, known_torque
+from mobman.control.adaptive import adaptive_torque, adaptation_rate, composite_rate, known_torque
 from mobman.control.computed_torque import computed_torque_reference, computed_torque_output
 from mobman.sim.effects import sensor_noise, actuate, actuator_command, actuator_output
 from mobman.plants.ode import check_state, ode_rhs
@@ -338,7 +358,15 @@ def _control_source(plan, S: _Slots) -> str:
             b += ["    s = priority_command(t, x, eta, P, W, ec, ecd)", "    if s != 0:", "        return s"]
         b += [f"    err = {S.w('err')}", f"    for i in range({ne}):", "        err[i] = eta[i] - ec[i]",
               f"    K1 = {S.p('K1')}"]
-        if plan.kind == "adaptive":
+        if plan.kind == "adaptive" and _composite(plan):
+            b += [f"    Y = {S.w('Y')}", "    ctrl_regressor(x, eta, T, ec, ecd, Y)",
+                  "    adaptive_torque(Y, z, K1, err, tb)",
+                  f"    if {S.p0('adapt')} != 0.0:",
+                  f"        Ym = {S.w('Ym')}", f"        Yr = {S.w('Yr')}", "        ctrl_momentum(x, eta, T, Ym, Yr)",
+                  f"        s = composite_rate(Y, err, tb, Ym, Yr, z, {S.p0('lam')}, {S.p0('kappa')}, {S.w('cwork')}, zd)",
+                  "        if s != 0:", "            return s",
+                  "    else:", "        zd[:] = 0.0"]
+        elif plan.kind == "adaptive":
             b += [f"    Y = {S.w('Y')}", "    ctrl_regressor(x, eta, T, ec, ecd, Y)",
                   "    adaptive_torque(Y, z, K1, err, tb)",
                   f"    if {S.p0('adapt')} != 0.0:",

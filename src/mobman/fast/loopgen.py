@@ -302,15 +302,14 @@ def make_plan(plant, controller, reference, p_plant: np.ndarray, effects=None) -
         else:
             return None
         if kind == "adaptive":
-            if controller.adaptation != "gradient":
-                return None   # composite adaptation: the Python path (its glue is not generated yet)
             if controller.parameter_set == "standard":
                 Pi = np.eye(cm.n_p)
             else:
                 Pi = np.asarray(cm.parameter_set(controller.parameter_set).Pi, dtype=float)
             extra["Pi"] = Pi
             pi_digest = hashlib.sha256(np.ascontiguousarray(Pi).tobytes() + str(Pi.shape).encode()).hexdigest()[:16]
-            return Plan(kind=kind, nz=Pi.shape[1], ctrl_zero=(), pi_digest=pi_digest, n_set=Pi.shape[1],
+            # nz: p_hat, and for composite adaptation its filter and gain states (controller.n_state)
+            return Plan(kind=kind, nz=controller.n_state, ctrl_zero=(), pi_digest=pi_digest, n_set=Pi.shape[1],
                         extra=extra, **kin_plan, **common)
         return Plan(kind=kind, nz=0, ctrl_zero=_zero_pattern(cm.parameter_vector()), extra=extra,
                     **kin_plan, **common)

@@ -12,6 +12,9 @@ inputs (``sq``, ``cq``), computed once per call and shared by all blocks. Pieces
   laws);
 - ``reg``: the Slotine-Li regressor in a parameter set, Y_set = Y_std Pi, column j being
   the inverse dynamics with p = Pi[:, j] (the dynamics are linear in p);
+- ``mom``: the momentum-form regressors of composite adaptation in a parameter set,
+  Y_m = d/dp (Mbar eta) and Y_r = d/dp (Gbar - Cbar^T eta) (as
+  :meth:`mobman.model.Model.momentum_regressor`);
 - ``kin``: the task Jacobian rows (base velocity rows H[0:2], end-effector rows of
   (d p_EE/dq) H), their time derivative along eta, and the end-effector coordinates;
 - ``ee``: the end-effector position.
@@ -27,7 +30,7 @@ import symengine as se
 from mobman.fast.rnea import Chain
 from mobman.model.derive import SymbolicModel
 
-__all__ = ["Block", "dyn_block", "invdyn_block", "reg_block", "kin_block", "ee_block", "basis_block",
+__all__ = ["Block", "dyn_block", "invdyn_block", "reg_block", "mom_block", "kin_block", "ee_block", "basis_block",
            "specialisation"]
 
 
@@ -221,6 +224,46 @@ def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
         cols.append(_reduce(sm, tqs, erd, pj[4]))
     Y = [cols[j][i] for i in range(ne) for j in range(n_set)]
     return _block(sm, {"q": sm.q, "e": sm.eta, "er": er, "erd": erd}, defs, [("Y", (ne, n_set), Y)], sub)
+
+
+def mom_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
+    """Inputs q, e; outputs Ym, Yr (n_eta, n_set): Y_m p = Mbar eta, Y_r p = Gbar - Cbar^T eta.
+
+    Cbar^T eta = H_dot^T M q_dot + H^T C^T q_dot with C^T q_dot = 1/2 d/dq (q_dot^T M q_dot)
+    (the symbolic dM/dq); the wheels' Iw Hw^T Hw eta adds to Y_m. Columns in the set: Y_std Pi.
+    """
+    from mobman.model.derive import _num
+
+    nq, ne, npar = sm.nq, sm.n_eta, sm.n_p
+    Pi = np.asarray(Pi, dtype=float)
+    n_set = Pi.shape[1]
+    defs, _, _ = _velocity_defs(sm, None, None)
+    qd = sm.qd
+    mq = [sum((sm.M[i, j] * qd[j] for j in range(nq)), _zero()) for i in range(nq)]
+    kq = [sum((sm.dM[i][a, b] * qd[a] * qd[b] for a in range(nq) for b in range(nq)), _zero()) / 2
+          for i in range(nq)]
+    hw = sm.Hw
+    ww = [sum((sum((hw[r, i] * hw[r, j] for r in range(2)), _zero()) * sm.eta[j] for j in range(ne)), _zero())
+          for i in range(ne)]
+    ym_std = [[None] * npar for _ in range(ne)]
+    yr_std = [[None] * npar for _ in range(ne)]
+    for k in range(npar):
+        dm = [se.diff(mq[a], sm.p[k]) for a in range(nq)]
+        dr = [se.diff(sm.G[a], sm.p[k]) - se.diff(kq[a], sm.p[k]) for a in range(nq)]
+        for i in range(ne):
+            ym = sum((sm.H[a, i] * dm[a] for a in range(nq) if sm.H[a, i] != 0), _zero())
+            if k == 4:
+                ym += ww[i]
+            ym_std[i][k] = ym
+            yr_std[i][k] = (sum((sm.H[a, i] * dr[a] for a in range(nq) if sm.H[a, i] != 0), _zero())
+                            - sum((sm.H_dot[a, i] * dm[a] for a in range(nq) if sm.H_dot[a, i] != 0), _zero()))
+    ym_set, yr_set = [], []
+    for i in range(ne):
+        for j in range(n_set):
+            ym_set.append(sum((_num(Pi[k, j]) * ym_std[i][k] for k in range(npar) if Pi[k, j] != 0), _zero()))
+            yr_set.append(sum((_num(Pi[k, j]) * yr_std[i][k] for k in range(npar) if Pi[k, j] != 0), _zero()))
+    return _block(sm, {"q": sm.q, "e": sm.eta}, defs, [("Ym", (ne, n_set), ym_set), ("Yr", (ne, n_set), yr_set)],
+                  sub)
 
 
 def kin_block(sm: SymbolicModel, base_rows: bool, ee_rows: tuple[int, ...], sub: dict) -> Block:
