@@ -214,3 +214,19 @@ def test_case2_improved_tracks_the_end_effector_and_reports_the_infeasible_refer
     # the base cannot follow its velocity reference and keep the arm out of singularity:
     # the error stays of the order of the reference speed 0.2 pi m/s
     assert 0.3 < m["base_velocity_error"]["final"] < 0.7
+
+
+@pytest.mark.slow   # a loop of its own (composite adaptation's glue), about 10 s cold
+def test_case1_z1_improved_with_composite_adaptation_meets_the_issue_targets():
+    """Composite adaptation (issue 14) keeps the improved controller's case1-z1 targets, with a
+    0.4 s soft start and kappa = 0.01 (the [improved] gains otherwise; p_hat(0) = 0)."""
+    from mobman.runner import run_scenario
+
+    scn = load_scenario("case1-z1", {"improved.adaptation": "composite", "improved.ramp": 0.4,
+                                     "improved.composite_gain": 0.01})
+    result, m = run_scenario(scn, None, controller="improved", figures=False)
+    assert result.success, result.message
+    np.testing.assert_array_equal(result.p_hat[0, :6], 0.0)
+    assert m["ee_error"]["max_after"]["2"] <= 1e-2
+    assert m["ee_error"]["max_after"]["5"] <= 1e-3
+    assert m["base_velocity_error"]["max_after"]["5"] <= 1e-2
