@@ -6,7 +6,7 @@ Usage: python scripts/composite_study.py OUT_DIR [T_FINAL]
   thesis_5dof whose inertial values the controller model does not have, and writes
   OUT_DIR/composite-convergence.png and OUT_DIR/composite-convergence.json
   (||p_hat - p|| / ||p|| at 5, 10, 20, 30, 60 s and the tracking errors).
-The two runs take about 3 minutes on the Python path (composite has no compiled glue yet).
+The design takes about 40 s; the two runs a few seconds each on the compiled path.
 """
 
 from __future__ import annotations

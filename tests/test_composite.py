@@ -153,3 +153,17 @@ def test_compiled_loop_runs_the_same_law():
     scale = np.abs(slow.p_hat).max()
     np.testing.assert_allclose(fast.p_hat, slow.p_hat, rtol=0, atol=1e-8 * scale)
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-10)
+
+
+@pytest.mark.slow   # compiles a loop of its own (about 10 s cold)
+def test_compiled_loop_runs_the_zeta_kinematic_level(plant, ctrl_model):
+    """zeta_adaptive (ZetaKinematic + composite): the compiled glue hands computed_torque_reference's
+    v, a to the adaptive laws as the Python class does (RK4: the same steps on both paths)."""
+    ctrl = _controller(ctrl_model)
+    ref = Reference(zeta=list(ZETA))
+    kw = {"q0": Q0, "t_final": 1.0, "dt": 0.01, "method": "RK4", "substeps": 4}
+    fast = simulate(plant, ctrl, ref, backend="fast", **kw)
+    slow = simulate(plant, ctrl, ref, backend="reference", **kw)
+    assert fast.success and slow.success and fast.metadata["backend"] == "fast"
+    np.testing.assert_allclose(fast.p_hat, slow.p_hat, rtol=0, atol=1e-10 * np.abs(slow.p_hat).max())
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-12)

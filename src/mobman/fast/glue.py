@@ -258,6 +258,8 @@ def work_layout(plan):
     W.add("pe", 3)
     W.add("nu", m)
     W.add("nud", m)
+    if plan.kin == "zeta":
+        W.add("zk", ne)                    # zeta of the zeta kinematic level (not recorded, as on the Python path)
     if plan.kind == "adaptive":
         W.add("Y", ne, plan.n_set)
         if _composite(plan):
@@ -354,8 +356,12 @@ def _control_source(plan, S: _Slots) -> str:
                    "exact": "    s = exact_command(J, Jd, nu, nud, ec, ecd, work)",
                    "pinv": "    s = pinv_command(J, Jd, nu, nud, ec, ecd)"}[plan.inverse],
                   "    if s != 0:", "        return s"]
-        else:
+        elif plan.kin == "priority":
             b += ["    s = priority_command(t, x, eta, P, W, ec, ecd)", "    if s != 0:", "        return s"]
+        else:   # zeta: the computed-torque law's reference velocity and its derivative as eta_c, eta_c_dot
+            b += [f"    zk = {S.w('zk')}", f"    r = {S.w('r')}",
+                  f"    s = computed_torque_reference(q, eta, R, {S.p('Wc')}, {S.p('Kz')}, zk, r, ec, ecd, work)",
+                  "    if s != 0:", "        W[0] = x[2]", "        return s"]
         b += [f"    err = {S.w('err')}", f"    for i in range({ne}):", "        err[i] = eta[i] - ec[i]",
               f"    K1 = {S.p('K1')}"]
         if plan.kind == "adaptive" and _composite(plan):
@@ -577,7 +583,7 @@ def generate_source(plan) -> str:
         from mobman.control.priority import fd_stencil
 
         consts += [f"BASE_ROWS = {plan.base_rows}", f"EE_IDX = np.array({list(plan.ee_rows)}, dtype=np.int64)"]
-        if plan.kin != "backstepping":
+        if plan.kin == "priority":
             shifts, weights = fd_stencil(plan.prio[2])
             consts += [f"KEEP = np.array({list(plan.prio[0])}, dtype=np.bool_)",
                        f"FD_SHIFTS = np.array({[repr(float(v)) for v in shifts]}, dtype=np.float64)".replace("'", ""),

@@ -125,7 +125,7 @@ class Plan:
     nzeta: int = 0               # zeta recorded (the computed-torque controller)
     nrz: int = 0                 # zeta expressions in the reference (its packed sample's size)
     reference: tuple[tuple[str, str], ...] = ()
-    kin: str = ""                # "backstepping" or "priority" (adaptive, known)
+    kin: str = ""                # "backstepping", "priority" or "zeta" (adaptive, known)
     prio: tuple = ()             # priority: (kept secondary rows (speed, heading, yaw), objective, fd_order)
     effects: tuple = ()          # () or (disturbance expressions, noise components (0: off), saturation)
     user: str = ""               # a user's law: its registry key
@@ -237,7 +237,7 @@ def make_plan(plant, controller, reference, p_plant: np.ndarray, effects=None) -
     Plan or None
     """
     from mobman.control.adaptive import AdaptiveController, KnownParameterController
-    from mobman.control.computed_torque import ComputedTorqueController
+    from mobman.control.computed_torque import ComputedTorqueController, ZetaKinematic
     from mobman.control.kinematic import BacksteppingKinematic
     from mobman.control.priority import TaskPriorityKinematic
     from mobman.control.user import LawController
@@ -299,6 +299,10 @@ def make_plan(plant, controller, reference, p_plant: np.ndarray, effects=None) -
             keep = tuple(bool(k) for k in np.asarray(kin.w) > 0)
             kin_plan = dict(kin="priority", rows=tuple(kin.rows),
                             prio=(keep, kin.objective, int(kin.fd_order)))
+        elif type(kin) is ZetaKinematic:
+            if kin.model.key != cm.key or reference.zeta is None or len(reference.zeta) != plant.n_eta:
+                return None   # the reference path raises
+            kin_plan = {"kin": "zeta"}
         else:
             return None
         if kind == "adaptive":
