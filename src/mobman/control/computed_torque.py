@@ -238,7 +238,7 @@ class ZetaKinematic:
         Gain K_zeta (n_eta, n_eta), positive definite.
     """
 
-    def __init__(self, model: Model, *, Kzeta=defaults.KZETA) -> None:
+    def __init__(self, model: Model, *, Kzeta: float | np.ndarray = defaults.KZETA) -> None:
         n = model.n_eta
         self.model = model
         self.Kzeta = as_gain_matrix(Kzeta, n, "controller.Kzeta")

@@ -120,11 +120,33 @@ class ExcitingTrajectory:
     info: dict = field(default_factory=dict)
 
     def zeta(self, t: Any, order: int = 0) -> np.ndarray:
-        """The ``order``-th derivative of zeta at times t, shape (len(t), n_eta)."""
+        """The ``order``-th derivative of zeta at times t.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times, s.
+        order : int
+            Derivative order (0: zeta itself).
+
+        Returns
+        -------
+        (len(t), n_eta) ndarray
+        """
         return _series(self.offsets, self.sin, self.cos, 2 * math.pi / self.period, np.atleast_1d(t), order)
 
     def expressions(self, digits: int = 12) -> list[str]:
-        """zeta_j(t) as expressions of t (:mod:`mobman.expr`), one per coordinate."""
+        """zeta_j(t) as expressions of t (:mod:`mobman.expr`), one per coordinate.
+
+        Parameters
+        ----------
+        digits : int
+            Significant digits of the coefficients and frequencies.
+
+        Returns
+        -------
+        list of str
+        """
         w = 2 * math.pi / self.period
         out = []
         for j in range(self.offsets.size):
@@ -135,12 +157,35 @@ class ExcitingTrajectory:
             out.append(" + ".join(terms).replace("+ -", "- "))
         return out
 
-    def states(self, model, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, eta, eta_dot) at times t (x = 0: the regressor does not depend on it)."""
+    def states(self, model: Any, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, eta, eta_dot) of the series at times t (x = 0: the regressor does not depend on it).
+
+        Parameters
+        ----------
+        model : Model
+            Its velocity form maps (v, omega) to eta.
+        t : float or array_like
+            Times, s.
+
+        Returns
+        -------
+        q : (len(t), nq) ndarray
+        eta, eta_dot : (len(t), n_eta) ndarray
+        """
         return _states(model, self, np.atleast_1d(np.asarray(t, dtype=float)))
 
-    def initial_state(self, model) -> tuple[np.ndarray, np.ndarray]:
-        """q(0) (x = 0) and eta(0) (= 0: the series starts at rest)."""
+    def initial_state(self, model: Any) -> tuple[np.ndarray, np.ndarray]:
+        """q(0) (x = 0) and eta(0) (= 0: the series starts at rest).
+
+        Parameters
+        ----------
+        model : Model
+
+        Returns
+        -------
+        q0 : (nq,) ndarray
+        eta0 : (n_eta,) ndarray
+        """
         q, eta, _ = self.states(model, [0.0])
         return q[0], eta[0]
 
@@ -188,7 +233,7 @@ def _pack(x, n, h):
     return c, np.column_stack([a1, a_rest]), b
 
 
-def exciting_trajectory(model, options: ExciteOptions | None = None) -> ExcitingTrajectory:
+def exciting_trajectory(model: Any, options: ExciteOptions | None = None) -> ExcitingTrajectory:
     """Design an exciting trajectory for ``model`` (see the module docstring).
 
     Parameters
@@ -291,7 +336,7 @@ def exciting_trajectory(model, options: ExciteOptions | None = None) -> Exciting
     return ExcitingTrajectory(opt.period, tr.offsets, tr.sin, tr.cos, float(sv[0] / sv[-1]), model.velocities, info)
 
 
-def excite_scenario(robot_table: dict, model, traj: ExcitingTrajectory, *, t_final: float, name: str = "excite",
+def excite_scenario(robot_table: dict, model: Any, traj: ExcitingTrajectory, *, t_final: float, name: str = "excite",
                     adaptation: str = "composite") -> Any:
     """A scenario (:class:`~mobman.scenarios.config.ScenarioConfig`) that tracks ``traj``.
 
