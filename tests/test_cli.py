@@ -69,17 +69,19 @@ def test_list_prints_all_scenarios(capsys):
 
 
 # -------------------------------------------------------------------- errors
-def test_run_improved_without_improved_table(capsys, tmp_path):
-    """--controller improved on a scenario without an [improved] table is a one-line error."""
+def test_run_improved_without_improved_table(capsys, tmp_path, monkeypatch):
+    """--controller improved runs on a scenario without an [improved] table (the defaults'
+    gains, derived from the robot; issue 15) and records them in the run's metadata."""
     text = case1_text()
     if "[improved]" in text:
         text = text[:text.index("[improved]")]
     (tmp_path / "plain.toml").write_text(text)
     out_dir = tmp_path / "out"
-    assert main(["run", str(tmp_path / "plain.toml"), "--out", str(out_dir), "--controller", "improved"]) != 0
-    _, err = capsys.readouterr()
-    assert_one_line_error(err, "improved")
-    assert not out_dir.exists()
+    monkeypatch.setenv("MOBMAN_FAST", "0")       # the Python path: no loop to compile for 0.05 s
+    assert main(["run", str(tmp_path / "plain.toml"), "--out", str(out_dir), "--controller", "improved",
+                 "--set", "sim.t_final=0.05", "--quiet"]) == 0
+    meta = json.loads((out_dir / "metadata.json").read_text())
+    assert "task_priority" in json.dumps(meta)
 
 
 def test_run_unknown_scenario(capsys, tmp_path):

@@ -122,7 +122,7 @@ def test_cli_compare_m4_short(tmp_path, capsys):
     (["compare", "{run}@controller.K1=3"], "overrides apply to scenarios"),
     (["compare", "{run}", "--set", "controller.K1=3"], "--set"),
     (["compare", "case1", "--m4-base", "mbc", "--m4"], "adaptive"),
-    (["compare", "mbc@improved"], "no [improved] table"),
+    (["compare", "mbc@improved"], "no end-effector reference"),
     (["compare", "{run}@improved"], "overrides apply to scenarios"),
 ])
 def test_cli_compare_bad_arguments_return_2(argv, needle, saved_run, tmp_path, capsys):

@@ -7,10 +7,16 @@ import dataclasses
 import inspect
 import pickle
 
+import numpy as np
 import pytest
 
-from mobman.control import AdaptiveController, BacksteppingKinematic, ComputedTorqueController
-from mobman.control import KnownParameterController, defaults
+from mobman.control import (
+    AdaptiveController,
+    BacksteppingKinematic,
+    ComputedTorqueController,
+    KnownParameterController,
+    defaults,
+)
 from mobman.control.kinematic import TASK_ROWS
 from mobman.control.priority import TaskPriorityKinematic
 from mobman.scenarios import Scenario, list_scenarios, load_scenario, scenario_from_data
@@ -122,10 +128,13 @@ def test_computed_torque_and_improved_defaults_are_the_constructors():
     for key in ("Kp", "Kzeta", "Ki"):
         assert _config_default(C.ComputedTorqueConfig, key) == _default(ComputedTorqueController.__init__, key)
     for key in ("K", "K_theta", "w_speed", "w_heading", "w_yaw", "epsilon", "lambda_max", "objective",
-                "k_objective", "joint_limits", "fd_step", "fd_order", "ramp"):
+                "k_objective", "joint_limits", "fd_step", "fd_order", "k_sing", "margin"):
         assert _config_default(C.ImprovedConfig, key) == _default(TaskPriorityKinematic.__init__, key), key
-    for key in ("K1", "Gamma", "parameter_set", "sigma", "e_modification", "dead_zone", "bounds"):
+    for key in ("parameter_set", "sigma", "e_modification", "dead_zone", "bounds"):
         assert _config_default(C.ImprovedConfig, key) == _default(AdaptiveController.__init__, key), key
+    # left out, these come from the robot, the reference and the limits (defaults.improved_gains)
+    for key in ("K1", "Gamma", "ramp"):
+        assert _config_default(C.ImprovedConfig, key) is None, key
 
 
 def test_a_table_that_leaves_options_out_builds_the_constructors_defaults():
@@ -137,10 +146,14 @@ def test_a_table_that_leaves_options_out_builds_the_constructors_defaults():
     kin = BacksteppingKinematic(plant)
     assert ctrl.kinematic.rows == kin.rows and ctrl.kinematic.inverse == kin.inverse
     assert (ctrl.K1 == AdaptiveController(plant, kin).K1).all()
-    _, imp, _, _ = scn.build("improved")
+    _, imp, _, kw = scn.build("improved")
     prio = TaskPriorityKinematic(plant, ref)
-    for key in ("K", "K_theta", "epsilon", "lambda_max", "ramp"):
+    for key in ("K", "K_theta", "epsilon", "lambda_max", "k_sing", "margin"):
         assert getattr(imp.kinematic, key) == getattr(prio, key), key
+    # what the rule derives (no actuator limits: the shortest soft start)
+    assert imp.kinematic.ramp == defaults.RAMP_MIN
+    Mb = plant.reduced_dynamics(kw["q0"], np.zeros(plant.n_eta))[0]
+    np.testing.assert_allclose(imp.K1, defaults.VELOCITY_BANDWIDTH * Mb, rtol=1e-12)
 
 
 def test_scenario_holds_the_config():
@@ -156,6 +169,11 @@ def test_an_empty_improved_table_is_no_improved_controller():
     data["improved"] = {}
     scn = scenario_from_data(data, "<test>")
     assert scn.config.improved == C.ImprovedConfig() and not scn.config.has_improved
-    with pytest.raises(ValueError, match=r"no \[improved\] table \(or an empty one\)"):
-        scn.build("improved")
+    # an empty table is no table: the improved controller of the defaults (issue 15)
+    data.pop("improved")
+    _, none, _, _ = scenario_from_data(data, "<test>").build("improved")
+    _, empty, _, _ = scn.build("improved")
+    np.testing.assert_array_equal(empty.K1, none.K1)
+    np.testing.assert_array_equal(empty.Gamma, none.Gamma)
+    assert empty.kinematic.describe() == none.kinematic.describe()
     assert load_scenario("case1").config.has_improved

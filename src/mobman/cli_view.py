@@ -102,8 +102,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             if not is_run:
                 scn = load_scenario(spec.target)  # fail early on unknown names and bad overrides
                 scn.with_overrides({**dict(args.set_all or []), **spec.overrides})
-                if spec.controller == "improved" and not scn.config.has_improved:
-                    raise ValueError(f"item {text!r}: scenario {scn.name!r} has no [improved] table")
+                ref = scn.config.reference
+                if spec.controller == "improved" and all(getattr(ref, f"ee_{r}") is None for r in "xyz"):
+                    raise ValueError(f"item {text!r}: scenario {scn.name!r} has no end-effector reference "
+                                     "(the improved controller tracks one)")
             specs.append(spec)
             if args.set and not is_run:
                 variant = ItemSpec(spec.target, {**spec.overrides, **dict(args.set)}, controller=spec.controller)

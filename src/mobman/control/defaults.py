@@ -7,9 +7,15 @@ leaves an option out runs exactly what the constructor would run without it.
 
 from __future__ import annotations
 
+import itertools
+
+import numpy as np
+
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
-           "ADAPTATION", "COMPOSITE_GAIN", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP"]
+           "ADAPTATION", "COMPOSITE_GAIN", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
+           "MARGIN", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "RAMP_MIN",
+           "RAMP_TORQUE_SHARE", "improved_gains"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -72,3 +78,99 @@ FD_ORDER = 2
 """Order of the central difference for eta_c_dot (its step follows from the order)."""
 RAMP = 0.0
 """Soft-start time in s (0: none)."""
+K_SING = 5.0
+"""Rate of the singularity barrier, 1/s (0: off): the end-effector task's smallest singular
+value may approach MARGIN no faster than sigma_dot = -K_SING (sigma - MARGIN)."""
+MARGIN = 2 * EPSILON
+"""The singular value of the end-effector task the barrier keeps it above: twice the default
+damping threshold, so that the damping never starts (docs/theory.md)."""
+
+# -- the improved controller's gains from the robot (improved_gains; an [improved] table overrides)
+VELOCITY_BANDWIDTH = 300.0
+"""Bandwidth of the velocity loop, 1/s: K1 = VELOCITY_BANDWIDTH Mbar(q0)."""
+ADAPTATION_BANDWIDTH = 5.0
+"""Rate of the parameter error's decay along the reference, 1/s (sets Gamma)."""
+RAMP_MIN = 0.5
+"""Shortest soft start, s."""
+RAMP_TORQUE_SHARE = 0.25
+"""Share of an actuator's limit the soft start may spend on accelerating to eta_c(0)."""
+
+
+def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
+                   saturation=None, n_samples: int = 121) -> dict:
+    """K1, Gamma and the soft start of the improved controller, from the robot and the reference.
+
+    The rule (docs/theory.md, "Default gains"):
+
+    - K1 = VELOCITY_BANDWIDTH Mbar(q0): every mode of the velocity loop gets the same
+      bandwidth, whatever its inertia (a turning wheel pair and an arm joint differ by 50x).
+    - Gamma = ADAPTATION_BANDWIDTH^-1 mean_k Y_k^T K1^-1 Y_k (+ a floor of 1e-3 of its
+      largest eigenvalue): with eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e
+      decays at about ADAPTATION_BANDWIDTH along the reference. Y_k is the regressor at
+      the states of the kinematic level run on the reference (q_dot = H eta_c, fixed-step
+      RK4 over the span), with eta_r = eta_c and eta_r_dot its difference quotient.
+    - ramp = max(RAMP_MIN, 1.5 max_i |tau_i| / (RAMP_TORQUE_SHARE tau_max_i)), tau the
+      actuator torques of Mbar(q0) eta_c(0): a smoothstep of length T accelerates to eta_c(0)
+      with a peak rate of 1.5 / T, so it spends at most that share of each limit.
+
+    Parameters
+    ----------
+    model : Model
+        The controller's model (its nominal parameters: a design model, not estimates).
+    kinematic : TaskPriorityKinematic
+        The kinematic level (its ramp is ignored here).
+    q0 : (nq,) array_like
+    t_final : float
+    parameter_set : str
+    saturation : float or (n_eta,) array_like, optional
+        Actuator limits (None: unlimited).
+    n_samples : int
+        Regressor samples along the reference.
+
+    Returns
+    -------
+    dict
+        ``K1`` ((n_eta, n_eta) ndarray), ``Gamma`` ((n_p, n_p) ndarray), ``ramp`` (float).
+    """
+    q0 = np.asarray(q0, dtype=float)
+    if q0.shape != (model.nq,):
+        raise ValueError(f"q0: expected {model.nq} numbers, got {q0.size}")
+    if not (np.isfinite(t_final) and t_final >= 0):
+        raise ValueError(f"t_final: expected a non-negative number, got {t_final}")
+    n = model.n_eta
+    Mb0 = model.reduced_dynamics(q0, np.zeros(n))[0]
+    K1 = VELOCITY_BANDWIDTH * 0.5 * (Mb0 + Mb0.T)
+    K1_inv = np.linalg.inv(K1)
+    # the kinematic level on the reference (no soft start): states, eta_c, its difference quotient
+    span = max(float(t_final), 1e-3)
+    ts = np.linspace(0.0, span, n_samples)
+    f = kinematic.velocity_unramped
+    qs, es = [q0.copy()], [f(q0, 0.0)]
+    for a, b in itertools.pairwise(ts):
+        q, h = qs[-1], b - a
+        m = max(1, int(np.ceil(h / 0.1)))
+        dt = h / m
+        for k in range(m):
+            t = a + k * dt
+            k1 = model.constraint_basis(q) @ f(q, t)
+            k2 = model.constraint_basis(q + dt / 2 * k1) @ f(q + dt / 2 * k1, t + dt / 2)
+            k3 = model.constraint_basis(q + dt / 2 * k2) @ f(q + dt / 2 * k2, t + dt / 2)
+            k4 = model.constraint_basis(q + dt * k3) @ f(q + dt * k3, t + dt)
+            q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        qs.append(q)
+        es.append(f(q, b))
+    es = np.array(es)
+    ed = np.gradient(es, ts, axis=0) if len(ts) > 1 else np.zeros_like(es)
+    info = 0.0
+    for q, e, d in zip(qs, es, ed):
+        Y = model.regressor(q, e, e, d, parameter_set)
+        info = info + Y.T @ K1_inv @ Y
+    info = 0.5 * (info + np.transpose(info)) / len(qs)
+    lam = np.linalg.eigvalsh(info)
+    Gamma = (info + max(1e-3 * lam[-1], 1e-9) * np.eye(info.shape[0])) / ADAPTATION_BANDWIDTH
+    ramp = RAMP_MIN
+    if saturation is not None:
+        tau_max = np.broadcast_to(np.asarray(saturation, dtype=float), (n,))
+        tau = np.linalg.solve(model.reduced_input_map(q0), Mb0 @ es[0])
+        ramp = max(RAMP_MIN, float(np.max(1.5 * np.abs(tau) / (RAMP_TORQUE_SHARE * tau_max))))
+    return {"K1": K1, "Gamma": Gamma, "ramp": ramp}

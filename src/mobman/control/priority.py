@@ -41,12 +41,20 @@ from mobman.model import Model
 from mobman.reference import Reference, RefSample
 
 __all__ = ["TaskPriorityKinematic", "damped_pinv", "variable_damping_pinv", "priority_velocity",
-           "joint_limit_gradient", "fd_stencil", "fd_combine"]
+           "joint_limit_gradient", "smallest_singular_value_gradient", "fd_stencil", "fd_combine"]
 
 OBJECTIVES = ("none", "manipulability", "joint_limits")
 
 
 # ---------------------------------------------------------------- the law (compiled, called from both paths)
+BARRIER_SMOOTH = 0.1
+"""The barrier's shortfall is smoothed (C1) over this share of k_sing margin."""
+BARRIER_FLOOR = 1e-2
+"""BARRIER_FLOOR |g|^2 is added to |N1 g|^2 (g = grad sigma_min), so that where the null space
+can hardly raise sigma_min (the arm straight up under an end-effector height row) the push
+stays bounded; where it can, at least 99 % of the shortfall is made up."""
+
+
 def pinv_work_size(m: int, n: int) -> int:
     """Length of the scratch array of :func:`variable_damping_pinv` for an (m, n) J."""
     return 2 * n * m + m * m + m
@@ -142,22 +150,72 @@ def joint_limit_gradient(q: np.ndarray, limits: np.ndarray, grad: np.ndarray) ->
         grad[2 + i] = -2.0 * (q[3 + i] - (lo + hi) / 2) / (hi - lo) ** 2
 
 
+@njit(cache=True)
+def smallest_singular_value_gradient(Jd: np.ndarray, U: np.ndarray, sv: np.ndarray, V: np.ndarray,
+                                     grad: np.ndarray) -> float:
+    """The end-effector task's smallest singular value and its gradient in eta-space.
+
+    Along q_dot = H e_j, d sigma_min = u^T (dJ/ds_j) v with (u, v) its singular vectors
+    (a smooth function of q where sigma_min is simple and positive).
+
+    Parameters
+    ----------
+    Jd : (n_eta * m, n_eta) ndarray
+        Rows j m .. j m + m - 1: d J1 / ds along q_dot = H(q) e_j (the task Jacobian's
+        derivative along the j-th reduced velocity), stacked.
+    U : (m, m) ndarray
+    sv : (m,) ndarray
+    V : (n_eta, m) ndarray
+        J1 = U diag(sv) V^T (columns unsorted).
+    grad : (n_eta,) ndarray
+        Output.
+
+    Returns
+    -------
+    float
+        sigma_min.
+    """
+    n = grad.shape[0]
+    m = sv.shape[0]
+    k = 0
+    for i in range(1, m):
+        if sv[i] < sv[k]:
+            k = i
+    for j in range(n):
+        acc = 0.0
+        for a in range(m):
+            ua = U[a, k]
+            for i in range(n):
+                acc += ua * Jd[j * m + a, i] * V[i, k]
+        grad[j] = acc
+    return sv[k]
+
+
 def velocity_work_size(m: int, n: int) -> int:
     """Length of the scratch array of :func:`priority_velocity` (m end-effector rows, n = n_eta)."""
-    return m + 2 * n * m + 3 * n * n + 5 * n + 9 * n + 18 + pinv_work_size(m, n) + pinv_work_size(3, n)
+    return m + 2 * n * m + 3 * n * n + 6 * n + 9 * n + 18 + pinv_work_size(m, n) + pinv_work_size(3, n)
 
 
 @njit(cache=True)
 def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R: np.ndarray,
                       ee_idx: np.ndarray, K: float, K_theta: float, J2: np.ndarray, w: np.ndarray,
                       keep: np.ndarray, epsilon: float, lambda_max: float, grad: np.ndarray, k_objective: float,
-                      ramp: float, out: np.ndarray, work: np.ndarray) -> int:
+                      ramp: float, Jd1: np.ndarray, k_sing: float, margin: float, out: np.ndarray,
+                      work: np.ndarray) -> int:
     """eta_c = f(q, t) of the task-priority level (see the module docstring).
 
     eta1 = J1^# nu1, nu1 = p_dot_d + K (p_d - p); with secondary rows J2 (those kept, and the
     speed row only where the base velocity reference exists) and their commands nu2,
-    eta = eta1 + N1 (J2 N1)^+ (nu2 - J2 eta1) [+ k_objective N1 (I - (J2 N1)^+ J2 N1) grad],
-    scaled by the soft start.
+    eta = eta1 + N1 (J2 N1)^+ (nu2 - J2 eta1) [+ k_objective N1 (I - (J2 N1)^+ J2 N1) grad]
+          [+ lam N1 g],
+    scaled by the soft start. The last term keeps the primary task away from its
+    singularities, a control barrier on its smallest singular value sigma_min (gradient g,
+    :func:`smallest_singular_value_gradient`): where the command so far would let sigma_min
+    fall faster than sigma_min_dot = -k_sing (sigma_min - margin), lam is the least that
+    makes up the shortfall s (lam = smax(s) / (|N1 g|^2 + BARRIER_FLOOR |g|^2), smax a C1
+    max(0, s)).
+    The secondary rows keep the rest of the null space; far from the singularity (where the
+    barrier holds by itself) the law is the strict priority above, exactly.
 
     Parameters
     ----------
@@ -186,6 +244,13 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
     k_objective : float
     ramp : float
         Soft start (0: off).
+    Jd1 : (n_eta * m, n_eta) ndarray
+        d J1 / ds along q_dot = H e_j for each j, stacked (read only if k_sing > 0 and
+        margin > 0).
+    k_sing : float
+        Rate of the singularity barrier, 1/s (0: off).
+    margin : float
+        The singular value of J1 it keeps the task above.
     out : (n_eta,) ndarray
         Output.
     work : (>= velocity_work_size(m, n_eta),) ndarray
@@ -232,6 +297,8 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
     o += 9
     s2 = work[o:o + 3]
     o += 3
+    gs = work[o:o + n]
+    o += n
     scratch = work[o:]
     for a in range(m):
         r = ee_idx[a]
@@ -239,6 +306,15 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         if not math.isfinite(nu1[a]):
             return st.REF_EE_MISSING
     variable_damping_pinv(J1, epsilon, lambda_max, J1i, N1, scratch)
+    sig = 0.0
+    if k_sing > 0.0 and margin > 0.0:
+        # J1's SVD as variable_damping_pinv left it in scratch: G, U, sv, V
+        sig = smallest_singular_value_gradient(Jd1, matrix_view(scratch[n * m:], m, m),
+                                               scratch[n * m + m * m:n * m + m * m + m],
+                                               matrix_view(scratch[n * m + m * m + m:], n, m), gs)
+    else:
+        for i in range(n):
+            gs[i] = 0.0
     matvec(J1i, nu1, eta1)
     for i in range(n):
         eta[i] = eta1[i]
@@ -307,6 +383,24 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         matvec(proj, grad, v1)
         for i in range(n):
             eta[i] += k_objective * v1[i]
+    if k_sing > 0.0 and margin > 0.0 and sig < 2.0 * margin:
+        # the barrier sigma_min_dot >= -k_sing (sigma_min - margin): where the command so far
+        # falls short of it, add the least null-space motion that makes it up
+        matvec(N1, gs, v1)
+        a2 = 0.0
+        g2 = 0.0
+        rate = 0.0
+        for i in range(n):
+            a2 += v1[i] * v1[i]
+            g2 += gs[i] * gs[i]
+            rate += gs[i] * eta[i]
+        short = -k_sing * (sig - margin) - rate
+        if short > 0.0:
+            delta = BARRIER_SMOOTH * k_sing * margin
+            sm = short * short / (2.0 * delta) if short < delta else short - 0.5 * delta
+            lam = sm / (a2 + BARRIER_FLOOR * g2 + 1e-300)
+            for i in range(n):
+                eta[i] += lam * v1[i]
     sc = 1.0
     if ramp > 0.0 and t < ramp:
         u = max(t, 0.0) / ramp
@@ -398,13 +492,18 @@ class TaskPriorityKinematic:
     fd_order : {2, 4}
         Order of that difference (2: two extra evaluations, error about 1e-10
         relative; 4: four, about 1e-12).
+    k_sing, margin : float
+        Singularity barrier: the end-effector task's smallest singular value may approach
+        ``margin`` no faster than at the rate ``k_sing`` (1/s, 0: off), the null space making
+        up what the command lacks (see :func:`priority_velocity`).
     """
 
     def __init__(self, model: Model, reference: Reference, *, ee_rows=("x", "y", "z"), K: float = defaults.PRIORITY_K,
                  K_theta: float = defaults.K_THETA, w_speed: float = defaults.W_SPEED, w_heading: float = defaults.W_HEADING, w_yaw: float = defaults.W_YAW,
                  epsilon: float = defaults.EPSILON, lambda_max: float = defaults.LAMBDA_MAX, objective: str = defaults.OBJECTIVE,
                  k_objective: float = defaults.K_OBJECTIVE, joint_limits=None, fd_step: float | None = None,
-                 fd_order: int = defaults.FD_ORDER, ramp: float = defaults.RAMP) -> None:
+                 fd_order: int = defaults.FD_ORDER, ramp: float = defaults.RAMP,
+                 k_sing: float = defaults.K_SING, margin: float = defaults.MARGIN) -> None:
         rows = tuple(ee_rows)
         if not rows or any(r not in ("x", "y", "z") for r in rows) or len(set(rows)) != len(rows):
             raise ValueError(f"ee_rows: expected distinct entries of ('x', 'y', 'z'), got {list(rows)}")
@@ -415,7 +514,7 @@ class TaskPriorityKinematic:
             raise ValueError(f"objective: expected 'none', 'manipulability' or 'joint_limits', got {objective!r}")
         for name, val in (("K", K), ("K_theta", K_theta), ("w_speed", w_speed), ("w_heading", w_heading),
                           ("w_yaw", w_yaw), ("epsilon", epsilon), ("lambda_max", lambda_max),
-                          ("k_objective", k_objective), ("ramp", ramp)):
+                          ("k_objective", k_objective), ("ramp", ramp), ("k_sing", k_sing), ("margin", margin)):
             if not np.isfinite(val) or val < 0:
                 raise ValueError(f"{name}: expected a non-negative number, got {val}")
         self.model = model
@@ -433,6 +532,7 @@ class TaskPriorityKinematic:
             raise ValueError(f"fd_step: expected a positive number, got {fd_step}")
         self.fd_step, self.fd_order = float(fd_step), int(fd_order)
         self.ramp = float(ramp)
+        self.k_sing, self.margin = float(k_sing), float(margin)
         if objective == "joint_limits":
             lim = np.asarray(joint_limits, dtype=float)
             if lim.shape != (model.nq - 3, 2) or np.any(lim[:, 1] <= lim[:, 0]):
@@ -462,14 +562,15 @@ class TaskPriorityKinematic:
         return {"K": np.array([self.K]), "Kth": np.array([self.K_theta]), "w": self.w, "J2": self._J2,
                 "keep": self._keep.astype(float), "eps": np.array([self.epsilon]),
                 "lmax": np.array([self.lambda_max]), "kobj": np.array([self.k_objective]),
-                "ramp": np.array([self.ramp]), "fdh": np.array([self.fd_step]), "jl": jl}
+                "ramp": np.array([self.ramp]), "fdh": np.array([self.fd_step]), "jl": jl,
+                "ksing": np.array([self.k_sing]), "margin": np.array([self.margin])}
 
     def describe(self) -> dict:
         """Options, JSON-ready."""
         return {"kinematic": "task_priority", "ee_rows": list(self.rows), "K": self.K, "K_theta": self.K_theta,
                 "w_speed_heading_yaw": self.w.tolist(), "epsilon": self.epsilon, "lambda_max": self.lambda_max,
                 "objective": self.objective, "k_objective": self.k_objective, "fd_step": self.fd_step,
-                "fd_order": self.fd_order, "ramp": self.ramp}
+                "fd_order": self.fd_order, "ramp": self.ramp, "k_sing": self.k_sing, "margin": self.margin}
 
     # ------------------------------------------------------------------
     def _objective_grad(self, q: np.ndarray) -> np.ndarray:
@@ -491,8 +592,12 @@ class TaskPriorityKinematic:
             g[i] = (w(q + e) - w(q - e)) / (2 * h)
         return m.constraint_basis(q).T @ g
 
-    def velocity(self, q: np.ndarray, t: float, ref: RefSample | None = None) -> np.ndarray:
-        """eta_c = f(q, t)."""
+    def velocity_unramped(self, q: np.ndarray, t: float) -> np.ndarray:
+        """eta_c = f(q, t) without the soft start (what the command ramps up to)."""
+        return self.velocity(q, t, ramp=0.0)
+
+    def velocity(self, q: np.ndarray, t: float, ref: RefSample | None = None, *, ramp: float | None = None) -> np.ndarray:
+        """eta_c = f(q, t) (``ramp``: the soft start's length instead of the level's own)."""
         m = self.model
         q = np.ascontiguousarray(q, dtype=float)
         if ref is None:
@@ -502,10 +607,15 @@ class TaskPriorityKinematic:
         grad = np.zeros(m.n_eta)
         if self.objective != "none" and self.k_objective > 0:
             grad = np.ascontiguousarray(self._objective_grad(q), dtype=float)
-        out = np.zeros(m.n_eta)
+        n = m.n_eta
+        Jd1 = np.zeros((n * len(self.idx), n))
+        if self.k_sing > 0 and self.margin > 0:
+            Jd1 = np.ascontiguousarray(np.vstack([m.task_jacobian_dot(q, e)[self.idx] for e in np.eye(n)]))
+        out = np.zeros(n)
         code = priority_velocity(float(t), q, J1, pe, ref.packed(), self.ee_idx, self.K, self.K_theta, self._J2,
                                  self.w, self._keep, self.epsilon, self.lambda_max, grad, self.k_objective,
-                                 self.ramp, out, np.zeros(velocity_work_size(len(self.idx), m.n_eta)))
+                                 self.ramp if ramp is None else float(ramp), Jd1, self.k_sing, self.margin, out,
+                                 np.zeros(velocity_work_size(len(self.idx), n)))
         if code != st.OK:
             raise st.error_of(code, rows=self.rows)
         return out

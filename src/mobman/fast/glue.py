@@ -138,6 +138,15 @@ def _model_sources(plan) -> list[str]:
             return _emit(blk, b, {"J": "J", "pe": "pe"}, "kv_")
         out.append(_function("ctrl_task_at(x, T, J, pe)", "The end-effector task rows and coordinates at x.",
                              _piece("kinv", [plan.ctrl_key, plan.ee_rows], kinv)))
+
+        def kind():
+            sm = cm.symbolic
+            blk = pc.kin_block(sm, False, plan.ee_rows, pc.specialisation(sm, ()))
+            b = _bind(blk, q=lambda k: f"x[{k}]", e=lambda k: f"e[{k}]", tr=lambda k: f"x[{k}]", **_trig(nq))
+            return _emit(blk, b, {"J": "J", "Jd": "Jd", "pe": "pe"}, "kd_")
+        out.append(_function("ctrl_task_dot_at(x, e, T, J, Jd, pe)",
+                             "The end-effector task rows at x, their derivative along q_dot = H e, the coordinates.",
+                             _piece("kind", [plan.ctrl_key, plan.ee_rows], kind)))
     if plan.kind == "adaptive":
         def reg():
             sm = cm.symbolic
@@ -275,6 +284,10 @@ def work_layout(plan):
         W.add("Rs", 13 + 3 * plan.nrz)
         W.add("qd", nq)
         W.add("grad", ne)
+        W.add("Jd1", ne * m, ne)
+        W.add("ej", ne)
+        W.add("Jt", m, ne)
+        W.add("pet", 3)
         from mobman.control.priority import velocity_work_size
 
         W.add("pwork", velocity_work_size(len(plan.ee_rows), ne))
@@ -414,9 +427,16 @@ def _priority_source(plan, S: _Slots) -> str:
           "    reference(tt, Rs)", "    ctrl_task_at(qq, T, J, pe)"]
     if obj:
         at += [f"    joint_limit_gradient(qq, {S.p('jl')}, grad)"]
+    ne, m = plan.ne, len(plan.ee_rows)
+    jd0 = S.W.off("Jd1")
+    at += [f"    Jd1 = {S.w('Jd1')}", f"    if {S.p0('ksing')} > 0.0 and {S.p0('margin')} > 0.0:",
+           f"        ej = {S.w('ej')}", f"        for j in range({ne}):",
+           f"            for i in range({ne}):", "                ej[i] = 0.0", "            ej[j] = 1.0",
+           (f"            ctrl_task_dot_at(qq, ej, T, {S.w('Jt')}, matrix_view(W[{jd0} + j * {m * ne}:], {m}, {ne}), "
+            f"{S.w('pet')})")]
     at += [f"    return priority_velocity(tt, qq, J, pe, Rs, EE_IDX, {S.p0('K')}, {S.p0('Kth')}, {S.p('J2')}, "
-           f"{S.p('w')}, KEEP, {S.p0('eps')}, {S.p0('lmax')}, grad, {S.p0('kobj')}, {S.p0('ramp')}, out, "
-           f"{S.w('pwork')})"]
+           f"{S.p('w')}, KEEP, {S.p0('eps')}, {S.p0('lmax')}, grad, {S.p0('kobj')}, {S.p0('ramp')}, Jd1, "
+           f"{S.p0('ksing')}, {S.p0('margin')}, out, {S.w('pwork')})"]
     f1 = "\n".join(["@njit(cache=True, error_model='numpy', fastmath=_FM)",
                     "def priority_at(tt, qq, P, W, out):",
                     '    """The task-priority velocity f(qq, tt) into out; a status."""',

@@ -163,7 +163,9 @@ def build_improved(cfg: ScenarioConfig, source: str):
     """Plant model, the [improved] table's controller, reference and simulate() arguments.
 
     The task-priority kinematic level with the (robust) adaptive or known-parameter torque
-    level; [improved.sim] replaces the [sim] values it names.
+    level; [improved.sim] replaces the [sim] values it names. What the [improved] table (or
+    its absence) leaves out is the defaults': K1, Gamma and the soft start from the robot,
+    the reference and the actuator limits (:func:`mobman.control.defaults.improved_gains`).
 
     Parameters
     ----------
@@ -178,16 +180,14 @@ def build_improved(cfg: ScenarioConfig, source: str):
     Raises
     ------
     ValueError
-        No [improved] table, or content that does not fit the robot, naming the field.
+        Content that does not fit the robot, naming the field.
     """
     from mobman.control import AdaptiveController, KnownParameterController
+    from mobman.control.defaults import improved_gains
     from mobman.control.priority import TaskPriorityKinematic
     from mobman.model import Model
 
-    imp: ImprovedConfig | None = cfg.improved
-    if imp is None or not cfg.has_improved:
-        raise ValueError(f"scenario {cfg.name!r}: no [improved] table (or an empty one); --controller improved "
-                         "needs one")
+    imp: ImprovedConfig = cfg.improved if cfg.improved is not None else ImprovedConfig()
     plant, reference, kwargs = _common(cfg, source, imp.sim.to_dict() if imp.sim is not None else None)
     ref = cfg.reference
     rows = imp.ee_rows or tuple(r for r in ("x", "y", "z") if getattr(ref, f"ee_{r}") is not None)
@@ -208,17 +208,30 @@ def build_improved(cfg: ScenarioConfig, source: str):
             except ValueError as exc:
                 raise ValueError(f"improved.nominal: {exc}") from None
             ctrl_model = Model(nominal, velocities=plant.velocities)
-        kin = TaskPriorityKinematic(
-            ctrl_model, reference, ee_rows=rows, K=imp.K, K_theta=imp.K_theta, w_speed=imp.w_speed,
-            w_heading=imp.w_heading, w_yaw=imp.w_yaw, epsilon=imp.epsilon, lambda_max=imp.lambda_max,
-            objective=imp.objective, k_objective=imp.k_objective, joint_limits=imp.joint_limits,
-            fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=imp.ramp)
+        def kinematic(ramp: float):
+            return TaskPriorityKinematic(
+                ctrl_model, reference, ee_rows=rows, K=imp.K, K_theta=imp.K_theta, w_speed=imp.w_speed,
+                w_heading=imp.w_heading, w_yaw=imp.w_yaw, epsilon=imp.epsilon, lambda_max=imp.lambda_max,
+                objective=imp.objective, k_objective=imp.k_objective, joint_limits=imp.joint_limits,
+                fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=ramp, k_sing=imp.k_sing, margin=imp.margin)
+        kin = kinematic(imp.ramp if imp.ramp is not None else 0.0)
+        K1, Gamma = imp.K1, imp.Gamma
+        if K1 is None or (Gamma is None and imp.torque != "known") or imp.ramp is None:
+            # what the table leaves out comes from the robot, the reference and the actuator limits
+            eff = kwargs.get("effects")
+            derived = improved_gains(ctrl_model, kin, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
+                                     parameter_set=imp.parameter_set,
+                                     saturation=None if eff is None else eff.saturation)
+            K1 = derived["K1"] if K1 is None else K1
+            Gamma = derived["Gamma"] if Gamma is None else Gamma
+            if imp.ramp is None:
+                kin = kinematic(derived["ramp"])
         if imp.torque == "known":
-            ctrl = KnownParameterController(ctrl_model, kin, K1=imp.K1)
+            ctrl = KnownParameterController(ctrl_model, kin, K1=K1)
         else:
             p0 = (ctrl_model.parameter_vector(imp.parameter_set) if imp.p_hat0 == "nominal"
                   else _p_hat0(imp.p_hat0))
-            ctrl = AdaptiveController(ctrl_model, kin, K1=imp.K1, Gamma=imp.Gamma, parameter_set=imp.parameter_set,
+            ctrl = AdaptiveController(ctrl_model, kin, K1=K1, Gamma=Gamma, parameter_set=imp.parameter_set,
                                       p_hat0=p0, sigma=imp.sigma, e_modification=imp.e_modification,
                                       dead_zone=imp.dead_zone, bounds=imp.bounds, adaptation=imp.adaptation,
                                       composite_gain=imp.composite_gain, filter_bandwidth=imp.filter_bandwidth)

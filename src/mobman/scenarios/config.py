@@ -387,12 +387,14 @@ class ImprovedConfig(Table):
     ee_rows : tuple of str, optional
         End-effector rows of the primary task; None: those the reference has.
     K, K_theta, w_speed, w_heading, w_yaw, epsilon, lambda_max, objective, k_objective, joint_limits,
-    fd_step, fd_order, ramp
+    fd_step, fd_order, ramp, k_sing, margin
         :class:`~mobman.control.priority.TaskPriorityKinematic`'s options (``fd_step`` None:
-        set by ``fd_order``).
+        set by ``fd_order``; ``ramp`` None: from the actuator limits, see
+        :func:`mobman.control.defaults.improved_gains`).
     torque : {"adaptive", "known"}
     K1, Gamma, parameter_set, sigma, e_modification, dead_zone, bounds, adaptation, composite_gain, filter_bandwidth
-        :class:`~mobman.control.AdaptiveController`'s options (``known`` takes K1 only).
+        :class:`~mobman.control.AdaptiveController`'s options (``known`` takes K1 only; ``K1``,
+        ``Gamma`` None: from the robot and the reference, :func:`mobman.control.defaults.improved_gains`).
     p_hat0 : "zero", "nominal" or tuple of float
         Initial estimates ("nominal": the controller's model's parameters).
     nominal : mapping of str to float, optional
@@ -415,10 +417,12 @@ class ImprovedConfig(Table):
     joint_limits: tuple[tuple[float, float], ...] | None = _opt(S.array(S.array(_REAL, length=2)))
     fd_step: float | None = _opt(S.number(gt=0))
     fd_order: int = _opt(S.number(integer=True, lo=2, hi=4), D.FD_ORDER)
-    ramp: float = _opt(_NONNEG, D.RAMP)
+    ramp: float | None = _opt(_NONNEG)
+    k_sing: float = _opt(_NONNEG, D.K_SING)
+    margin: float = _opt(_NONNEG, D.MARGIN)
     torque: str = _opt(S.string(choices=("adaptive", "known")), "adaptive")
-    K1: Gain = _opt(_GAIN, D.K1)
-    Gamma: Gain = _opt(_GAIN, D.GAMMA)
+    K1: Gain | None = _opt(_GAIN)
+    Gamma: Gain | None = _opt(_GAIN)
     parameter_set: str = _opt(_PSET, D.PARAMETER_SET)
     p_hat0: str | tuple[float, ...] = _opt(S.either(S.string(choices=("zero", "nominal")), S.array(_REAL),
                                                     what="'zero', 'nominal' or an array of numbers"), "zero")

@@ -1,0 +1,142 @@
+"""Issue 15: singularity-avoiding redundancy resolution and the improved controller's default gains."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import mobman
+from mobman.control import defaults
+from mobman.control.priority import (
+    TaskPriorityKinematic,
+    smallest_singular_value_gradient,
+)
+from mobman.reference import Reference
+from mobman.scenarios import load_scenario
+
+# the base drives along x with the arm to its right; the arm's direction relative to the
+# heading swings through -pi/2, where the end-effector Jacobian of this robot loses rank
+CROSSING = {"x_dot": "0.1", "y_dot": "0", "ee_x": "0.1*t + 0.8*cos(-pi/2 - 0.4 + 0.8*sin(0.2*t))",
+                "ee_y": "0.8*sin(-pi/2 - 0.4 + 0.8*sin(0.2*t))", "ee_z": "1.6"}
+Q0 = np.array([0.0, 0.0, 0.0, -math.pi / 2 - 0.4, math.asin(0.6)])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mobman.Model(mobman.robots.thesis_5dof())
+
+
+def _smin(model, q):
+    return np.linalg.svd(model.task_jacobian(q), compute_uv=False).min()
+
+
+def _stack(model, q):
+    return np.vstack([model.task_jacobian_dot(q, e) for e in np.eye(model.n_eta)])
+
+
+def test_smallest_singular_value_gradient_is_its_derivative(model):
+    """Against central differences of sigma_min along q_dot = H e_j (numpy's SVD)."""
+    rng = np.random.default_rng(15)
+    for _ in range(6):
+        q = np.r_[rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi), np.pi / 2 + rng.uniform(-0.5, 0.5),
+                  rng.uniform(0.2, 1.0)]
+        U, s, Vt = np.linalg.svd(model.task_jacobian(q), full_matrices=False)
+        g = np.zeros(model.n_eta)
+        smin = smallest_singular_value_gradient(_stack(model, q), U, s, np.ascontiguousarray(Vt.T), g)
+        assert smin == s.min()
+        H = model.constraint_basis(q)
+        h = 1e-6
+        fd = [(_smin(model, q + h * H[:, j]) - _smin(model, q - h * H[:, j])) / (2 * h) for j in range(model.n_eta)]
+        np.testing.assert_allclose(g, fd, atol=1e-7 * max(1.0, np.abs(fd).max()))
+
+
+def test_far_from_the_singularity_the_law_is_the_strict_priority(model):
+    ref = Reference(**CROSSING)
+    on = TaskPriorityKinematic(model, ref, k_sing=10.0, margin=0.1)
+    off = TaskPriorityKinematic(model, ref, k_sing=0.0)
+    q = np.array([0.0, 0.0, 0.0, -0.3, 0.6])
+    assert np.linalg.svd(model.task_jacobian(q), compute_uv=False).min() > 0.1
+    np.testing.assert_array_equal(on.velocity(q, 1.0), off.velocity(q, 1.0))
+
+
+def test_near_the_singularity_only_the_null_space_changes_and_the_barrier_holds(model):
+    ref = Reference(**CROSSING)
+    kw = {"epsilon": 1e-3, "lambda_max": 0.05}          # no damping: the primary task is exact
+    on = TaskPriorityKinematic(model, ref, k_sing=5.0, margin=0.1, **kw)
+    off = TaskPriorityKinematic(model, ref, k_sing=0.0, **kw)
+    q = np.array([0.0, 0.0, 0.0, -math.pi / 2 - 0.15, 0.6])
+    s = _smin(model, q)
+    assert 1e-3 < s < 0.1
+    H = model.constraint_basis(q)
+    h = 1e-6
+
+    def rate(eta):          # sigma_min_dot under eta, by a central difference
+        return (_smin(model, q + h * H @ eta) - _smin(model, q - h * H @ eta)) / (2 * h)
+    pushed = 0
+    for t in np.linspace(0.0, 10.0, 11):
+        e_on, e_off = on.velocity(q, t), off.velocity(q, t)
+        np.testing.assert_allclose(model.task_jacobian(q) @ (e_on - e_off), 0.0, atol=1e-10)
+        bound = -5.0 * (s - 0.1)
+        if rate(e_off) >= bound:           # the barrier holds by itself: nothing added
+            np.testing.assert_array_equal(e_on, e_off)
+        else:                              # made up, to the floor's share
+            g = np.zeros(model.n_eta)
+            U, sv, Vt = np.linalg.svd(model.task_jacobian(q), full_matrices=False)
+            smallest_singular_value_gradient(_stack(model, q), U, sv, np.ascontiguousarray(Vt.T), g)
+            N = np.eye(model.n_eta) - Vt.T @ Vt
+            a2 = float(g @ N @ g)
+            pushed += 1
+            assert rate(e_off) < rate(e_on) <= bound + 1e-6
+            assert rate(e_on) >= bound - (bound - rate(e_off)) * (1 - a2 / (a2 + 1e-2 * g @ g)) - 0.05 * 5.0 * 0.1
+    assert pushed > 0
+
+
+def _kinematic_run(model, kin, ref, t_final=30.0):
+    sol = solve_ivp(lambda t, q: model.constraint_basis(q) @ kin.velocity(q, t), (0, t_final), Q0,
+                    rtol=1e-8, atol=1e-10, dense_output=True, max_step=0.05)
+    ts = np.linspace(5.0, t_final, 501)
+    err = max(np.linalg.norm(model.ee_position(sol.sol(t)) - ref(t).ee) for t in ts)
+    smin = min(np.linalg.svd(model.task_jacobian(sol.sol(t)), compute_uv=False).min() for t in ts)
+    return err, smin
+
+
+def test_the_kinematic_level_crosses_no_singularity_where_the_heading_would_drag_it(model):
+    """Following the heading alone drives the arm across the heading (error of order 1e-3 m
+    from the damping); with the barrier the task stays conditioned and exact."""
+    ref = Reference(**CROSSING)
+    err0, smin0 = _kinematic_run(model, TaskPriorityKinematic(model, ref, k_sing=0.0), ref)
+    err1, smin1 = _kinematic_run(model, TaskPriorityKinematic(model, ref), ref)
+    assert smin0 < defaults.EPSILON / 2 and err0 > 1e-3
+    assert smin1 >= defaults.EPSILON and err1 < 1e-6
+
+
+def test_improved_gains_follow_the_rule(model):
+    ref = Reference(**CROSSING)
+    kin = TaskPriorityKinematic(model, ref)
+    g = defaults.improved_gains(model, kin, Q0, 30.0, parameter_set="thesis6")
+    Mb = model.reduced_dynamics(Q0, np.zeros(model.n_eta))[0]
+    np.testing.assert_allclose(g["K1"], defaults.VELOCITY_BANDWIDTH * Mb, rtol=1e-12)
+    lam = np.linalg.eigvalsh(g["Gamma"])
+    assert lam.min() > 0 and lam.max() / lam.min() <= 1.01e3        # SPD, with the floor
+    assert g["ramp"] == defaults.RAMP_MIN                            # no limits
+    # a limit the unramped start would exceed lengthens the soft start, inversely to the limit
+    hi = defaults.improved_gains(model, kin, Q0, 30.0, parameter_set="thesis6", saturation=1e-3)["ramp"]
+    lo = defaults.improved_gains(model, kin, Q0, 30.0, parameter_set="thesis6", saturation=2e-3)["ramp"]
+    assert hi > defaults.RAMP_MIN and hi == pytest.approx(2 * lo)
+    with pytest.raises(ValueError, match="q0: expected 5 numbers, got 4"):
+        defaults.improved_gains(model, kin, Q0[:4], 30.0)
+
+
+def test_a_scenario_without_an_improved_table_gets_the_derived_gains_and_a_table_overrides():
+    base = load_scenario("case1-z1", {"improved": None})
+    plant, ctrl, _ref, kw = base.build("improved")
+    assert isinstance(ctrl.kinematic, TaskPriorityKinematic)
+    Mb = ctrl.model.reduced_dynamics(kw["q0"], np.zeros(plant.n_eta))[0]
+    np.testing.assert_allclose(ctrl.K1, defaults.VELOCITY_BANDWIDTH * Mb, rtol=1e-12)
+    np.testing.assert_array_equal(ctrl.initial_state(), 0.0)
+    _, tuned, _, _ = load_scenario("case1-z1").build("improved")
+    np.testing.assert_array_equal(tuned.K1, 500.0 * np.eye(plant.n_eta))
+    assert tuned.kinematic.ramp == 0.5
