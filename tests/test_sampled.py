@@ -99,3 +99,14 @@ def test_a_diverging_sampled_loop_stops_and_keeps_its_samples(case1):
     r = simulate(plant, ctrl, ref, t_final=5.0, dt=0.01, control_rate=50, **kw)
     assert r.status == "diverged" and r.message.startswith("diverged at t = ")
     assert 1 < r.t.size < 501 and np.all(np.isfinite(r.q))
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(t_final=100.0, control_rate=1e6), "control_rate, t_final: 1e+08 control periods, at most 10,000,000"),
+    (dict(t_final=10.0, control_rate=1e5, delay=2.0), "delay: 2e+05 control periods, at most 100,000"),
+])
+def test_runs_too_long_to_sample_are_refused_before_they_start(case1, kwargs, words):
+    plant, ctrl, ref, kw = case1
+    with pytest.raises(ValueError) as err:
+        simulate(plant, ctrl, ref, dt=1.0, **kw, **kwargs)
+    assert words in str(err.value)
