@@ -66,6 +66,7 @@ import copy
 import dataclasses
 import datetime
 import hashlib
+import importlib.util
 import json
 import os
 import random
@@ -246,6 +247,15 @@ class _Gen:
         rfile = copy.deepcopy(self.bases["case1"])
         rfile["robot"] = {"file": "robot.toml"}
         self.bases["case1+file"] = rfile
+        # a sampled controller, and the MuJoCo plant (both short: 2 s)
+        smp = copy.deepcopy(self.bases["case1"])
+        smp["sim"] = {**smp["sim"], "t_final": 2.0, "control_rate": 1000.0, "delay": 0.002}
+        self.bases["case1+sampled"] = smp
+        mj = copy.deepcopy(self.bases["case1"])
+        mj["sim"] = {**mj["sim"], "t_final": 2.0}
+        mj["plant"] = {"engine": "mujoco", "friction": 0.8, "timestep": 0.001, "noslip_iterations": 2,
+                       "caster_clearance": 1e-4, "wheel_inertia": 0.4}
+        self.bases["case1+mj"] = mj
 
     # -- helpers
     def scn(self, base: str, *, improved: bool = False) -> dict:
@@ -316,6 +326,9 @@ _KINDS = {
     "disturbance.torque": "expr_list", "disturbance.torque[]": "expr",
     "noise.q_std": "nonneg", "noise.eta_std": "nonneg", "noise.bandwidth": "pos", "noise.seed": "seed",
     "actuators.saturation": "pos",
+    "sim.control_rate": "pos", "sim.delay": "nonneg",
+    "plant.engine": "enum", "plant.friction": "nonneg", "plant.timestep": "pos", "plant.noslip_iterations": "seed",
+    "plant.caster_clearance": "nonneg", "plant.wheel_inertia": "pos",
     "improved.K": "nonneg", "improved.K_theta": "nonneg", "improved.w_speed": "nonneg",
     "improved.w_heading": "nonneg", "improved.w_yaw": "nonneg", "improved.epsilon": "nonneg",
     "improved.lambda_max": "nonneg", "improved.ramp": "nonneg", "improved.K1": "gain", "improved.Gamma": "gain",
@@ -606,7 +619,9 @@ def _shapes(g: _Gen) -> None:
 # ------------------------------------------------------------------ family: values
 def _values(g: _Gen) -> None:
     cands = []
-    for base in ("case1", "case1-z1", "case2", "case3", "mbc", "robust", "case1+act"):
+    for base in ("case1", "case1-z1", "case2", "case3", "mbc", "robust", "case1+act", "case1+sampled", "case1+mj"):
+        if base == "case1+mj" and importlib.util.find_spec("mujoco") is None:
+            continue
         for path in _leaves(g.bases[base]):
             kind = _kind(path)
             if kind is None or kind not in _VALUE_TABLE:
@@ -623,6 +638,15 @@ def _values(g: _Gen) -> None:
                 cands.append((base, path, mname, value, expect))
     must = [("case1", "sim.t_final", "1e6 with dt = 0.01", 1e6, "error", ("t_final", "dt")),
             ("case3", "sim.t_final", "1e308", 1e308, "error", ()),
+            ("case1+sampled", "sim.control_rate", "1e308", 1e308, "error", ("control_rate",)),
+            ("case1+sampled", "sim.control_rate", "1e-300", 1e-300, "either", ()),
+            ("case1+sampled", "sim.delay", "1.5 periods", 0.0015, "error", ("delay",)),
+            ("case1+sampled", "sim.delay", "1e308", 1e308, "error", ("delay",)),
+            ("case1", "sim.delay", "without a rate", 0.01, "error", ("delay",)),
+            ("case1+mj", "sim.control_rate", "300 Hz on 1 ms steps", 300.0, "error", ("control_rate",)),
+            ("case1+mj", "plant.timestep", "1e-300", 1e-300, "error", ("timestep",)),
+            ("case1+mj", "plant.friction", "0", 0.0, "either", ()),
+            ("case1", "plant.friction", "on the ODE plant", 0.5, "error", ("friction",)),
             ("case1", "sim.dt", "1e-300", 1e-300, "error", ("dt", "t_final")),
             ("case1", "sim.dt", "1.0 > t_final", 1.0, "error", ()),
             ("case1", "initial.q[0]", "1e7", 1e7, "either", ()),

@@ -81,7 +81,8 @@ def test_python_and_compiled_paths_agree(case1):
 @pytest.mark.parametrize("kwargs, words", [
     (dict(control_rate=-5), "control_rate: expected a rate in (0, 1e6] Hz, got -5"),
     (dict(control_rate="fast"), "control_rate: expected a rate in Hz, got 'fast'"),
-    (dict(control_rate=100, delay=0.015), "delay: expected a whole multiple of 0.01 s, got 0.015 s"),
+    (dict(control_rate=100, delay=0.015),
+     "delay: expected a whole multiple of the control period 1 / control_rate = 0.01 s, got 0.015 s"),
     (dict(delay=0.01), "delay: a measurement delay needs a sampled controller"),
     (dict(control_rate=100, delay=-1.0), "delay: expected a number of seconds >= 0, got -1.0"),
 ])

@@ -77,7 +77,7 @@ def u_size(ne: int, nz: int, nzeta: int) -> int:
     return 3 * ne + nz + 2 * nzeta
 
 
-def period_steps(span: float, step: float, name: str) -> int:
+def period_steps(span: float, step: float, name: str, what: str = "") -> int:
     """``span / step`` as a whole number of steps, or ValueError naming ``name``.
 
     Parameters
@@ -86,6 +86,8 @@ def period_steps(span: float, step: float, name: str) -> int:
         Seconds.
     name : str
         What ``span`` is, for the message.
+    what : str
+        What ``step`` is, for the message.
 
     Returns
     -------
@@ -94,7 +96,8 @@ def period_steps(span: float, step: float, name: str) -> int:
     n = span / step
     k = int(round(n))
     if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
-        raise ValueError(f"{name}: expected a whole multiple of {step:.6g} s, got {span:.6g} s ({n:.6g} steps)")
+        of = f"{what} = {step:.6g} s" if what else f"{step:.6g} s"
+        raise ValueError(f"{name}: expected a whole multiple of {of}, got {span:.6g} s ({n:.6g} steps)")
     return k
 
 
@@ -465,7 +468,7 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
     model = plant.model if engine else plant
     ne = model.n_eta
     period = 1.0 / control_rate
-    delay_steps = 0 if delay == 0 else period_steps(delay, period, "delay")
+    delay_steps = 0 if delay == 0 else period_steps(delay, period, "delay", "the control period 1 / control_rate")
     n = a["n_samples"]
     grid = np.linspace(0.0, (n - 1) * a["dt"], n)
     if engine:

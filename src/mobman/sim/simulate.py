@@ -387,13 +387,13 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
                             atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params,
                             bound=bound, max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step,
                             metadata=metadata, progress=progress, effects=effects)
+        if engine is not None and a["t_final"] / plant.timestep > MAX_PERIODS:
+            raise ValueError(f"t_final: {a['t_final'] / plant.timestep:.3g} steps of the {engine} plant, at most "
+                             f"{MAX_PERIODS:,} (shorten t_final or raise its timestep)")
         periods = a["t_final"] * rate
         if periods > MAX_PERIODS:
             raise ValueError(f"control_rate, t_final: {periods:.3g} control periods, at most {MAX_PERIODS:,} "
                              "(lower the rate or shorten t_final)")
-        if engine is not None and a["t_final"] / plant.timestep > MAX_PERIODS:
-            raise ValueError(f"t_final: {a['t_final'] / plant.timestep:.3g} steps of the {engine} plant, at most "
-                             f"{MAX_PERIODS:,} (shorten t_final or raise its timestep)")
         if delay_ * rate > MAX_DELAY_PERIODS:
             raise ValueError(f"delay: {delay_ * rate:.3g} control periods, at most {MAX_DELAY_PERIODS:,}")
         if max_nfev is None:   # RK4 on the periods (or engine steps), not on the output grid
