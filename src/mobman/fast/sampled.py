@@ -72,24 +72,30 @@ class CompiledOdePlant:
 
     @property
     def evaluations(self) -> int:
+        """Right-hand-side evaluations so far."""
         return int(self.info[0])
 
     def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None:
+        """Put the plant at (q0, eta0) (standing on the ground, for an engine); evaluations from 0."""
         self._seg[0, :self.nq + self.ne] = np.concatenate([q0, eta0])
         self._seg[0, self.nq + self.ne:] = 0.0
 
     def reading(self) -> np.ndarray:
+        """What the sensors read now, [q, eta] (the controller's measurement before noise)."""
         return self._seg[0, :self.nq + self.ne]
 
     state = reading
 
     def hold(self, tau: np.ndarray) -> None:
+        """Hold the actuator torques tau (n_eta,) until the next call."""
         self.W[self._hold] = tau
 
     def record(self, k: int) -> None:
+        """Record what the plant keeps beyond its state for output sample k (nothing here)."""
         pass
 
     def advance(self, t0: float, t1: float) -> None:
+        """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
         from mobman.fast import _stop_message
         from mobman.sim.sampled import PlantStop
         from mobman.status import Diverged
@@ -137,7 +143,7 @@ def sampled_parts(model: Any, controller: Any, reference: Any, a: dict, *, effec
 
     from mobman.fast import get_loop
 
-    def no(reason: str):
+    def no(reason: str) -> None:
         if require:
             raise ValueError(f"fast path: {reason}")
         return None

@@ -281,14 +281,17 @@ class MujocoPlant:
         return big
 
     def reading(self) -> np.ndarray:
+        """What the sensors read now, [q, eta] (the controller's measurement before noise)."""
         return self._x
 
     state = reading
 
     def hold(self, tau: np.ndarray) -> None:
+        """Hold the actuator torques tau (n_eta,) until the next call."""
         self._tau = tau
 
     def advance(self, t0: float, t1: float) -> None:
+        """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
         n = int(round((t1 - t0) / self.timestep))
         d = self.d
         d.ctrl[:] = self._tau if self._dist is None else self._tau + self._dist(t0)    # copied: held
@@ -306,6 +309,7 @@ class MujocoPlant:
             raise Diverged(t1, what)
 
     def record(self, k: int) -> None:
+        """Record output sample k: tilt, slip, constraint violation, wheel loads, the site ee, base velocity."""
         mj, m, d = self._mj, self.m, self.d
         rows = self._rows
         b, v = self._qb, self._vb

@@ -59,17 +59,23 @@ class SampledPlant(Protocol):
     ne: int
     evaluations: int
 
-    def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None: ...
+    def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None:
+        """Put the plant at (q0, eta0) (standing on the ground, for an engine); evaluations from 0."""
 
-    def reading(self) -> np.ndarray: ...
+    def reading(self) -> np.ndarray:
+        """What the sensors read now, [q, eta] (the controller's measurement before noise)."""
 
-    def hold(self, tau: np.ndarray) -> None: ...
+    def hold(self, tau: np.ndarray) -> None:
+        """Hold the actuator torques tau (n_eta,) until the next call."""
 
-    def advance(self, t0: float, t1: float) -> None: ...
+    def advance(self, t0: float, t1: float) -> None:
+        """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
 
-    def state(self) -> np.ndarray: ...
+    def state(self) -> np.ndarray:
+        """The plant's state now, [q, eta] (what the result records)."""
 
-    def record(self, k: int) -> None: ...
+    def record(self, k: int) -> None:
+        """Record what the plant keeps beyond its state for output sample k."""
 
 
 def u_size(ne: int, nz: int, nzeta: int) -> int:
@@ -135,18 +141,23 @@ class OdePlant:
         self._names = lambda i: state_name(i, self.nq, self.ne)
 
     def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None:
+        """Put the plant at (q0, eta0) (standing on the ground, for an engine); evaluations from 0."""
         self._x = np.concatenate([q0, eta0]).astype(float)
 
     def reading(self) -> np.ndarray:
+        """What the sensors read now, [q, eta] (the controller's measurement before noise)."""
         return self._x
 
     def state(self) -> np.ndarray:
+        """The plant's state now, [q, eta] (what the result records)."""
         return self._x
 
     def hold(self, tau: np.ndarray) -> None:
+        """Hold the actuator torques tau (n_eta,) until the next call."""
         self._tau = np.array(tau, dtype=float)
 
     def record(self, k: int) -> None:
+        """Record what the plant keeps beyond its state for output sample k (nothing here)."""
         pass
 
     def _f(self, t: float, x: np.ndarray) -> np.ndarray:
@@ -170,6 +181,7 @@ class OdePlant:
         return out
 
     def advance(self, t0: float, t1: float) -> None:
+        """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
         n = max(1, int(math.ceil((t1 - t0) / self.step * (1 - 1e-9))))
         h = (t1 - t0) / n
         x, t = self._x, t0
