@@ -124,3 +124,16 @@ def test_engine_arguments_are_checked():
         simulate(mj, ctrl, ref, control_rate=300, **run)
     with pytest.raises(ValueError, match="options: expected MjcfOptions or a table"):
         MujocoPlant(plant, options=3)
+
+
+def test_metadata_names_every_option_and_warnings_go_to_logging(caplog):
+    plant, *_ = load_scenario("case1").build()
+    a, b = MujocoPlant(plant), MujocoPlant(plant, options={"caster_clearance": 0.01})
+    assert a.describe() != b.describe() and b.describe()["caster_clearance"] == 0.01
+    assert a.describe()["min_wheel_inertia"] == pytest.approx(0.05 * 32.0 * 0.25)
+    import logging
+
+    with caplog.at_level(logging.WARNING, logger="mobman.plants.mujoco"):
+        a.d.qvel[:] = 1e30                       # an unstable step: MuJoCo warns
+        mujoco.mj_step(a.m, a.d)
+    assert any(r.getMessage().startswith("MuJoCo: ") for r in caplog.records)

@@ -234,9 +234,10 @@ def slip_metrics(result: SimResult) -> dict[str, Any]:
     dict
         ``longitudinal_max``, ``lateral_max``, ``longitudinal_rms``, ``lateral_rms`` (m/s,
         over both wheels), ``constraint_max``, ``constraint_rms`` (|A(q) q_dot|, m/s),
-        ``contact_loss_time`` (s of output samples with a wheel unloaded, times the output
-        step), ``roll_pitch_max`` (rad), each also ``..._after_1s`` for the ones after the
-        start-up transient.
+        ``contact_loss_time`` (s: output samples after t = 0 with a wheel unloaded, times the
+        output step; at t = 0 the robot is set on the ground, its contacts carry nothing yet),
+        ``roll_pitch_max`` (rad), each also ``..._after_1s`` for the ones after the start-up
+        transient.
     """
     t = np.asarray(result.t, dtype=float)
     ex = result.extras
@@ -256,7 +257,8 @@ def slip_metrics(result: SimResult) -> dict[str, Any]:
                 f"lateral_rms{tag}": _float_or_none(np.sqrt(np.mean(lat[mask] ** 2))),
                 f"constraint_max{tag}": _float_or_none(con[mask].max()),
                 f"constraint_rms{tag}": _float_or_none(np.sqrt(np.mean(con[mask] ** 2))),
-                f"contact_loss_time{tag}": float(np.count_nonzero((load[mask] <= 0).any(axis=1)) * dt),
+                f"contact_loss_time{tag}": float(np.count_nonzero((load[mask & (t > 0)] <= 0).any(axis=1))
+                                                 * dt),
                 f"roll_pitch_max{tag}": _float_or_none(np.abs(rp[mask]).max())}
 
     n = min(t.size, slip.shape[0])

@@ -34,6 +34,8 @@ floor), so that the ideal plant of a comparison is the same robot.
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import math
 from typing import Any, Mapping
 
@@ -75,7 +77,16 @@ def _mujoco():
     except ImportError:
         raise ValueError("plant engine 'mujoco': the mujoco package is not installed "
                          "(pip install \"mobman[mujoco]\")") from None
+    if getattr(mujoco, "set_mju_user_warning", None) is not None and not _ROUTED[0]:
+        # MuJoCo's warnings (an unstable step, ...) to logging, not to stderr and ./MUJOCO_LOG.TXT:
+        # the run's status and message already say what happened
+        mujoco.set_mju_user_warning(lambda text: log.warning("MuJoCo: %s", str(text).strip()))
+        _ROUTED[0] = True
     return mujoco
+
+
+_ROUTED = [False]
+log = logging.getLogger(__name__)
 
 
 @njit(cache=True)
@@ -238,11 +249,10 @@ class MujocoPlant:
 
     # ------------------------------------------------------------------ the plant interface
     def describe(self) -> dict:
-        """JSON-ready description: the engine, its version and the MJCF options."""
-        o = self.options
-        return {"engine": "mujoco", "version": self._mj.__version__, "friction": list(o.friction), "cone": o.cone,
-                "timestep": o.timestep, "noslip_iterations": o.noslip_iterations, "solref": list(o.solref),
-                "solimp": list(o.solimp), "integrator": o.integrator, "wheel_shape": o.wheel_shape,
+        """JSON-ready description: the engine, its version, every MJCF option (as resolved) and the
+        wheel spin inertia of the plant's robot."""
+        opts = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self.options).items()}
+        return {"engine": "mujoco", "version": self._mj.__version__, **opts,
                 "wheel_inertia": float(self.robot.base.wheel_inertia)}
 
     def set_disturbance(self, disturbance: Any) -> None:
