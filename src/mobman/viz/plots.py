@@ -313,6 +313,9 @@ def _fig_torques(result: SimResult) -> Figure:
 
 def _fig_p_hat(result: SimResult) -> Figure:
     p = np.asarray(result.p_hat, dtype=float)
+    known = (result.metadata or {}).get("parameter_names")
+    if isinstance(known, (list, tuple)) and 0 < len(known) < p.shape[1]:
+        p = p[:, :len(known)]   # the estimates; the rest of the controller's state (filters, gains) is not drawn
     n = p.shape[1]
     names = _names(result.metadata or {}, "parameter_names", [f"p{j + 1}" for j in range(n)])
     # plain text: parameter names such as "m_b" or "Ixx1" are not mathtext
