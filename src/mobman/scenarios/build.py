@@ -183,7 +183,6 @@ def build_improved(cfg: ScenarioConfig, source: str):
         Content that does not fit the robot, naming the field.
     """
     from mobman.control import AdaptiveController, KnownParameterController
-    from mobman.control.defaults import improved_gains
     from mobman.control.priority import TaskPriorityKinematic
     from mobman.model import Model
 
@@ -219,9 +218,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
         if K1 is None or (Gamma is None and imp.torque != "known") or imp.ramp is None:
             # what the table leaves out comes from the robot, the reference and the actuator limits
             eff = kwargs.get("effects")
-            derived = improved_gains(ctrl_model, kin, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
-                                     parameter_set=imp.parameter_set,
-                                     saturation=None if eff is None else eff.saturation)
+            derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
+                                     imp.parameter_set, None if eff is None else eff.saturation)
             K1 = derived["K1"] if K1 is None else K1
             Gamma = derived["Gamma"] if Gamma is None else Gamma
             if imp.ramp is None:
@@ -236,6 +234,27 @@ def build_improved(cfg: ScenarioConfig, source: str):
                                       dead_zone=imp.dead_zone, bounds=imp.bounds, adaptation=imp.adaptation,
                                       composite_gain=imp.composite_gain, filter_bandwidth=imp.filter_bandwidth)
     return plant, ctrl, reference, kwargs
+
+
+_GAINS: dict = {}
+
+
+def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str, saturation) -> dict:
+    """:func:`mobman.control.defaults.improved_gains`, computed once per process for each set of
+    what it depends on (a sweep builds the same run again and again)."""
+    import json
+
+    from mobman.control.defaults import improved_gains
+
+    sat = None if saturation is None else np.asarray(saturation, dtype=float).tobytes()
+    key = (model.key, np.asarray(model.parameter_vector(), float).tobytes(),
+           json.dumps(reference.to_dict(), sort_keys=True, default=str), np.asarray(q0, float).tobytes(),
+           float(t_final), json.dumps(kin.describe(), sort_keys=True, default=str), parameter_set, sat)
+    if key not in _GAINS:
+        if len(_GAINS) > 256:
+            _GAINS.clear()
+        _GAINS[key] = improved_gains(model, kin, q0, t_final, parameter_set=parameter_set, saturation=saturation)
+    return {k: np.array(v, copy=True) if isinstance(v, np.ndarray) else v for k, v in _GAINS[key].items()}
 
 
 @contextlib.contextmanager
