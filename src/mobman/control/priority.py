@@ -15,7 +15,8 @@ below it; Nakamura-Hanafusa, Chiaverini), N1 = I - V1 V1^T the exact null-space 
 The secondary task respects the rolling constraint: the desired base velocity
 (x_dot_d, y_dot_d) becomes a heading theta_d = atan2(y_dot_d, x_dot_d) and a speed
 |(x_dot_d, y_dot_d)|; its rows are the base's forward speed v (weight ``w_speed``), its
-turn rate omega commanded as theta_d_dot + K_theta wrap(theta_d - theta_b) (``w_heading``),
+turn rate omega commanded as theta_d_dot + K_theta f(wrap(theta_d - theta_b)) (``w_heading``; f the
+identity up to 2 rad, fading to 0 at +-pi),
 and the arm's world yaw rate theta_b_dot + theta_1_dot commanded to zero (``w_yaw``) so that
 turning the base does not swing the end effector. An optional tertiary objective
 (manipulability or joint-limit distance, gradient projection) uses what freedom is left.
@@ -53,6 +54,37 @@ BARRIER_FLOOR = 1e-2
 """BARRIER_FLOOR |g|^2 is added to |N1 g|^2 (g = grad sigma_min), so that where the null space
 can hardly raise sigma_min (the arm straight up under an end-effector height row) the push
 stays bounded; where it can, at least 99 % of the shortfall is made up."""
+
+
+HEADING_LINEAR = 2.0
+"""Heading errors up to this (rad) are fed back as they are; beyond it the feedback fades
+smoothly to zero at +-pi (see :func:`heading_error_shape`)."""
+
+
+@njit(cache=True, inline="always")
+def heading_error_shape(d: float) -> float:
+    """The heading error fed back, a C1 function of the wrapped error d in [-pi, pi).
+
+    d itself for |d| <= HEADING_LINEAR; beyond, a cubic that falls to 0 at +-pi with a
+    continuous slope, so the command does not jump where the wrapped error passes +-pi (a
+    heading that the singularity barrier holds off its reference may fall that far behind).
+
+    Parameters
+    ----------
+    d : float
+
+    Returns
+    -------
+    float
+    """
+    a = HEADING_LINEAR
+    x = abs(d)
+    if x <= a:
+        return d
+    u = (math.pi - x) / (math.pi - a)
+    c = math.pi / a
+    h = u + c * u * u - c * u * u * u
+    return math.copysign(a * h, d)
 
 
 def pinv_work_size(m: int, n: int) -> int:
@@ -331,7 +363,7 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
             th_d = math.atan2(bv1, bv0)
             th_d_dot = (bv0 * ba1 - bv1 * ba0) / speed2
             dth = (th_d - q[2] + math.pi) % (2 * math.pi) - math.pi
-            omega = th_d_dot + K_theta * dth
+            omega = th_d_dot + K_theta * heading_error_shape(dth)
             v_d = speed * math.cos(dth)
     nu2[0] = v_d * w[0]
     nu2[1] = omega * w[1]
@@ -383,7 +415,7 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         matvec(proj, grad, v1)
         for i in range(n):
             eta[i] += k_objective * v1[i]
-    if k_sing > 0.0 and margin > 0.0 and sig < 2.0 * margin:
+    if k_sing > 0.0 and margin > 0.0:
         # the barrier sigma_min_dot >= -k_sing (sigma_min - margin): where the command so far
         # falls short of it, add the least null-space motion that makes it up
         matvec(N1, gs, v1)
