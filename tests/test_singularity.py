@@ -140,3 +140,18 @@ def test_a_scenario_without_an_improved_table_gets_the_derived_gains_and_a_table
     _, tuned, _, _ = load_scenario("case1-z1").build("improved")
     np.testing.assert_array_equal(tuned.K1, 500.0 * np.eye(plant.n_eta))
     assert tuned.kinematic.ramp == 0.5
+
+
+def test_heading_error_shape_is_the_error_up_to_2_rad_and_c1_through_pi():
+    from mobman.control.priority import HEADING_LINEAR, heading_error_shape
+
+    x = np.linspace(-np.pi, np.pi, 40001)
+    y = np.array([heading_error_shape(v) for v in x])
+    small = np.abs(x) <= HEADING_LINEAR
+    np.testing.assert_array_equal(y[small], x[small])
+    np.testing.assert_allclose(y, -y[::-1], atol=1e-12)                 # odd
+    assert abs(heading_error_shape(np.pi)) < 1e-12                      # periodic: f(pi) = f(-pi) = 0
+    slope = np.diff(y) / np.diff(x)
+    assert np.abs(np.diff(slope)).max() < 1e-2                          # no jump in the slope
+    inner = ~small & (np.abs(x) < np.pi - 1e-9)
+    assert np.all(np.sign(y[inner]) == np.sign(x[inner]))               # still turns the right way
