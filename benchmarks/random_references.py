@@ -76,14 +76,14 @@ def run(out: Path, paths: list[Path], part: tuple[int, int]) -> None:
         for i, p in enumerate(paths):
             if i % mm != k:
                 continue
-                folder = out / "sweeps" / p.stem / name
-                t0 = time.perf_counter()
-                spec = SweepSpec(str(p), controller=controller, grid=[Axis("actuators.saturation", LIMITS)],
-                                 overrides=ov)
-                run_sweep(spec, folder, executor="serial", quiet=True, figures=False, table_format="csv")
-                sat = time_at_limit(p, controller, ov, LIMITS[1])
-                (folder / "saturation.json").write_text(json.dumps({"time_at_limit": sat[0], "peak": sat[1]}))
-                print(f"{p.stem} {name} {time.perf_counter() - t0:.1f} s", flush=True)
+            folder = out / "sweeps" / p.stem / name
+            t0 = time.perf_counter()
+            spec = SweepSpec(str(p), controller=controller, grid=[Axis("actuators.saturation", LIMITS)],
+                             overrides=ov)
+            run_sweep(spec, folder, executor="serial", quiet=True, figures=False, table_format="csv")
+            sat = time_at_limit(p, controller, ov, LIMITS[1])
+            (folder / "saturation.json").write_text(json.dumps({"time_at_limit": sat[0], "peak": sat[1]}))
+            print(f"{p.stem} {name} {time.perf_counter() - t0:.1f} s", flush=True)
 
 
 def report(out: Path) -> str:
