@@ -111,3 +111,24 @@ def test_runs_too_long_to_sample_are_refused_before_they_start(case1, kwargs, wo
     with pytest.raises(ValueError) as err:
         simulate(plant, ctrl, ref, dt=1.0, **kw, **kwargs)
     assert words in str(err.value)
+
+
+def test_a_sampled_run_after_a_continuous_one_runs_the_cached_code(case1):
+    """The sampled part of a loop already loaded for continuous runs is compiled in a child
+    process too (fast.loopgen.load_loop), so a sampled run is the same whether the process ran
+    the loop continuously first or not: here against a fresh process's run."""
+    import json
+    import subprocess
+    import sys
+
+    plant, ctrl, ref, kw = case1
+    simulate(plant, ctrl, ref, t_final=0.05, **kw)                      # continuous first
+    r = simulate(plant, ctrl, ref, t_final=0.5, dt=0.01, control_rate=1000, **kw)
+    code = ("import json; from mobman.scenarios import load_scenario; from mobman.sim import simulate; "
+            "p, c, f, k = load_scenario('case1').build(); "
+            "r = simulate(p, c, f, q0=k['q0'], eta0=k['eta0'], t_final=0.5, dt=0.01, control_rate=1000); "
+            "print(json.dumps([r.q.tolist(), r.p_hat.tolist(), r.metadata['backend']]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    q, p_hat, backend = json.loads(out.strip().splitlines()[-1])
+    assert backend == r.metadata["backend"] == "fast"
+    assert np.array_equal(np.array(q), r.q) and np.array_equal(np.array(p_hat), r.p_hat)

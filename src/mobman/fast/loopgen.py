@@ -344,9 +344,13 @@ def load_loop(plan: Plan, part: str = "continuous"):
     key = plan.key
     with _LOCK:
         mod = _LOADED.get(key)
-        if mod is not None:
-            return mod
         path = fast_cache_dir() / f"loop_{key}" / "loop.py"
+        if mod is not None:
+            if part not in mod._mobman_parts:   # loaded for the other part: this one's code from a child too
+                if not _cfuncs_cached(path, part) and _child_can_compile(plan):
+                    compile_in_child(path, mod.__name__, part)
+                mod._mobman_parts.add(part)
+            return mod
         if not path.exists():
             t0 = time.perf_counter()
             from mobman.fast.glue import generate_source
@@ -361,6 +365,7 @@ def load_loop(plan: Plan, part: str = "continuous"):
 
                 atomic_write_text(path, generate_source(plan))
         mod = codegen.load_module(path, name)
+        mod._mobman_parts = {part}
         _LOADED[key] = mod
         return mod
 
