@@ -1,4 +1,4 @@
-"""Robot description: a differential-drive base carrying a serial arm of revolute joints.
+"""Robot description: a differential-drive base carrying a serial arm of revolute and prismatic joints.
 
 The description is pure data: frozen, keyword-only dataclasses that validate
 themselves at construction and report every problem at once, naming the field.
@@ -9,8 +9,9 @@ Frames
 The base frame has its origin at the midpoint of the wheel axle, x forward,
 z up; the wheels sit at y = +-D. Each link frame is obtained from its parent's
 frame by the fixed joint origin (``origin_xyz``, ``origin_rpy``: translation,
-then roll-pitch-yaw as in URDF) followed by a rotation of the joint angle about
-``axis``. The first link's parent is the mount frame, itself placed on the base
+then roll-pitch-yaw as in URDF) followed by the joint's motion along ``axis``: a
+rotation by the joint angle (``joint = "revolute"``) or a translation by the joint
+displacement (``joint = "prismatic"``), as in URDF. The first link's parent is the mount frame, itself placed on the base
 frame by ``mount_xyz`` and ``mount_rpy``.
 """
 
@@ -33,8 +34,11 @@ Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
 
 
+JOINT_TYPES = ("revolute", "prismatic")
+"""The joint types of an arm link."""
+
 MAX_LINKS = 12
-"""Most arm links a robot may have (the symbolic derivation grows steeply with the chain)."""
+"""Most arm links a robot may have."""
 
 _MAX_MAGNITUDE = 1e9
 """Largest magnitude of any number in a robot description (SI units)."""
@@ -194,7 +198,7 @@ class DiffDriveBase:
 
 @dataclass(frozen=True, kw_only=True)
 class Link:
-    """One arm link with the revolute joint that drives it.
+    """One arm link with the joint that drives it.
 
     Parameters
     ----------
@@ -211,6 +215,9 @@ class Link:
         Joint origin in the parent frame: translation (m), then roll-pitch-yaw (rad).
     axis : tuple of 3 float
         Joint axis in the joint frame; normalized on construction.
+    joint : {"revolute", "prismatic"}
+        The joint's type: a rotation about ``axis`` by q_i (rad) or a translation along it
+        by q_i (m).
     """
 
     name: str
@@ -220,6 +227,7 @@ class Link:
     origin_xyz: Vec3 = (0.0, 0.0, 0.0)
     origin_rpy: Vec3 = (0.0, 0.0, 0.0)
     axis: Vec3 = (0.0, 0.0, 1.0)
+    joint: str = "revolute"
 
     def __post_init__(self) -> None:
         errors: list[str] = []
@@ -244,6 +252,8 @@ class Link:
         elif abs(norm - 1.0) > 1e-15:
             axis = tuple(float(a / norm) for a in axis)  # type: ignore[assignment]
         s(self, "axis", axis)
+        if self.joint not in JOINT_TYPES:
+            errors.append(f"{prefix}joint: expected one of {', '.join(JOINT_TYPES)}, got {self.joint!r:.60}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -49,8 +49,8 @@ _LOCK = threading.Lock()
 _LOADED: dict[str, Any] = {}
 
 #: The modules whose source the compiled loops contain (the laws, the model pieces, the glue).
-_SOURCES = ("mobman.fast.glue", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.rnea", "mobman.fast.loopgen",
-            "mobman.fast.kernels", "mobman.model.derive", "mobman.linalg", "mobman.status",
+_SOURCES = ("mobman.fast.glue", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.loopgen",
+            "mobman.fast.kernels", "mobman.model.derive", "mobman.model.dynamics", "mobman.model.codegen", "mobman.linalg", "mobman.status",
             "mobman.control.kinematic", "mobman.control.priority", "mobman.control.adaptive",
             "mobman.control.computed_torque", "mobman.sim.effects", "mobman.plants.ode")
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import symengine as se
 
-from mobman.fast.rnea import Chain
+from mobman.model.dynamics import Chain
 from mobman.model.derive import SymbolicModel
 
 __all__ = ["Block", "dyn_block", "invdyn_block", "reg_block", "kin_block", "ee_block", "basis_block",
@@ -127,43 +127,23 @@ def _reduce(sm: SymbolicModel, tq: list, a: list | None, iw) -> list:
     return out
 
 
-def _christoffel_passes(ch: Chain, sm: SymbolicModel, zq, uq):
-    """Forward passes of M uq + G (gravity) and of c(qd +- zq), for C(q, qd) zq by polarization."""
-    nq = sm.nq
-    z = [_zero()] * nq
-    g = ch.gravity_value()
-    acc = ch.forward(z, uq, g)
-    plus = ch.forward([sm.qd[k] + zq[k] for k in range(nq)], z, _zero())
-    minus = ch.forward([sm.qd[k] - zq[k] for k in range(nq)], z, _zero())
-    return acc, plus, minus
-
-
-def _invdyn_q(ch: Chain, passes, bodies) -> list:
-    """M uq + C(q, qd) zq + G (generalized forces) for the bodies' parameters."""
-    acc, plus, minus = passes
-    t0 = ch.backward(acc, bodies)
-    tp = ch.backward(plus, bodies)
-    tm = ch.backward(minus, bodies)
-    return [t0[k] + (tp[k] - tm[k]) / 4 for k in range(len(t0))]
-
-
 def dyn_block(sm: SymbolicModel, sub: dict) -> Block:
     """Inputs q, e, p; outputs Mb (n_eta, n_eta) = Mbar and bias (n_eta,) = Cbar eta + Gbar.
 
-    bias = H^T (M H_dot eta + c(q, H eta) + G), one Newton-Euler pass; M column by column.
+    bias = H^T (M H_dot eta + c(q, H eta) + G), one Newton-Euler pass; M by composite rigid
+    bodies.
     """
     nq, ne = sm.nq, sm.n_eta
     defs, _, _ = _velocity_defs(sm, None, None)
     p = sm.p
-    ch = Chain(sm, defs)
-    bodies = ch.bodies(p, "P")
-    Mq = ch.mass_matrix(bodies)
+    ch = Chain(sm, defs, "f_")
+    Mq = ch.mass_matrix(p)
     mq = {}
     for i in range(nq):
         for j in range(i, nq):
             mq[i, j] = mq[j, i] = ch.scalar(f"Mq{i}_{j}", Mq[i][j])
     uq = [ch.scalar(f"uq{k}", sum((sm.H_dot[k, j] * sm.eta[j] for j in range(ne)), _zero())) for k in range(nq)]
-    tq = ch.rnea(sm.qd, uq, ch.gravity_value(), bodies)
+    tq = ch.invdyn(p, uq, sm.qd, sm.qd, ch_gravity(sm))
     tqs = [ch.scalar(f"tq{k}", tq[k]) for k in range(nq)]
     bias = [sum((sm.H[k, i] * tqs[k] for k in range(nq)), _zero()) for i in range(ne)]
     hw = sm.Hw
@@ -185,14 +165,24 @@ def dyn_block(sm: SymbolicModel, sub: dict) -> Block:
                   [("Mb", (ne, ne), mbar), ("bias", (ne,), bias)], sub)
 
 
+def ch_gravity(sm: SymbolicModel):
+    """g as a symengine number."""
+    from mobman.model.derive import _num
+
+    return _num(sm.robot.gravity)
+
+
 def invdyn_block(sm: SymbolicModel, sub: dict) -> Block:
-    """Inputs q, e, v, a, p; output out (n_eta,) = Mbar(q) a + Cbar(q, e) v + Gbar(q)."""
+    """Inputs q, e, v, a, p; output out (n_eta,) = Mbar(q) a + Cbar(q, e) v + Gbar(q).
+
+    One symmetrised Newton-Euler pass: M uq + C(q, qd) zq + G with qd = H e, zq = H v,
+    uq = H a + H_dot v.
+    """
     ne = sm.n_eta
     v, a = _syms("va", ne), _syms("aa", ne)
     defs, zq, uq = _velocity_defs(sm, v, a)
-    ch = Chain(sm, defs)
-    passes = _christoffel_passes(ch, sm, zq, uq)
-    tq = _invdyn_q(ch, passes, ch.bodies(sm.p, "P"))
+    ch = Chain(sm, defs, "f_")
+    tq = ch.invdyn(sm.p, uq, sm.qd, zq, ch_gravity(sm))
     tqs = [ch.scalar(f"tq{k}", tq[k]) for k in range(sm.nq)]
     out = _reduce(sm, tqs, a, sm.p[4])
     return _block(sm, {"q": sm.q, "e": sm.eta, "v": v, "a": a, "p": sm.p}, defs, [("out", (ne,), out)], sub)
@@ -202,7 +192,7 @@ def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
     """Inputs q, e, er, erd; output Y (n_eta, n_set): the regressor in a parameter set, Y_std Pi.
 
     Column j is the inverse dynamics Mbar erd + Cbar(q, e) er + Gbar of the parameters
-    Pi[:, j] (the dynamics are linear in the parameters); the forward passes are shared.
+    Pi[:, j] (the dynamics are linear in the parameters); the forward pass is shared.
     """
     from mobman.model.derive import _num
 
@@ -211,12 +201,12 @@ def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
     n_set = Pi.shape[1]
     er, erd = _syms("va", ne), _syms("aa", ne)
     defs, zq, uq = _velocity_defs(sm, er, erd)
-    ch = Chain(sm, defs)
-    passes = _christoffel_passes(ch, sm, zq, uq)
+    ch = Chain(sm, defs, "f_")
+    kin = ch.forward(uq, sm.qd, zq, ch_gravity(sm))
     cols = []
     for j in range(n_set):
         pj = [_num(Pi[k, j]) for k in range(sm.n_p)]
-        tq = _invdyn_q(ch, passes, ch.bodies(pj, f"S{j}_"))
+        tq = ch.invdyn(pj, uq, sm.qd, zq, ch_gravity(sm), f"S{j}_", kin=kin)
         tqs = [ch.scalar(f"t{j}_{k}", tq[k]) for k in range(nq)]
         cols.append(_reduce(sm, tqs, erd, pj[4]))
     Y = [cols[j][i] for i in range(ne) for j in range(n_set)]
@@ -234,15 +224,20 @@ def kin_block(sm: SymbolicModel, base_rows: bool, ee_rows: tuple[int, ...], sub:
     nq, ne = sm.nq, sm.n_eta
     defs, _, _ = _velocity_defs(sm, None, None)
     H, Hd = sm.H, sm.H_dot
-    ch = Chain(sm, defs)
+    ch = Chain(sm, defs, "f_")
     n = ch.n
     pee = ch.vec("pee", list(sm.ee))
     # forward velocity pass: omega_i and origin velocities
     om = [ch.vec("vw0", [_zero(), _zero(), sm.qd[2]])]
     vo = [ch.vec("vo0", [sm.qd[0], sm.qd[1], _zero()])]
     for i in range(1, n + 1):
-        om.append(ch.vec(f"vw{i}", [om[i - 1][a] + ch.w[i][a] * sm.qd[2 + i] for a in range(3)]))
+        if ch.prismatic[i]:
+            om.append(om[i - 1])
+        else:
+            om.append(ch.vec(f"vw{i}", [om[i - 1][a] + ch.w[i][a] * sm.qd[2 + i] for a in range(3)]))
         cr = _cross3(om[i - 1], ch.r[i])
+        if ch.prismatic[i]:
+            cr = [cr[a] + ch.w[i][a] * sm.qd[2 + i] for a in range(3)]
         vo.append(ch.vec(f"vo{i}", [vo[i - 1][a] + cr[a] for a in range(3)]))
     dpe = [pee[a] - ch.o[n][a] for a in range(3)]
     cr = _cross3(om[n], dpe)
@@ -257,15 +252,15 @@ def kin_block(sm: SymbolicModel, base_rows: bool, ee_rows: tuple[int, ...], sub:
     for k in range(2, nq):
         i = k - 2
         w = ch.w[i]
-        d = ch.vec(f"dp{i}", [pee[a] - ch.o[i][a] for a in range(3)])
-        col = ch.vec(f"jc{i}", _cross3(w, d))
-        dv = [pdot[a] - vo[i][a] for a in range(3)]
-        if i == 0:
-            dcol = _cross3(w, dv)
+        wd = _cross3(om[i - 1], w) if i else [_zero()] * 3
+        if ch.prismatic[i]:       # column w, its derivative omega_parent x w
+            col, dcol = w, ch.vec(f"jd{i}", wd)
         else:
-            wd = _cross3(om[i - 1], w)
-            dcol = [x + y for x, y in zip(_cross3(wd, d), _cross3(w, dv))]
-        dcol = ch.vec(f"jd{i}", dcol)
+            d = ch.vec(f"dp{i}", [pee[a] - ch.o[i][a] for a in range(3)])
+            col = ch.vec(f"jc{i}", _cross3(w, d))
+            dv = [pdot[a] - vo[i][a] for a in range(3)]
+            dcol = _cross3(w, dv) if i == 0 else [x + y for x, y in zip(_cross3(wd, d), _cross3(w, dv))]
+            dcol = ch.vec(f"jd{i}", dcol)
         for a in range(3):
             je[a][k] = col[a]
             jed[a][k] = dcol[a]

@@ -3,16 +3,22 @@
 Each generated function takes flat float arrays (q, velocities, parameters) and fills
 numpy arrays; its body is a sequence of scalar assignments after common-subexpression
 elimination, using only ``math`` functions, so the same source can later be compiled
-(numba) without change. Sources are written atomically to a cache folder keyed by a
-hash of the robot description, the velocity form and the generator version, and loaded
-from there on the next build.
+(numba) without change. Numbers are printed exactly (``repr`` of the double). A sum or
+product of more than :data:`MAX_TERMS` terms is accumulated over several statements, so
+that no statement is too deep for Python's compiler, whatever the geometry (the
+derivation keeps every expression small anyway: see :mod:`mobman.model.derive`).
+
+Sources are compiled before they are written, then written atomically to a cache folder
+keyed by a hash of the robot's geometry, the velocity form and the generator version, and
+loaded from there on the next build: a build that fails leaves no cache entry behind.
 """
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import hashlib
 import importlib.util
+import operator
 import os
 import sys
 from dataclasses import dataclass
@@ -24,9 +30,14 @@ import symengine as se
 from mobman._io import atomic_write_text
 
 __all__ = ["Output", "generate_function", "cse_with_definitions", "cache_dir", "load_module", "GENERATOR_VERSION",
-           "header", "recursion_limit"]
+           "header", "print_expr", "statements", "check_source", "MAX_TERMS", "MATH_FUNCTIONS"]
 
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
+
+MAX_TERMS = 64
+"""Most terms of a sum (factors of a product) printed in one statement."""
+
+MATH_FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan", "sinh", "cosh", "tanh")
 
 
 def cache_dir() -> Path:
@@ -48,7 +59,11 @@ class Output:
 
 
 def _topo_emit(items: dict, roots: list, emitted: set, lines: list, printer: Callable) -> None:
-    """Emit assignments for ``roots`` and everything they depend on, dependencies first."""
+    """Emit assignments for ``roots`` and everything they depend on, dependencies first.
+
+    ``printer(expr)`` gives the source of an expression; a large sum or product becomes
+    several statements (:func:`statements`).
+    """
     for root in roots:
         if root in emitted or root not in items:
             continue
@@ -59,7 +74,7 @@ def _topo_emit(items: dict, roots: list, emitted: set, lines: list, printer: Cal
                 continue
             if expanded:
                 emitted.add(sym)
-                lines.append(f"    {sym} = {printer(items[sym])}")
+                lines.extend(statements(str(sym), items[sym], printer))
                 continue
             stack.append((sym, True))
             for dep in items[sym].free_symbols:
@@ -67,8 +82,111 @@ def _topo_emit(items: dict, roots: list, emitted: set, lines: list, printer: Cal
                     stack.append((dep, False))
 
 
+def statements(target: str, expr, printer: Callable, indent: str = "    ") -> list[str]:
+    """Lines assigning ``expr`` to ``target``: one, or an accumulation of chunks of at most
+    :data:`MAX_TERMS` terms for a long sum or product."""
+    args = expr.args if (expr.is_Add or expr.is_Mul) else ()
+    if len(args) <= MAX_TERMS:
+        return [f"{indent}{target} = {printer(expr)}"]
+    op, fold = ("+", operator.add) if expr.is_Add else ("*", operator.mul)
+    chunks = [args[i:i + MAX_TERMS] for i in range(0, len(args), MAX_TERMS)]
+    lines = [f"{indent}{target} = {printer(functools.reduce(fold, chunks[0]))}"]
+    lines += [f"{indent}{target} {op}= ({printer(functools.reduce(fold, c))})" for c in chunks[1:]]
+    return lines
+
+
+def _num(e) -> str:
+    if e.is_Integer:
+        return repr(float(int(e)))
+    if e.is_Rational:
+        return repr(int(e.p) / int(e.q))
+    return repr(float(e))
+
+
+def print_expr(e, name: Callable = lambda s: s.name) -> str:
+    """Python source of a symengine expression; floats printed exactly, symbols via ``name``.
+
+    Parameters
+    ----------
+    e : symengine expression
+    name : callable
+        Source text of a symbol.
+
+    Returns
+    -------
+    str
+    """
+    return _print(e, name)[0]
+
+
+# precedence: 3 atom / function call, 2 power, 1 product, 0 sum
+def _print(e, name) -> tuple[str, int]:
+    if e.is_Symbol:
+        return name(e), 3
+    if e.is_Number:
+        s = _num(e)
+        return (s, 3) if not s.startswith("-") else (f"({s})", 3)
+    if e.is_Add:
+        parts = [_print(a, name)[0] for a in e.args]
+        out = parts[0]
+        for p in parts[1:]:
+            out += f" - {p[1:]}" if p.startswith("-") and not p.startswith("-(") else f" + {p}"
+        return out, 0
+    if e.is_Mul:
+        num, den = [], []
+        sign = False
+        for a in e.args:
+            if a.is_Number:
+                if a == -1:
+                    sign = not sign
+                    continue
+                if a.is_negative:
+                    sign = not sign
+                    num.append(_num(-a))
+                    continue
+                num.append(_num(a))
+                continue
+            if a.is_Pow and a.args[1].is_Number and a.args[1].is_negative:
+                den.append(_wrap(_print(a.args[0] ** (-a.args[1]), name), 2))
+                continue
+            num.append(_wrap(_print(a, name), 1))
+        s = "*".join(num) if num else "1.0"
+        if den:
+            s += "/" + "/".join(den)
+        return (f"-{s}" if sign else s), 1
+    if e.is_Pow:
+        b, x = e.args
+        if x.is_Number:
+            if x.is_Integer:
+                n = int(x)
+                bs = _wrap(_print(b, name), 3)
+                if n == 2:
+                    return f"{bs}*{bs}", 1
+                if n > 0:
+                    return f"{bs}**{n}", 2
+                if n == -1:
+                    return f"1.0/{bs}", 1
+                return f"1.0/{bs}**{-n}", 1
+            if x == se.Rational(1, 2):
+                return f"sqrt({_print(b, name)[0]})", 3
+            if x == se.Rational(-1, 2):
+                return f"1.0/sqrt({_print(b, name)[0]})", 1
+        return f"{_wrap(_print(b, name), 3)}**{_wrap(_print(x, name), 3)}", 2
+    if e.is_Function:
+        fname = type(e).__name__.lower()
+        if fname not in MATH_FUNCTIONS:
+            raise ValueError(f"codegen: cannot print function {fname!r}")
+        return f"{fname}({', '.join(_print(a, name)[0] for a in e.args)})", 3
+    raise ValueError(f"codegen: cannot print {type(e).__name__}: {e}")
+
+
+def _wrap(ps: tuple[str, int], need: int) -> str:
+    s, prec = ps
+    return s if prec >= need else f"({s})"
+
+
 def _printer(expr) -> str:
-    return str(expr)
+    return print_expr(expr)
 
 
 def cse_with_definitions(defs: Sequence, flat: Sequence) -> tuple[dict, list]:
@@ -158,7 +276,7 @@ def generate_function(name: str, args: Sequence[tuple[str, Sequence]], defs: Seq
                     ix = f"{idx}"
                 else:
                     ix = f"{idx // out.shape[1]}, {idx % out.shape[1]}"
-                lines.append(f"    {out.name}[{ix}] = {_printer(e)}")
+                lines.extend(statements(f"{out.name}[{ix}]", e, _printer))
         pos += size
     lines.append(f"    return {', '.join(o.name for o in outputs)}")
     return "\n".join(lines) + "\n"
@@ -185,8 +303,10 @@ def digest(*parts: str) -> str:
 
 
 def write_module(path: Path, header: str, sources: Sequence[str]) -> None:
-    """Write a generated module atomically."""
-    atomic_write_text(path, header + "\n\n".join(sources))
+    """Write a generated module atomically, after checking that it compiles (:func:`check_source`)."""
+    text = header + "\n\n".join(sources)
+    check_source(text, path)
+    atomic_write_text(path, text)
 
 
 def header(key: str, velocities: str) -> str:
@@ -201,20 +321,17 @@ def header(key: str, velocities: str) -> str:
     return HEADER.format(version=GENERATOR_VERSION, key=key, vel=velocities)
 
 
-@contextlib.contextmanager
-def recursion_limit(limit: int = 20000):
-    """Raise the interpreter's recursion limit for the duration of the block, then restore it.
+def check_source(source: str, path: Path) -> None:
+    """Compile ``source`` (not run it): raise ImportError naming ``path`` if Python cannot.
 
-    Compiling a generated module with a sum of thousands of terms, or printing one, recurses
-    once per term; the limit is raised only while that happens, so that what parses never
-    depends on what the process did before.
+    Called before a generated module is written, so that what does not compile never
+    reaches the cache.
     """
-    old = sys.getrecursionlimit()
-    sys.setrecursionlimit(max(old, limit))
     try:
-        yield
-    finally:
-        sys.setrecursionlimit(old)
+        compile(source, str(path), "exec")
+    except (SyntaxError, RecursionError, MemoryError, ValueError) as exc:
+        raise ImportError(f"generated module {path} does not compile ({type(exc).__name__}: {exc}); "
+                          "nothing was written to the cache") from None
 
 
 def load_module(path: Path, name: str):
@@ -229,8 +346,7 @@ def load_module(path: Path, name: str):
         raise ImportError(f"cannot load generated module {path}")
     mod = importlib.util.module_from_spec(spec)
     try:
-        with recursion_limit():
-            spec.loader.exec_module(mod)
+        spec.loader.exec_module(mod)
     except (SyntaxError, RecursionError, MemoryError, NameError, AttributeError, ImportError) as exc:
         try:
             path.unlink()

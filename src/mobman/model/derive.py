@@ -1,23 +1,28 @@
 """Symbolic derivation of the mobile manipulator's model (symengine).
 
-From a :class:`~mobman.robot.RobotSpec` this builds, without typing a single matrix:
+From a :class:`~mobman.robot.RobotSpec` (revolute and prismatic joints) this builds,
+without typing a single matrix:
 
-- the forward kinematics of every link frame and of the end effector;
-- body Jacobians from the kinematic chain (geometric: joint axis x lever arm);
-- M(q) = sum_i m Jv^T Jv - Jv^T [R h]x Jw + Jw^T [R h]x Jv + Jwb^T J_o Jwb, linear in the
-  standard inertial parameters of each body (mass m, first moment h = m c and inertia
-  J_o about the link frame origin, both in the link frame);
-- C(q, q_dot) from the Christoffel symbols of M, G(q) from the potential energy;
+- the forward kinematics of every link frame and of the end effector, the end-effector
+  Jacobian (geometric: joint axis x lever arm, or the axis of a prismatic joint) and its
+  time derivative;
+- M(q) and G(q) by recursions over the chain (:mod:`mobman.model.dynamics`: composite
+  rigid bodies, composite first moments), linear in the standard inertial parameters of
+  each body (mass m, first moment h = m c and inertia J_o about the link frame origin,
+  both in the link frame); C(q, q_dot) in Christoffel form and the regressor come from the
+  same module's symmetrised Newton-Euler pass (:mod:`mobman.model.model`);
 - the rolling constraint A(q) and its null-space basis H(q) in the wheel-rate or the
-  (v, omega) form, the reduced Mbar, Cbar, Gbar and the Slotine-Li regressor.
+  (v, omega) form, H_dot, the input map B and the wheel-rate map Hw.
 
 Scaling. Expressions are written in terms of *frame symbols*: the entries of each body's
 rotation R_i and origin o_i are symbols with their own definitions (R_i = R_parent C_i
-Rot(a_i, q_i)), so that nothing is ever expanded along the chain. Derivatives with respect
-to q follow the chain rule through the exact rules dR_i/dq_k = [w_k]x R_i and
-do_i/dq_k = w_k x (o_i - o_k) (w_k the world axis of coordinate k), which keeps every
-expression polynomial in size. :mod:`mobman.model.codegen` evaluates the definitions in
-order.
+Rot(a_i, q_i), or o_i = o_joint + R_i a_i q_i for a prismatic joint), so that nothing is
+ever expanded along the chain; the dynamics' recursion quantities are definitions too.
+Derivatives with respect to q follow the chain rule through the exact rules
+dR_i/dq_k = [w_k]x R_i and do_i/dq_k = w_k x (o_i - o_k) (w_k the world axis of revolute
+coordinate k), do_i/dq_k = w_k (prismatic), which keeps every expression polynomial in
+size. :mod:`mobman.model.codegen` evaluates the definitions in order: no generated
+expression is large, whatever the geometry.
 
 Geometry (link origins, axes, R, D, g) enters as numbers; inertial parameters are symbols
 p[k], so one generated model serves every robot with the same geometry. The spin inertia
@@ -34,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import symengine as se
 
+from mobman.model.dynamics import Chain
 from mobman.robot import RobotSpec
 
 __all__ = ["SymbolicModel", "derive", "parameter_names", "parameter_values", "VELOCITY_FORMS"]
@@ -153,15 +159,13 @@ class SymbolicModel:
     points: se.DenseMatrix | None = None             # (n + 2, 3): axle midpoint, joints, EE
     J_ee: se.DenseMatrix | None = None               # (3, nq) d p_EE / dq
     J_ee_dot: se.DenseMatrix | None = None           # (3, nq) along q_dot = qd
-    M: se.DenseMatrix | None = None
-    C: se.DenseMatrix | None = None                  # Christoffel form, in qd
+    M: se.DenseMatrix | None = None                  # in terms of the definitions (recursive)
     G: se.DenseMatrix | None = None
     A: se.DenseMatrix | None = None                  # (1, nq)
     H: se.DenseMatrix | None = None                  # (nq, n_eta)
     H_dot: se.DenseMatrix | None = None              # along q_dot = H eta
     Hw: se.DenseMatrix | None = None                 # (2, n_eta) wheel rates = Hw eta
     B: se.DenseMatrix | None = None                  # (nq, n_eta) input map of [tau_R, tau_L, tau_arm]
-    dM: dict = field(default_factory=dict)           # k -> dM/dq_k
 
     @property
     def nq(self) -> int:
@@ -255,29 +259,35 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
             d = (_skew(ez) * rb)[a, b]
             if d != 0 and isinstance(rb[a, b], se.Symbol):
                 deriv.setdefault(rb[a, b], {})[2] = d
-    base_moves = [(2, ez, ob)]
+    # (coordinate, world axis, pivot): pivot None for a translation along the axis
+    moves = [(0, se.DenseMatrix([1, 0, 0]), None), (1, se.DenseMatrix([0, 1, 0]), None), (2, ez, ob)]
     r_par = rb * _nummat(rpy_matrix(*robot.mount_rpy))
     o_par = ob + rb * _numvec(robot.mount_xyz)
-    axes, pivots = [], []
     for i, link in enumerate(robot.links):
         rj = r_par * _nummat(rpy_matrix(*link.origin_rpy))
         oj = o_par + r_par * _numvec(link.origin_xyz)
-        rot = rj * _axis_rotation(link.axis, q[3 + i])
-        moved = base_moves + [(3 + j, axes[j], pivots[j]) for j in range(i)]
-        ri, oi = define_frame(i + 1, rot, oj, [(0, se.DenseMatrix([1, 0, 0]), None),
-                                                (1, se.DenseMatrix([0, 1, 0]), None)] + moved)
-        w = ri * _numvec(link.axis)          # world axis (invariant under its own rotation)
-        for a in range(3):
-            for b in range(3):
-                d = (_skew(w) * ri)[a, b]
-                if d != 0 and isinstance(ri[a, b], se.Symbol):
-                    deriv.setdefault(ri[a, b], {})[3 + i] = d
-        axes.append(w)
-        pivots.append(oi)
+        prismatic = link.joint == "prismatic"
+        if prismatic:
+            rot, org = rj, oj + rj * _numvec(link.axis) * q[3 + i]
+        else:
+            rot, org = rj * _axis_rotation(link.axis, q[3 + i]), oj
+        ri, oi = define_frame(i + 1, rot, org, list(moves))
+        w = ri * _numvec(link.axis)          # world axis (invariant under its own motion)
+        if prismatic:
+            for a in range(3):
+                if isinstance(oi[a], se.Symbol) and w[a] != 0:
+                    deriv.setdefault(oi[a], {})[3 + i] = w[a]
+        else:
+            for a in range(3):
+                for b in range(3):
+                    d = (_skew(w) * ri)[a, b]
+                    if d != 0 and isinstance(ri[a, b], se.Symbol):
+                        deriv.setdefault(ri[a, b], {})[3 + i] = d
+        moves.append((3 + i, w, None if prismatic else oi))
         r_par, o_par = ri, oi
     r_n, o_n = sm.frames[-1]
     sm.ee = o_n + r_n * _numvec(robot.ee_xyz)
-    pts = [ob] + pivots + [sm.ee]
+    pts = [ob] + [f[1] for f in sm.frames[1:]] + [sm.ee]
     sm.points = _mat(n + 2, 3, lambda a, b: pts[a][b])
 
     def ddq(expr, k: int):
@@ -289,60 +299,21 @@ def derive(robot: RobotSpec, velocities: str = "wheels") -> SymbolicModel:
                 out += se.diff(expr, s) * rule[k]
         return out
 
-    def jacobians(point, upto: int):
-        jv, jw = se.zeros(3, nq), se.zeros(3, nq)
-        jv[0, 0] = 1
-        jv[1, 1] = 1
-        cols = [(2, ez, ob)] + [(3 + j, axes[j], pivots[j]) for j in range(upto)]
-        for k, w, piv in cols:
-            v = _cross(w, point - piv)
-            for a in range(3):
-                jv[a, k] = v[a]
-                jw[a, k] = w[a]
-        return jv, jw
-
-    sm.J_ee = jacobians(sm.ee, n)[0]
+    jv = se.zeros(3, nq)
+    for k, w, piv in moves:
+        v = w if piv is None else _cross(w, sm.ee - piv)
+        for a in range(3):
+            jv[a, k] = v[a]
+    sm.J_ee = jv
     sm.J_ee_dot = _mat(3, nq, lambda a, b: sum((ddq(sm.J_ee[a, b], k) * qd[k] for k in range(nq)),
                                                se.Integer(0)))
 
     # -------------------------------------------------------------- dynamics
-    g = _num(robot.gravity)
-    M = se.zeros(nq, nq)
-    V = se.Integer(0)
-    jv, jw = jacobians(ob, 0)
-    hb = rb * se.DenseMatrix([p[1], p[2], 0])
-    M += p[0] * (jv.T * jv) - jv.T * _skew(hb) * jw + jw.T * _skew(hb) * jv
-    M += jw.T * se.DenseMatrix([[0, 0, 0], [0, 0, 0], [0, 0, p[3]]]) * jw
-    for i in range(n):
-        k = 5 + 10 * i
-        ri, oi = sm.frames[i + 1]
-        jv, jw = jacobians(oi, i + 1)
-        h = ri * se.DenseMatrix([p[k + 1], p[k + 2], p[k + 3]])
-        jo = se.DenseMatrix([[p[k + 4], p[k + 5], p[k + 6]], [p[k + 5], p[k + 7], p[k + 8]],
-                             [p[k + 6], p[k + 8], p[k + 9]]])
-        jwb = ri.T * jw
-        S = _skew(h)
-        M += p[k] * (jv.T * jv) - jv.T * S * jw + jw.T * S * jv + jwb.T * jo * jwb
-        V += g * (p[k] * oi[2] + h[2])
-    M = _mat(nq, nq, lambda a, b: se.expand(M[min(a, b), max(a, b)]))
-    sm.M = M
-    sm.G = se.DenseMatrix([ddq(V, k) for k in range(nq)])
-    sm.dM = {k: _mat(nq, nq, lambda a, b, k=k: ddq(M[a, b], k) if a <= b else se.Integer(0))
-             for k in range(nq)}
-    for dm in sm.dM.values():
-        for a in range(nq):
-            for b in range(a):
-                dm[a, b] = dm[b, a]
-
-    def christoffel(i: int, j: int):
-        acc = se.Integer(0)
-        for k in range(nq):
-            term = sm.dM[k][i, j] + sm.dM[j][i, k] - sm.dM[i][j, k]
-            if term != 0:
-                acc += term * qd[k]
-        return acc / 2
-
-    sm.C = _mat(nq, nq, christoffel)
+    # recursive (composite rigid bodies), every recursion quantity a definition
+    chain = Chain(sm, sm.defs, "m_")
+    mrows = chain.mass_matrix(p)
+    sm.M = _mat(nq, nq, lambda a, b: mrows[a][b])
+    sm.G = se.DenseMatrix(chain.gravity(p, _num(robot.gravity)))
 
     # --------------------------------------------- constraint and reduction
     R, D = _num(robot.base.wheel_radius), _num(robot.base.half_track)

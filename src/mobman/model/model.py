@@ -33,14 +33,23 @@ def _geometry_key(robot: RobotSpec, velocities: str) -> str:
     geo = {
         "R": robot.base.wheel_radius, "D": robot.base.half_track, "g": robot.gravity,
         "mount": [robot.mount_xyz, robot.mount_rpy], "ee": robot.ee_xyz,
-        "links": [[l.origin_xyz, l.origin_rpy, l.axis] for l in robot.links],
+        "links": [[l.origin_xyz, l.origin_rpy, l.axis] + ([l.joint] if l.joint != "revolute" else [])
+                  for l in robot.links],
         "velocities": velocities,
     }
     return codegen.digest(json.dumps(geo, sort_keys=True), codegen.GENERATOR_VERSION)
 
 
+def _g(sm: SymbolicModel):
+    from mobman.model.derive import _num
+
+    return _num(sm.robot.gravity)
+
+
 def _sources(sm: SymbolicModel, part: str) -> list[str]:
     import symengine as se
+
+    from mobman.model.dynamics import Chain
 
     q, qd, p = sm.q, sm.qd, sm.p
     nq, ne, npar = sm.nq, sm.n_eta, sm.n_p
@@ -59,11 +68,17 @@ def _sources(sm: SymbolicModel, part: str) -> list[str]:
                 "ee_jacobian_dot(q, qd) -> (3, nq): time derivative of d p_EE / dq along qd."),
         ]
     if part == "dyn":
+        # C(q, qd) column j = the symmetrised Newton-Euler pass with (a, b) = (qd, e_j)
+        cdefs = list(defs)
+        ch = Chain(sm, cdefs, "c_")
+        zero = [se.Integer(0)] * nq
+        cols = [ch.invdyn(p, zero, qd, [se.Integer(int(k == j)) for k in range(nq)], se.Integer(0), f"cc{j}_")
+                for j in range(nq)]
         return [
             gen("mass_matrix", [("q", q), ("p", p)], defs, [O("M", (nq, nq), list(sm.M))],
                 "mass_matrix(q, p) -> (nq, nq): M(q) for standard parameters p."),
-            gen("coriolis_matrix", [("q", q), ("qd", qd), ("p", p)], defs,
-                [O("C", (nq, nq), list(sm.C))],
+            gen("coriolis_matrix", [("q", q), ("qd", qd), ("p", p)], cdefs,
+                [O("C", (nq, nq), [cols[j][i] for i in range(nq) for j in range(nq)])],
                 "coriolis_matrix(q, qd, p) -> (nq, nq): C(q, qd) from Christoffel symbols."),
             gen("gravity", [("q", q), ("p", p)], defs, [O("G", (nq,), list(sm.G))],
                 "gravity(q, p) -> (nq,): G(q)."),
@@ -71,20 +86,25 @@ def _sources(sm: SymbolicModel, part: str) -> list[str]:
     if part == "regressor":
         u = list(se.symbols(" ".join(f"u{i}" for i in range(nq)) + " "))
         z = list(se.symbols(" ".join(f"z{i}" for i in range(nq)) + " "))
-        tau = [sum((sm.M[i, j] * u[j] + sm.C[i, j] * z[j] for j in range(nq)), se.Integer(0)) + sm.G[i]
-               for i in range(nq)]
-        yq = [se.diff(tau[i], p[k]) for i in range(nq) for k in range(npar)]
-        return [gen("regressor_full", [("q", q), ("qd", qd), ("u", u), ("z", z)], defs,
-                    [O("Yq", (nq, npar), yq)],
+        rdefs = list(defs)
+        Y = Chain(sm, rdefs, "r_").regressor(u, qd, z, _g(sm))
+        return [gen("regressor_full", [("q", q), ("qd", qd), ("u", u), ("z", z)], rdefs,
+                    [O("Yq", (nq, npar), [Y[i][k] for i in range(nq) for k in range(npar)])],
                     "regressor_full(q, qd, u, z) -> (nq, n_p): columns d/dp of M u + C(q, qd) z + G.")]
     if part == "momentum":
-        # M qd and C(q, qd)^T qd = 1/2 d/dq (qd^T M qd) (Christoffel form), columns d/dp
-        mq = [sum((sm.M[i, j] * qd[j] for j in range(nq)), se.Integer(0)) for i in range(nq)]
-        kq = [sum((sm.dM[i][a, b] * qd[a] * qd[b] for a in range(nq) for b in range(nq)), se.Integer(0)) / 2
-              for i in range(nq)]
-        return [gen("momentum_full", [("q", q), ("qd", qd)], defs,
-                    [O("YM", (nq, npar), [se.diff(mq[i], p[k]) for i in range(nq) for k in range(npar)]),
-                     O("YK", (nq, npar), [se.diff(kq[i], p[k]) for i in range(nq) for k in range(npar)])],
+        # M qd: the pass with u = qd and no velocity; (C(q, qd)^T qd)_i = sum_b V_b . W_b of
+        # the pass (u, a, b) = (0, qd, e_i) (V_b the body velocities)
+        mdefs = list(defs)
+        ch = Chain(sm, mdefs, "k_")
+        zero = [se.Integer(0)] * nq
+        ym = ch.regressor(qd, zero, zero, se.Integer(0), "mq")
+        yk = []
+        for i in range(nq):
+            kin = ch.forward(zero, qd, [se.Integer(int(k == i)) for k in range(nq)], se.Integer(0), f"ct{i}_")
+            yk.append(ch.power_regressor(qd, kin, f"pw{i}_"))
+        return [gen("momentum_full", [("q", q), ("qd", qd)], mdefs,
+                    [O("YM", (nq, npar), [ym[i][k] for i in range(nq) for k in range(npar)]),
+                     O("YK", (nq, npar), [yk[i][k] for i in range(nq) for k in range(npar)])],
                     "momentum_full(q, qd) -> ((nq, n_p), (nq, n_p)): columns d/dp of M(q) qd and of "
                     "C(q, qd)^T qd = 1/2 d/dq (qd^T M(q) qd).")]
     if part == "basis":
@@ -366,9 +386,12 @@ class Model:
             o = o + r @ np.asarray(link.origin_xyz)
             r = r @ rpy_matrix(*link.origin_rpy)
             k = np.asarray(link.axis)
-            kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
             a = q[3 + i]
-            r = r @ (np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * kx @ kx)
+            if link.joint == "prismatic":
+                o = o + r @ k * a
+            else:
+                kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+                r = r @ (np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * kx @ kx)
             j = 5 + 10 * i
             v += g * (p[j] * o[2] + (r @ p[j + 1:j + 4])[2])
         return v
