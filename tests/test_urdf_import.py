@@ -77,8 +77,11 @@ def spec_fk(robot: RobotSpec, q: np.ndarray):
     for i, link in enumerate(robot.links):
         pos = pos + rot @ np.asarray(link.origin_xyz)
         rot = rot @ rot_rpy(link.origin_rpy)
-        axes.append((rot @ np.asarray(link.axis), pos.copy()))
-        rot = rot @ rot_axis(link.axis, q[3 + i])
+        axes.append((rot @ np.asarray(link.axis), pos.copy(), link.joint == "prismatic"))
+        if link.joint == "prismatic":
+            pos = pos + rot @ np.asarray(link.axis) * q[3 + i]
+        else:
+            rot = rot @ rot_axis(link.axis, q[3 + i])
         frames.append((rot.copy(), pos.copy()))
     return frames, axes, pos + rot @ np.asarray(robot.ee_xyz)
 
@@ -101,8 +104,11 @@ def spec_dynamics(robot: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
         jv[0, 0] = jv[1, 1] = 1.0
         jv[:, 2], jw[:, 2] = np.cross(ez, c - ob), ez
         for k in range(upto):
-            w, p = axes[k]
-            jv[:, 3 + k], jw[:, 3 + k] = np.cross(w, c - p), w
+            w, p, prismatic = axes[k]
+            if prismatic:
+                jv[:, 3 + k] = w
+            else:
+                jv[:, 3 + k], jw[:, 3 + k] = np.cross(w, c - p), w
         m_mat += mass * jv.T @ jv + jw.T @ inertia @ jw
         g_vec += mass * robot.gravity * jv[2]
     return m_mat, g_vec
@@ -453,9 +459,15 @@ def test_chain_joint_locked_and_prismatic(tmp_path):
       <link name="hand"><inertial><mass value="0.3"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
     """
     path = _write(tmp_path / "slide.urdf", mobile_urdf(extra=extra))
-    with pytest.raises(ValueError, match=r"^slide: prismatic joints are not supported yet; lock it, "
-                                         r"e\.g\. lock=\{'slide': 0\}$"):
-        from_urdf(path, ee_link="hand")
+    free = import_urdf(path, ee_link="hand")
+    assert free.chain == ("joint1", "joint2", "slide", "wrist")
+    assert [link.joint for link in free.spec.links] == ["revolute", "revolute", "prismatic", "revolute"]
+    assert free.limits["slide"]["lower"] == 0.0 and free.limits["slide"]["upper"] == 0.2
+    # the prismatic chain against Pinocchio loading the URDF itself (wheels locked)
+    pr = PinRobot(path, free, {w: 0.0 for w in free.wheels}, free.spec.gravity)
+    worst = check_against_pinocchio(free.spec, free, pr, "hand", 25, model=mobman.Model(free.spec),
+                                    extra_wheel=free.spec.base.wheel_inertia)
+    print("prismatic chain worst relative errors:", {k: f"{v:.1e}" for k, v in worst.items()})
     imp = import_urdf(path, ee_link="hand", lock={"slide": 0.15, "joint2": 0.7})
     assert imp.chain == ("joint1", "wrist")
     assert imp.locked["slide"] == 0.15 and imp.locked["joint2"] == 0.7
@@ -496,6 +508,7 @@ def erd_path(*parts: str) -> Path:
 
 
 TIAGO_LOCK = {"torso_lift_joint": 0.15, "head_1_joint": 0.0, "head_2_joint": 0.0}
+TIAGO_HEAD = {"head_1_joint": 0.0, "head_2_joint": 0.0}
 UR5_MOUNT = ((0.12, 0.0, 0.35), (0.0, 0.0, 0.3))
 
 
@@ -503,6 +516,14 @@ UR5_MOUNT = ((0.12, 0.0, 0.35), (0.0, 0.0, 0.3))
 def tiago():
     path = erd_path("tiago_description", "robots", "tiago_no_hand.urdf")
     imp = import_urdf(path, ee_link="arm_tool_link", lock=TIAGO_LOCK)
+    return path, imp
+
+
+@pytest.fixture(scope="module")
+def tiago_torso():
+    """TIAGo with its prismatic torso on the chain (the head locked)."""
+    path = erd_path("tiago_description", "robots", "tiago_no_hand.urdf")
+    imp = import_urdf(path, ee_link="arm_tool_link", lock=TIAGO_HEAD)
     return path, imp
 
 
@@ -564,6 +585,12 @@ def check_against_pinocchio(spec: RobotSpec, imp, pr: PinRobot, ee_frame: str, s
             assert_close(gbar, h.T @ gp, "Gbar", worst)
             cv = pin.nonLinearEffects(pr.model, pr.data, qp, h @ eta).copy() - gp
             assert_close(cbar @ eta, h.T @ cv, "Cbar eta", worst)
+            # the regressor: Y p = Mbar er_dot + Cbar er + Gbar, Cbar from Pinocchio's Christoffel C
+            # (H is constant in Pinocchio's local planar velocities, so H_dot = 0 there)
+            er, erd = rng.uniform(-1.0, 1.0, (2, spec.n_links + 2))
+            c_pin = pin.computeCoriolisMatrix(pr.model, pr.data, qp, h @ eta).copy()
+            want = (h.T @ m_full @ h + extra_wheel * hw.T @ hw) @ erd + h.T @ c_pin @ h @ er + h.T @ gp
+            assert_close(model.regressor(q, eta, er, erd) @ model.parameter_vector(), want, "Y p", worst)
     return worst
 
 
@@ -597,24 +624,26 @@ def test_ur5_spec_against_pinocchio(ur5):
     print("UR5 on a base (numpy from the spec) worst relative errors:", {k: f"{v:.1e}" for k, v in worst.items()})
 
 
-@pytest.mark.slow
-def test_tiago_model_against_pinocchio(tiago):
-    """The full symbolic model of TIAGo (7 links): about 65 s to build from a cold cache here."""
-    path, imp = tiago
+def test_tiago_model_against_pinocchio(tiago_torso):
+    """The model of TIAGo with its torso (8 joints, the first prismatic): about 1 s to build from a
+    cold cache here (65 s before the recursive engine, with the torso locked)."""
+    path, imp = tiago_torso
+    assert imp.chain == ("torso_lift_joint",) + tuple(f"arm_{i}_joint" for i in range(1, 8))
+    assert imp.spec.links[0].joint == "prismatic"
     t0 = time.perf_counter()
     model = mobman.Model(imp.spec)
     print(f"\nTIAGo Model build {time.perf_counter() - t0:.1f} s, timings {model.timings}")
     # wheels locked in Pinocchio (TIAGo's wheels are not exactly axisymmetric: products of inertia up to
     # 4.5e-8 couple spin and yaw, which mobman's model has not; with them free, Cbar eta differs by ~1.6e-9);
     # the spin inertia Iw, checked against Pinocchio's wheel diagonal above, enters Mbar as Iw Hw^T Hw
-    pr = tiago_pin(path, imp)
+    pr = PinRobot(path, imp, {**TIAGO_HEAD, **{w: 0.0 for w in imp.wheels}}, imp.spec.gravity)
     worst = check_against_pinocchio(imp.spec, imp, pr, "arm_tool_link", 23, model=model,
                                     extra_wheel=imp.spec.base.wheel_inertia)
     print("TIAGo model worst relative errors:", {k: f"{v:.1e}" for k, v in worst.items()})
 
 
 def test_ur5_model_against_pinocchio(ur5):
-    """The full symbolic model of the UR5 on a base (6 links): about 7 s to build from a cold cache here."""
+    """The model of the UR5 on a base (6 links): well under a second to build from a cold cache here."""
     path, imp = ur5
     t0 = time.perf_counter()
     model = mobman.Model(imp.spec)
@@ -678,7 +707,7 @@ def test_input_problems(tmp_path):
     one_line_error(good, r"^lock\['tool_joint'\]: joint 'tool_joint' is fixed", lock={"tool_joint": 0.0})
     one_line_error(good, "base: the URDF has drive wheels", base=ARM_BASE)
     one_line_error(good, r"^mount_xyz, mount_rpy: only with base=", mount_xyz=(0.1, 0, 0))
-    one_line_error(good, r"^ee_link: no revolute or continuous joint between base_link 'base_footprint' and "
+    one_line_error(good, r"^ee_link: no revolute, continuous or prismatic joint between base_link 'base_footprint' and "
                          r"'arm_base_link'", ee_link="arm_base_link")
     one_line_error(good, r"^wheel_radius: expected a positive number", wheel_radius=-1.0)
     arm = _write(tmp_path / "arm.urdf", ARM_URDF)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,7 +15,8 @@ import numpy as np
 from mobman.robot import DiffDriveBase, Link, RobotSpec
 from mobman.urdf_import import from_urdf
 
-__all__ = ["thesis_5dof", "li_ge_ming_2007", "PRESETS", "get", "preset_defaults", "from_urdf"]
+__all__ = ["thesis_5dof", "li_ge_ming_2007", "tiago", "example_robot_data_file", "PRESETS", "get", "preset_defaults",
+           "from_urdf"]
 
 _THESIS_RANGES: dict[str, str] = {
     "m_b": "positive", "m1": "positive", "m2": "positive", "I_b": "positive", "I1": "non-negative",
@@ -104,6 +106,61 @@ def li_ge_ming_2007() -> RobotSpec:
                  origin_xyz=(0.0, 0.0, 0.5), axis=(0.0, -1.0, 0.0))
     return RobotSpec(name="li_ge_ming_2007", base=base, links=(link1, link2),
                      mount_xyz=(1.0, 0.0, 0.0), ee_xyz=(0.5, 0.0, 0.0), gravity=9.8)
+
+
+def example_robot_data_file(*parts: str) -> Path:
+    """A file of the example-robot-data package (``pip install "mobman[robots]"``).
+
+    Parameters
+    ----------
+    *parts : str
+        The path's last components, e.g. ``("tiago_description", "robots", "tiago_no_hand.urdf")``.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ModuleNotFoundError
+        If example-robot-data is not installed.
+    FileNotFoundError
+        If it has no such file.
+    """
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        raise ModuleNotFoundError("example-robot-data is not installed (pip install 'mobman[robots]')") from None
+    for f in dist.files or ():
+        if Path(*f.parts[-len(parts):]) == Path(*parts) and "robots" in f.parts:
+            return Path(dist.locate_file(f))
+    raise FileNotFoundError(f"example-robot-data has no {'/'.join(parts)}")
+
+
+def tiago(*, head: tuple[float, float] = (0.0, 0.0)) -> RobotSpec:
+    """PAL's TIAGo (``tiago_no_hand.urdf`` of example-robot-data): the prismatic torso and the
+    7 arm joints on its differential drive, the head locked, the end effector at ``arm_tool_link``.
+
+    Parameters
+    ----------
+    head : 2 floats
+        The locked head joints ``head_1_joint``, ``head_2_joint`` (rad).
+
+    Returns
+    -------
+    RobotSpec
+        q = [x, y, theta, torso_lift_joint, arm_1_joint .. arm_7_joint].
+
+    Raises
+    ------
+    ModuleNotFoundError
+        If example-robot-data is not installed.
+    """
+    path = example_robot_data_file("tiago_description", "robots", "tiago_no_hand.urdf")
+    return from_urdf(path, ee_link="arm_tool_link", lock={"head_1_joint": float(head[0]),
+                                                          "head_2_joint": float(head[1])}, name="tiago")
 
 
 PRESETS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007}

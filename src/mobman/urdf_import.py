@@ -12,11 +12,10 @@ What :func:`from_urdf` does with a URDF
 - **Checks the tree.** One root link, one parent joint per link, no loop, every joint's
   links present.
 - **Keeps the chain** of joints from ``base_link`` (default: the root link) to ``ee_link``:
-  its revolute and continuous joints become the arm's links, in chain order, and fixed
-  joints on it fold into the next link's joint origin. A chain joint named in ``lock``
-  becomes fixed at that value (TIAGo's prismatic ``torso_lift_joint``); a prismatic chain
-  joint that is not locked is refused, as are floating and planar joints and mimic joints
-  on the chain.
+  its revolute, continuous and prismatic joints (TIAGo's ``torso_lift_joint``) become the
+  arm's links, in chain order, and fixed joints on it fold into the next link's joint
+  origin. A chain joint named in ``lock`` becomes fixed at that value; floating and planar
+  joints and mimic joints on the chain are refused.
 - **Finds the differential drive** (when ``base`` is not given): two continuous (or
   revolute without limits) joints off the chain, attached rigidly to the root link, with
   parallel horizontal axes lying on one line, one left (+y of the root) and one right. The
@@ -263,14 +262,12 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             continue
         if j.mimic is not None:
             raise ValueError(f"joint {jn!r}: a mimic joint (of {j.mimic[0]!r}) on the chain is not supported; lock it")
-        if j.type == "prismatic":
-            lo = j.limits["lower"] if j.limits["lower"] is not None else 0.0
-            raise ValueError(f"{jn}: prismatic joints are not supported yet; lock it, e.g. lock={{'{jn}': {lo:g}}}")
         if j.type in ("floating", "planar"):
             raise ValueError(f"joint {jn!r}: {j.type} joints are not supported on the chain")
         moving.append(jn)
     if not moving:
-        raise ValueError(f"ee_link: no revolute or continuous joint between base_link {base_link!r} and {ee_link!r}")
+        raise ValueError(f"ee_link: no revolute, continuous or prismatic joint between base_link {base_link!r} "
+                         f"and {ee_link!r}")
     if len(moving) > MAX_LINKS:
         raise ValueError(f"ee_link: the chain to {ee_link!r} has {len(moving)} moving joints, at most {MAX_LINKS}")
 
@@ -499,7 +496,8 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
                              f"characters, got {j.child[:60]!r}")
         try:
             arm.append(Link(name=j.child, mass=mass, com=_tuple3(com), inertia=tuple(map(tuple, inertia)),
-                            origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis)))
+                            origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis),
+                            joint="prismatic" if j.type == "prismatic" else "revolute"))
         except ValueError as exc:
             raise ValueError(f"joint {jn!r} (link {j.child!r}, merged {names_list(body)}): {exc}") from None
         merged[j.child] = tuple(body)
@@ -537,8 +535,8 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         must be fixed or locked. Its frame is the arm's mount frame.
     lock : mapping of str to float, optional
         Joint values to lock at (rad or m). Every joint off the chain is locked, at 0
-        unless given here; a chain joint given here becomes fixed at that value (a
-        prismatic chain joint must be). Values must lie within the joint's limits.
+        unless given here; a chain joint given here becomes fixed at that value. Values
+        must lie within the joint's limits.
     base : DiffDriveBase, optional
         For an arm URDF without wheels (required then; refused when the URDF has a drive,
         unless its wheel joints are locked). Mass fixed at the arm's root is added to it.
@@ -562,7 +560,7 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         One line naming the element: the file (size, encoding, DOCTYPE/ENTITY, XML), a
         link or joint (numbers, masses, inertias, types, tree), the arguments (``ee_link:
         no link 'foo' in the URDF (links: ...)``), or what mobman cannot represent (a
-        prismatic, mimic, floating or planar joint on the chain, no wheels and no ``base``).
+        mimic, floating or planar joint on the chain, no wheels and no ``base``).
 
     Examples
     --------

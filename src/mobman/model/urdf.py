@@ -207,7 +207,7 @@ def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
     lines += _link("mount", [])
     parent = "mount"
     for i, link in enumerate(robot.links):
-        lines += _joint(f"joint{i + 1}", "revolute", parent, link.name, link.origin_xyz,
+        lines += _joint(f"joint{i + 1}", link.joint, parent, link.name, link.origin_xyz,
                         link.origin_rpy, link.axis)
         end = (robot.links[i + 1].origin_xyz if i + 1 < n else robot.ee_xyz)
         body = _inertial(link.mass, link.com, link.inertia)
