@@ -32,7 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["run_bench", "format_table", "scaling_robot", "scaling_case", "TARGETS"]
+__all__ = ["run_bench", "format_table", "scaling_robot", "scaling_case", "general_robot", "TARGETS"]
 
 TARGETS = {"rhs_vs_pinocchio": 0.5, "fast_case1_s": 0.020, "speedup": 100.0, "scaling_exponent": 2.0}
 
@@ -70,6 +70,49 @@ def scaling_robot(n_links: int):
                          com=(-0.1, 0.05, 0.2), wheel_inertia=0.02)
     return RobotSpec(name=f"arm{n_links}", base=base, links=tuple(links), mount_xyz=(0.3, 0.1, 0.4),
                      mount_rpy=(0.0, 0.0, 0.1), ee_xyz=(0.3, 0.0, 0.0), gravity=9.81)
+
+
+def general_robot(n_links: int, prismatic: tuple[int, ...] = (), seed: int | None = None):
+    """An arm of ``n_links`` links with general geometry on a differential-drive base.
+
+    Joint origins with full roll-pitch-yaw and offsets in every direction, a skewed joint
+    axis (the second joint's, when there is one), off-axis CoMs, full inertia tensors
+    (random principal axes), the base's CoM off the axle, wheel spin inertia; the links
+    whose indices are in ``prismatic`` have prismatic joints. Seeded: the same arguments
+    give the same robot.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of arm links (1 to :data:`mobman.robot.MAX_LINKS`).
+    prismatic : tuple of int
+        0-based indices of the prismatic joints.
+    seed : int, optional
+        Seed of the geometry (default ``n_links``).
+
+    Returns
+    -------
+    RobotSpec
+    """
+    from mobman.robot import DiffDriveBase, Link, RobotSpec
+
+    rng = np.random.default_rng(n_links if seed is None else seed)
+    links = []
+    for i in range(n_links):
+        rot, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        d = rng.uniform(0.02, 0.1, 3)
+        inertia = rot @ np.diag([d[1] + d[2], d[0] + d[2], d[0] + d[1]]) @ rot.T
+        axis = (0.3, -0.5, 0.8) if i == 1 else [(0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)][i % 3]
+        links.append(Link(name=f"link{i + 1}", mass=float(rng.uniform(0.5, 3.0)),
+                          com=tuple(float(x) for x in rng.normal(size=3) * 0.1),
+                          inertia=tuple(map(tuple, (inertia + inertia.T) / 2)),
+                          origin_xyz=tuple(float(x) for x in rng.uniform(-0.15, 0.3, 3)),
+                          origin_rpy=tuple(float(x) for x in rng.uniform(-1.0, 1.0, 3)), axis=axis,
+                          joint="prismatic" if i in prismatic else "revolute"))
+    base = DiffDriveBase(wheel_radius=0.15, half_track=0.25, mass=20.0, yaw_inertia=1.5, com=(-0.1, 0.05, 0.2),
+                         wheel_inertia=0.02)
+    return RobotSpec(name=f"general{n_links}", base=base, links=tuple(links), mount_xyz=(0.3, 0.1, 0.4),
+                     mount_rpy=(0.1, -0.2, 0.3), ee_xyz=(0.1, 0.02, 0.05), gravity=9.81)
 
 
 def scaling_case(n_links: int):

@@ -33,8 +33,8 @@ def _geometry_key(robot: RobotSpec, velocities: str) -> str:
     geo = {
         "R": robot.base.wheel_radius, "D": robot.base.half_track, "g": robot.gravity,
         "mount": [robot.mount_xyz, robot.mount_rpy], "ee": robot.ee_xyz,
-        "links": [[l.origin_xyz, l.origin_rpy, l.axis] + ([l.joint] if l.joint != "revolute" else [])
-                  for l in robot.links],
+        "links": [[lk.origin_xyz, lk.origin_rpy, lk.axis] + ([lk.joint] if lk.joint != "revolute" else [])
+                  for lk in robot.links],
         "velocities": velocities,
     }
     return codegen.digest(json.dumps(geo, sort_keys=True), codegen.GENERATOR_VERSION)
