@@ -262,3 +262,39 @@ def test_failed_build_leaves_no_cache_entry(tmp_path, monkeypatch):
     mm = mobman.Model(robot)                      # the next build generates it
     assert codegen.module_path(key, "dyn").exists()
     assert mm.mass_matrix(np.zeros(mm.nq)).shape == (mm.nq, mm.nq)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["adaptive", "known"])
+def test_compiled_loop_with_prismatic_joints(kind):
+    """A compiled closed loop on a robot with a prismatic joint against the Python path, per call
+    (one loop compiled per kind: about 10-20 s each on a cold cache)."""
+    pytest.importorskip("numba")
+    from mobman import fast
+    from mobman.control import AdaptiveController, BacksteppingKinematic, KnownParameterController
+    from mobman.reference import Reference
+    from mobman.sim.simulate import closed_loop_rhs
+
+    plant = mobman.Model(general_robot(3, prismatic=(1,)))
+    q0 = np.zeros(plant.nq)
+    p0 = plant.ee_position(q0)
+    ref = Reference(x_dot="0.1", y_dot="0.05*sin(t)", ee_x=f"{float(p0[0])!r} + 0.1*t",
+                    ee_y=f"{float(p0[1])!r} + 0.05*sin(t)", ee_z=f"{float(p0[2])!r} + 0.02*sin(t)")
+    kin = BacksteppingKinematic(plant, rows=("x_dot", "y_dot", "x", "y", "z"), inverse="dls", damping=0.1, gain=2.0)
+    if kind == "adaptive":
+        ctrl = AdaptiveController(plant, kin, K1=50.0, Gamma=5.0, parameter_set="minimal")
+    else:
+        ctrl = KnownParameterController(plant.with_parameters(plant.parameter_vector() * 1.1), kin, K1=30.0)
+    loop = fast.get_loop(plant, ctrl, ref)
+    assert loop is not None
+    rhs = closed_loop_rhs(plant, ctrl, ref)
+    rng = np.random.default_rng(9)
+    nz = ctrl.initial_state().size
+    worst = 0.0
+    for _ in range(20):
+        x = np.concatenate([rng.uniform(-0.5, 0.5, plant.nq), rng.uniform(-1.0, 1.0, plant.n_eta),
+                            rng.uniform(0.0, 1.0, nz)])
+        t = float(rng.uniform(0.0, 5.0))
+        a, b = loop.rhs(t, x), rhs(t, x)
+        worst = max(worst, float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)))
+    assert worst <= 1e-11, worst

@@ -25,6 +25,15 @@ from mobman.robots import li_ge_ming_2007, thesis_5dof
 mujoco = pytest.importorskip("mujoco")
 
 ROBOTS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007, "three_link": three_link_robot}
+
+
+def three_link_prismatic() -> RobotSpec:
+    """The three-link robot with its second joint prismatic (a slide in MuJoCo)."""
+    import dataclasses
+
+    r = three_link_robot()
+    return r.replace(name="three_link_prismatic",
+                     links=(r.links[0], dataclasses.replace(r.links[1], joint="prismatic"), r.links[2]))
 N_STATES = 50
 
 
@@ -87,9 +96,9 @@ def roll_pitch_yaw(quat) -> tuple[float, float, float]:
 
 
 # ------------------------------------------------- (a) dynamics against mobman
-@pytest.mark.parametrize("name", list(ROBOTS))
+@pytest.mark.parametrize("name", [*ROBOTS, "three_link_prismatic"])
 def test_mass_matrix_gravity_and_ee_match_mobman(name):
-    robot = ROBOTS[name]()
+    robot = ROBOTS[name]() if name in ROBOTS else three_link_prismatic()
     m, d = load(robot)
     model = mobman.Model(equivalent_robot(robot), velocities="wheels")
     rng = np.random.default_rng(13)

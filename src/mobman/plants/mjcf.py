@@ -36,7 +36,7 @@ Bodies, joints, actuators
   caster on the CoM's side, which then carries the moment the wheels cannot. Two casters
   (front and back) catch the base whichever side its CoM is on;
 - the body ``mount`` (no joint, no mass) at ``mount_xyz`` / ``mount_rpy``, then one body
-  per arm link named after it, with a hinge (RobotSpec's joints are all revolute) of the
+  per arm link named after it, with a hinge (a slide for a prismatic joint) of the
   same name about the link's ``axis``
   at the link frame origin, the link's mass, CoM and full inertia tensor; the site ``ee``
   at ``ee_xyz`` in the last link;
@@ -559,7 +559,8 @@ def robot_to_mjcf(robot: RobotSpec, *, options: MjcfOptions | None = None) -> st
     parent = _sub(body, "body", name="mount", pos=_v(robot.mount_xyz), euler=_v(robot.mount_rpy))
     for i, link in enumerate(robot.links):
         parent = _sub(parent, "body", name=link.name, pos=_v(link.origin_xyz), euler=_v(link.origin_rpy))
-        _sub(parent, "joint", name=link.name, type="hinge", axis=_v(link.axis), **_joint_extras(opt))
+        _sub(parent, "joint", name=link.name, type="slide" if link.joint == "prismatic" else "hinge",
+             axis=_v(link.axis), **_joint_extras(opt))
         inertia = np.asarray(link.inertia, dtype=float)
         _sub(parent, "inertial", pos=_v(link.com), mass=link.mass,
              fullinertia=_v((inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],

@@ -165,10 +165,11 @@ def _scenario_section(result: SimResult) -> str:
         if links:
             lrows = [(ln.get("name", f"link{i + 1}"), _num(ln.get("mass")), _compact(ln.get("com", [])),
                       _compact(ln.get("inertia", [])), _compact(ln.get("origin_xyz", [])),
-                      _compact(ln.get("origin_rpy", [])), _compact(ln.get("axis", [])))
+                      _compact(ln.get("origin_rpy", [])), _compact(ln.get("axis", [])),
+                      str(ln.get("joint", "revolute")))
                      for i, ln in enumerate(links)]
             cols.append("<div><h3>Links</h3>" + _table(("link", "mass [kg]", "CoM [m]", "inertia [kg m^2]",
-                                                        "origin xyz [m]", "origin rpy [rad]", "axis"), lrows)
+                                                        "origin xyz [m]", "origin rpy [rad]", "axis", "joint"), lrows)
                         + "</div>")
     parts.append('<div class="cols">' + "".join(cols) + "</div>")
     cols = []
