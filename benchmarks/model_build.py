@@ -1,71 +1,151 @@
-"""Derivation / code-generation time (cold and cached) and per-call cost of the numeric model.
+"""Model build time (cold and cached) and per-call cost of the model, against Pinocchio.
 
-Usage: python benchmarks/model_build.py [N_LINKS ...]   (default: thesis_5dof and a 6-link arm)
+Usage::
 
-Cold builds use a fresh cache folder; times are wall-clock on this machine, so compare them
-within one run.
+    python benchmarks/model_build.py [--links 2 4 6 7] [--no-tiago] [--no-rhs] [--markdown]
+
+For each robot (general geometry of n links, :func:`mobman.benchmarks.general_robot`: a skewed
+joint axis, full roll-pitch-yaw origins, off-axis CoMs, full inertia tensors; and TIAGo with its
+prismatic torso and 7 arm joints when example-robot-data is installed):
+
+- **cold**: a fresh process and an empty cache folder: ``Model(robot)`` (kinematics and
+  dynamics), the regressor, the reduced dynamics and the momentum regressor (every generated part);
+- **cached**: a fresh process on that cache folder, the same calls;
+- **per call** (microseconds, median of repeats) from Python: ``mass_matrix``,
+  ``reduced_dynamics``, ``regressor``; the compiled closed loop's right-hand side
+  (``rhs_packed``, adaptive controller in the minimal parameter set over a DLS kinematic
+  level) and the compile time of that loop from a cold cache; Pinocchio's ``crba`` +
+  ``nonLinearEffects`` on the same robot (loading mobman's URDF export) from Python.
+
+Times are wall clock on this machine: compare them within one run.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
 import timeit
 
-import numpy as np
+
+def _robot(name: str):
+    from mobman.benchmarks import general_robot
+    from mobman.robots import tiago
+
+    if name == "tiago":
+        return tiago()
+    return general_robot(int(name.removeprefix("general")))
 
 
-def arm(n: int):
-    """An n-link arm on the base with general geometry (axes z, y, x in turn, offsets, rpy)."""
-    from mobman.robot import DiffDriveBase, Link, RobotSpec
+def _build(robot) -> tuple[object, float]:
+    import numpy as np
 
-    rng = np.random.default_rng(0)
-    links = []
-    for i in range(n):
-        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-        d = rng.uniform(0.05, 0.1, 3)
-        inertia = Q @ np.diag([d[1] + d[2], d[0] + d[2], d[0] + d[1]]) @ Q.T
-        links.append(Link(name=f"l{i + 1}", mass=1 + 0.1 * i, com=tuple(rng.normal(size=3) * 0.1),
-                          inertia=tuple(map(tuple, (inertia + inertia.T) / 2)),
-                          origin_xyz=(0.1, 0.05, 0.3) if i else (0.0, 0.0, 0.2), origin_rpy=(0.1 * i, 0.0, 0.2),
-                          axis=[(0, 0, 1), (0, 1, 0), (1, 0, 0)][i % 3]))
-    return RobotSpec(name=f"arm{n}", base=DiffDriveBase(wheel_radius=0.2, half_track=0.3, mass=20, yaw_inertia=2,
-                                                        com=(0.1, 0.02, 0.1), wheel_inertia=0.05),
-                     links=tuple(links), mount_xyz=(0.3, 0.1, 0.4), ee_xyz=(0.1, 0.0, 0.05))
-
-
-def measure(robot) -> None:
     import mobman
 
-    with tempfile.TemporaryDirectory() as cache:
-        os.environ["MOBMAN_CACHE"] = cache
-        rng = np.random.default_rng(1)
-        t0 = time.perf_counter()
-        model = mobman.Model(robot)
-        q = rng.normal(size=model.nq)
-        e = rng.normal(size=model.n_eta)
-        model.regressor(q, e, e, e)
-        cold = time.perf_counter() - t0
-        parts = {k: round(v, 3) for k, v in model.timings.items()}
-        t0 = time.perf_counter()
-        model = mobman.Model(robot)
-        model.regressor(q, e, e, e)
-        cached = time.perf_counter() - t0
-        n = 200
-        per = {name: min(timeit.repeat(f, number=n, repeat=3)) / n * 1e6 for name, f in (
-            ("mass_matrix", lambda: model.mass_matrix(q)),
-            ("reduced_dynamics", lambda: model.reduced_dynamics(q, e)),
-            ("regressor", lambda: model.regressor(q, e, e, e)))}
-    print(f"{robot.name}: n = {robot.n_links}, cold {cold:.2f} s {parts}, cached {cached:.3f} s, "
-          + ", ".join(f"{k} {v:.1f} us" for k, v in per.items()))
+    t0 = time.perf_counter()
+    model = mobman.Model(robot)
+    q = np.linspace(-0.2, 0.3, model.nq)
+    e = np.linspace(0.1, -0.4, model.n_eta)
+    model.regressor(q, e, e, e)
+    model.reduced_dynamics(q, e)
+    model.momentum_regressor(q, e)
+    return model, time.perf_counter() - t0
+
+
+def _per_call(fn, number: int = 200, repeat: int = 5) -> float:
+    return sorted(timeit.repeat(fn, number=number, repeat=repeat))[repeat // 2] / number * 1e6
+
+
+def _loop_case(model):
+    import numpy as np
+
+    from mobman.control import AdaptiveController, BacksteppingKinematic
+    from mobman.reference import Reference
+
+    q0 = np.zeros(model.nq)
+    p0 = model.ee_position(q0)
+    ref = Reference(x_dot="0.1", y_dot="0.05*sin(t)", ee_x=f"{float(p0[0])!r} + 0.1*t",
+                    ee_y=f"{float(p0[1])!r} + 0.05*sin(t)", ee_z=f"{float(p0[2])!r} + 0.02*sin(t)")
+    kin = BacksteppingKinematic(model, rows=("x_dot", "y_dot", "x", "y", "z"), inverse="dls", damping=0.1, gain=2.0)
+    ctrl = AdaptiveController(model, kin, K1=50.0, Gamma=5.0, parameter_set="minimal")
+    return ctrl, ref
+
+
+def measure_one(name: str, rhs: bool) -> dict:
+    """Build (cold or cached: whatever the cache folder holds) and per-call costs of one robot."""
+    import numpy as np
+
+    from mobman.benchmarks import _pinocchio_us
+
+    robot = _robot(name)
+    model, build = _build(robot)
+    out = {"robot": name, "links": robot.n_links, "build_s": build, "timings": model.timings}
+    if not rhs:
+        return out
+    rng = np.random.default_rng(1)
+    q, e = rng.uniform(-1, 1, model.nq), rng.uniform(-1, 1, model.n_eta)
+    out["mass_matrix_us"] = _per_call(lambda: model.mass_matrix(q))
+    out["reduced_dynamics_us"] = _per_call(lambda: model.reduced_dynamics(q, e))
+    out["regressor_us"] = _per_call(lambda: model.regressor(q, e, e, e))
+    out["pinocchio_us"] = _pinocchio_us(robot, 20000, 5)
+    from mobman import fast
+
+    ctrl, ref = _loop_case(model)
+    t0 = time.perf_counter()
+    loop = fast.get_loop(model, ctrl, ref)
+    out["loop_s"] = time.perf_counter() - t0
+    x = np.concatenate([q, e, ctrl.initial_state()])
+    f, buf = loop.module.rhs_packed, loop.packed()
+    f(0.1, x, buf)
+    out["rhs_us"] = _per_call(lambda: f(0.1, x, buf), number=20000)
+    return out
+
+
+def _run(name: str, cache: str, rhs: bool) -> dict:
+    env = {**os.environ, "MOBMAN_CACHE": cache}
+    code = f"import json, sys; sys.path.insert(0, {os.path.dirname(__file__)!r}); import model_build as mb; " \
+           f"print(json.dumps(mb.measure_one({name!r}, {rhs!r})))"
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--links", type=int, nargs="*", default=[2, 4, 6, 7])
+    ap.add_argument("--no-tiago", action="store_true")
+    ap.add_argument("--no-rhs", action="store_true", help="build times only (no compiled loop)")
+    ap.add_argument("--json", help="also write the rows to this file")
+    args = ap.parse_args(argv)
+    names = [f"general{n}" for n in args.links] + ([] if args.no_tiago else ["tiago"])
+    rows = []
+    for name in names:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = _run(name, cache, False)
+            warm = _run(name, cache, not args.no_rhs)     # cached build; the loop compiles cold here
+        row = {**warm, "cold_s": cold["build_s"], "cached_s": warm["build_s"], "cold_timings": cold["timings"]}
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr, flush=True)
+    head = "| robot | links | build cold | build cached |"
+    if not args.no_rhs:
+        head += " M | reduced dynamics | regressor | RHS (compiled, from Python) | Pinocchio crba + nle | RHS / Pinocchio | loop compile |"
+    print(head)
+    print("|" + "---|" * (head.count("|") - 1))
+    for r in rows:
+        line = f"| {r['robot']} | {r['links']} | {r['cold_s']:.2f} s | {r['cached_s']:.3f} s |"
+        if not args.no_rhs:
+            line += (f" {r['mass_matrix_us']:.0f} us | {r['reduced_dynamics_us']:.0f} us | {r['regressor_us']:.0f} us |"
+                     f" {r['rhs_us']:.1f} us | {r['pinocchio_us']:.1f} us | {r['rhs_us'] / r['pinocchio_us']:.2f} |"
+                     f" {r['loop_s']:.1f} s |")
+        print(line)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1)
+    return 0
 
 
 if __name__ == "__main__":
-    import mobman
-
-    sizes = [int(a) for a in sys.argv[1:]] or [6]
-    measure(mobman.robots.thesis_5dof())
-    for n in sizes:
-        measure(arm(n))
+    sys.exit(main())

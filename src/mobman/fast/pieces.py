@@ -143,7 +143,7 @@ def dyn_block(sm: SymbolicModel, sub: dict) -> Block:
         for j in range(i, nq):
             mq[i, j] = mq[j, i] = ch.scalar(f"Mq{i}_{j}", Mq[i][j])
     uq = [ch.scalar(f"uq{k}", sum((sm.H_dot[k, j] * sm.eta[j] for j in range(ne)), _zero())) for k in range(nq)]
-    tq = ch.invdyn(p, uq, sm.qd, sm.qd, ch_gravity(sm))
+    tq = ch.invdyn(p, uq, sm.qd, sm.qd, _gravity(sm))
     tqs = [ch.scalar(f"tq{k}", tq[k]) for k in range(nq)]
     bias = [sum((sm.H[k, i] * tqs[k] for k in range(nq)), _zero()) for i in range(ne)]
     hw = sm.Hw
@@ -165,7 +165,7 @@ def dyn_block(sm: SymbolicModel, sub: dict) -> Block:
                   [("Mb", (ne, ne), mbar), ("bias", (ne,), bias)], sub)
 
 
-def ch_gravity(sm: SymbolicModel):
+def _gravity(sm: SymbolicModel):
     """g as a symengine number."""
     from mobman.model.derive import _num
 
@@ -182,7 +182,7 @@ def invdyn_block(sm: SymbolicModel, sub: dict) -> Block:
     v, a = _syms("va", ne), _syms("aa", ne)
     defs, zq, uq = _velocity_defs(sm, v, a)
     ch = Chain(sm, defs, "f_")
-    tq = ch.invdyn(sm.p, uq, sm.qd, zq, ch_gravity(sm))
+    tq = ch.invdyn(sm.p, uq, sm.qd, zq, _gravity(sm))
     tqs = [ch.scalar(f"tq{k}", tq[k]) for k in range(sm.nq)]
     out = _reduce(sm, tqs, a, sm.p[4])
     return _block(sm, {"q": sm.q, "e": sm.eta, "v": v, "a": a, "p": sm.p}, defs, [("out", (ne,), out)], sub)
@@ -202,11 +202,11 @@ def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
     er, erd = _syms("va", ne), _syms("aa", ne)
     defs, zq, uq = _velocity_defs(sm, er, erd)
     ch = Chain(sm, defs, "f_")
-    kin = ch.forward(uq, sm.qd, zq, ch_gravity(sm))
+    kin = ch.forward(uq, sm.qd, zq, _gravity(sm))
     cols = []
     for j in range(n_set):
         pj = [_num(Pi[k, j]) for k in range(sm.n_p)]
-        tq = ch.invdyn(pj, uq, sm.qd, zq, ch_gravity(sm), f"S{j}_", kin=kin)
+        tq = ch.invdyn(pj, uq, sm.qd, zq, _gravity(sm), f"S{j}_", kin=kin)
         tqs = [ch.scalar(f"t{j}_{k}", tq[k]) for k in range(nq)]
         cols.append(_reduce(sm, tqs, erd, pj[4]))
     Y = [cols[j][i] for i in range(ne) for j in range(n_set)]

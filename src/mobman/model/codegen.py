@@ -83,8 +83,23 @@ def _topo_emit(items: dict, roots: list, emitted: set, lines: list, printer: Cal
 
 
 def statements(target: str, expr, printer: Callable, indent: str = "    ") -> list[str]:
-    """Lines assigning ``expr`` to ``target``: one, or an accumulation of chunks of at most
-    :data:`MAX_TERMS` terms for a long sum or product."""
+    """Lines assigning ``expr`` to ``target``.
+
+    Parameters
+    ----------
+    target : str
+        Source text of the target (a name or an array entry).
+    expr : symengine expression
+    printer : callable
+        Source text of an expression.
+    indent : str
+
+    Returns
+    -------
+    list of str
+        One assignment, or for a sum (product) of more than :data:`MAX_TERMS` terms an
+        assignment of the first chunk and augmented assignments of the others.
+    """
     args = expr.args if (expr.is_Add or expr.is_Mul) else ()
     if len(args) <= MAX_TERMS:
         return [f"{indent}{target} = {printer(expr)}"]

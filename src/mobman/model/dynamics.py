@@ -202,7 +202,20 @@ class Chain:
 
     # ---------------------------------------------------------------- algorithms
     def mass_matrix(self, p: Sequence, tag: str = "crba") -> list[list]:
-        """M(q) as rows (composite rigid bodies); symmetric."""
+        """M(q) by composite rigid bodies.
+
+        Parameters
+        ----------
+        p : sequence
+            Standard parameters (symbols or numbers), :func:`~mobman.model.derive.parameter_names` order.
+        tag : str
+            Stem of the names of the definitions made.
+
+        Returns
+        -------
+        list of list
+            The rows of M (nq x nq), symmetric, in terms of the definitions.
+        """
         comp = self.composite(p, tag)
         tg = self.tag(tag)
         M = [[None] * self.nq for _ in range(self.nq)]
@@ -217,7 +230,22 @@ class Chain:
         return M
 
     def gravity(self, p: Sequence, g: Any, tag: str = "grav") -> list:
-        """G(q) = dV/dq for gravity g along -z."""
+        """G(q) = dV/dq for gravity g along -z, from the composite masses and first moments.
+
+        Parameters
+        ----------
+        p : sequence
+            Standard parameters.
+        g : number
+            Gravitational acceleration.
+        tag : str
+            Stem of the names of the definitions made.
+
+        Returns
+        -------
+        list
+            nq expressions.
+        """
         comp = self.composite(p, tag)
         ez = [_Z, _Z, _ONE]
         out = []
@@ -302,10 +330,28 @@ class Chain:
 
     def invdyn(self, p: Sequence, u: Sequence, a: Sequence, b: Sequence, g: Any, tag: str = "id",
                kin: tuple | None = None) -> list:
-        """M(q) u + C(q, a) b + (g / gravity) G(q) as generalized forces (nq).
+        """M(q) u + C(q, a) b + (g / gravity) G(q) as generalized forces, C in Christoffel form.
 
-        Pass ``b`` as the same object as ``a`` for M u + c(q, a) + G (no symmetrisation).
-        ``kin`` reuses the forward pass of :meth:`forward`.
+        Parameters
+        ----------
+        p : sequence
+            Standard parameters (symbols or numbers).
+        u : sequence
+            Coordinate accelerations (nq).
+        a, b : sequence
+            Coordinate rates (nq); pass the same object twice for M u + c(q, a) + G (no
+            symmetrisation needed).
+        g : number
+            Gravity (0 for none).
+        tag : str
+            Stem of the names of the definitions made.
+        kin : tuple, optional
+            The forward pass of :meth:`forward` with the same u, a, b, g, to share it.
+
+        Returns
+        -------
+        list
+            nq expressions.
         """
         wa, wb, al, ac = kin if kin is not None else self._kinematics(u, a, b, g, tag)
         same = wa is wb
@@ -327,7 +373,18 @@ class Chain:
         return tau
 
     def forward(self, u: Sequence, a: Sequence, b: Sequence, g: Any, tag: str = "fw") -> tuple:
-        """The forward pass of :meth:`invdyn` (to share between several parameter vectors)."""
+        """The forward pass of :meth:`invdyn`, to share between several parameter vectors.
+
+        Parameters
+        ----------
+        u, a, b, g, tag
+            As for :meth:`invdyn`.
+
+        Returns
+        -------
+        tuple
+            (omega of a, omega of b, angular accelerations, origin accelerations), per body.
+        """
         return self._kinematics(u, a, b, g, tag)
 
     def _local_wrenches(self, kin: tuple, tag: str):
@@ -362,9 +419,18 @@ class Chain:
         return out
 
     def regressor(self, u: Sequence, a: Sequence, b: Sequence, g: Any, tag: str = "rg") -> list[list]:
-        """Columns d/dp of M(q) u + C(q, a) b + (g / gravity) G(q): rows (nq) of n_p entries.
+        """Columns d/dp of M(q) u + C(q, a) b + (g / gravity) G(q).
 
-        The wheel spin inertia's column (index 4) is zero: it is not a q-space term.
+        Parameters
+        ----------
+        u, a, b, g, tag
+            As for :meth:`invdyn`.
+
+        Returns
+        -------
+        list of list
+            nq rows of n_p entries. The wheel spin inertia's column (index 4) is zero: it is
+            not a q-space term.
         """
         kin = self._kinematics(u, a, b, g, tag)
         n_p = 5 + LOCAL_PARAMETERS * self.n
@@ -380,8 +446,22 @@ class Chain:
         return Y
 
     def power_regressor(self, v: Sequence, kin: tuple, tag: str = "pw") -> list:
-        """Columns d/dp of sum_b V_b . W_b: V_b the spatial velocity of body b for rates v,
-        W_b its wrench (about P0) of the forward pass ``kin``; n_p entries."""
+        """Columns d/dp of sum_b V_b . W_b (the power of the body wrenches).
+
+        Parameters
+        ----------
+        v : sequence
+            Coordinate rates (nq) of the body velocities V_b.
+        kin : tuple
+            A forward pass (:meth:`forward`) whose body wrenches W_b (about P0) are used.
+        tag : str
+            Stem of the names of the definitions made.
+
+        Returns
+        -------
+        list
+            n_p expressions.
+        """
         om = self.velocities(v, tag + "w")
         V = self.spatial_velocities(v, om, tag + "v")
         n_p = 5 + LOCAL_PARAMETERS * self.n
