@@ -45,7 +45,7 @@ def _cmd_model_show(args: argparse.Namespace) -> int:
 def _cmd_export_urdf(args: argparse.Namespace) -> int:
     from mobman.model.urdf import robot_to_urdf
 
-    return _write_output(robot_to_urdf(_robot(args.robot)), args.output)
+    return _write_output(robot_to_urdf(_robot(args.robot), base=args.base), args.output)
 
 
 def _write_output(text: str, output: str) -> int:
@@ -105,8 +105,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     export = sub.add_parser("export", help="export a robot")
     esub = export.add_subparsers(dest="export_command", required=True, parser_class=_Parser)
-    urdf = esub.add_parser("urdf", help="write the robot as URDF (base as planar x, y, yaw joints)")
+    urdf = esub.add_parser("urdf", help="write the robot as URDF (base as planar x, y, yaw joints, or physical "
+                                         "with --base wheels)")
     urdf.add_argument("robot", help="preset name or robot TOML file")
+    urdf.add_argument("--base", choices=("planar", "wheels"), default="planar",
+                      help="planar: virtual x, y, yaw joints (Pinocchio); wheels: the root link on the ground with "
+                           "continuous wheel joints, casters and positive masses (MuJoCo, Gazebo, mobman robot import)")
     urdf.add_argument("-o", "--output", required=True, help="output file, or - for stdout")
     urdf.set_defaults(func=_cmd_export_urdf)
     mjcf = esub.add_parser("mjcf", help="write the robot as MJCF for MuJoCo (free base, wheels on a ground plane)",

@@ -6,8 +6,8 @@ A :class:`RobotSpec` loads from and saves to TOML with an exact round trip.
 
 Frames
 ------
-The base frame has its origin at the midpoint of the wheel axle, x forward,
-z up; the wheels sit at y = +-D. Each link frame is obtained from its parent's
+The base frame has its origin on the ground under the midpoint of the wheel axle,
+x forward, z up (world z = 0 is the ground); the wheels' centres sit at (0, +-D, R). Each link frame is obtained from its parent's
 frame by the fixed joint origin (``origin_xyz``, ``origin_rpy``: translation,
 then roll-pitch-yaw as in URDF) followed by the joint's motion along ``axis``: a
 rotation by the joint angle (``joint = "revolute"``) or a translation by the joint

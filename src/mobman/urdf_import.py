@@ -41,8 +41,8 @@ link's z axis is taken as up; TIAGo's ``base_footprint`` is that frame already. 
 mount frame (``mount_xyz``, ``mount_rpy``) is the ``base_link`` frame placed in the base
 frame, and the end effector is the origin of ``ee_link`` (``RobotSpec.ee_xyz`` in the last
 link's frame). Only the end-effector and joint heights depend on where z = 0 is (the base
-moves in the plane, so M and G do not): mobman's URDF export and ``docs/theory.md`` put z =
-0 at the axle plane, the MJCF export and this import at the ground.
+moves in the plane, so M and G do not): mobman's URDF and MJCF exports and this import all
+put z = 0 at the ground, the base frame's origin under the axle midpoint.
 
 Masses
 ------
@@ -164,9 +164,14 @@ def _in_frame(link: UrdfLink, t: np.ndarray) -> tuple[float, np.ndarray, np.ndar
     return link.mass, r @ link.com + t[:3, 3], r @ link.inertia @ r.T
 
 
+_HUGE_LIMIT = 1e9
+"""Revolute limits at least this large count as none (mobman's planar URDF export writes 1e10)."""
+
+
 def _is_unlimited(j: UrdfJoint) -> bool:
-    return j.type == "continuous" or (j.type == "revolute" and j.limits["lower"] is None
-                                      and j.limits["upper"] is None)
+    lo, hi = j.limits["lower"], j.limits["upper"]
+    return j.type == "continuous" or (j.type == "revolute" and (
+        (lo is None and hi is None) or (lo is not None and hi is not None and -lo >= _HUGE_LIMIT and hi >= _HUGE_LIMIT)))
 
 
 def _tuple3(v: np.ndarray) -> tuple[float, float, float]:
@@ -207,7 +212,7 @@ def _check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, UrdfJoint
 def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
                 lock: Mapping[str, float] | None = None, base: DiffDriveBase | None = None,
                 mount_xyz: Sequence[float] = (0.0, 0.0, 0.0), mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
-                name: str | None = None, wheel_radius: float | None = None) -> UrdfImport:
+                name: str | None = None, wheel_radius: float | None = None, gravity: float = 9.81) -> UrdfImport:
     """Import a URDF and say what was done: :func:`from_urdf` with its record.
 
     Parameters are those of :func:`from_urdf`.
@@ -509,7 +514,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         raise ValueError(f"name: expected a non-empty printable string of at most 100 characters, "
                          f"got {str(robot_name)[:60]!r}")
     spec = RobotSpec(name=robot_name, base=the_base, links=tuple(arm), mount_xyz=m_xyz, mount_rpy=m_rpy,
-                     ee_xyz=ee_xyz)
+                     ee_xyz=ee_xyz, gravity=gravity)
     locked = {jn: v for jn, v in values.items() if jn not in wheel_set}
     locked.update({jn: v for jn, v in locks.items() if jn in on_chain})
     limits = {jn: dict(joints[jn].limits) for jn in moving}
@@ -521,7 +526,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
 def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
               lock: Mapping[str, float] | None = None, base: DiffDriveBase | None = None,
               mount_xyz: Sequence[float] = (0.0, 0.0, 0.0), mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
-              name: str | None = None, wheel_radius: float | None = None) -> RobotSpec:
+              name: str | None = None, wheel_radius: float | None = None, gravity: float = 9.81) -> RobotSpec:
     """A robot from a URDF: a mobile manipulator, or an arm mounted on a given base.
 
     Parameters
@@ -548,6 +553,8 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         Robot name (default: the URDF's robot name, else the file stem).
     wheel_radius : float, optional
         Wheel radius R in m, instead of the wheels' collision cylinders or spheres.
+    gravity : float
+        Gravitational acceleration along -z in m/s^2 (URDF has none; default 9.81).
 
     Returns
     -------
@@ -568,4 +575,4 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     ...                   lock={"torso_lift_joint": 0.15})           # doctest: +SKIP
     """
     return import_urdf(path, ee_link=ee_link, base_link=base_link, lock=lock, base=base, mount_xyz=mount_xyz,
-                       mount_rpy=mount_rpy, name=name, wheel_radius=wheel_radius).spec
+                       mount_rpy=mount_rpy, name=name, wheel_radius=wheel_radius, gravity=gravity).spec

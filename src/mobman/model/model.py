@@ -491,13 +491,17 @@ class Model:
         ps = self.parameter_set(parameter_set)
         return ps.regressor(ym), ps.regressor(yr)
 
-    def to_urdf(self, *, wheels: bool = True) -> str:
-        """The robot as URDF: the base as a planar x, y, yaw chain, then the arm.
+    def to_urdf(self, *, wheels: bool = True, base: str = "planar") -> str:
+        """The robot as URDF: the base as a planar x, y, yaw chain (or physical), then the arm.
 
         Parameters
         ----------
         wheels : bool
-            Add the two wheel joints when the wheels have spin inertia.
+            ``base="planar"``: add the two wheel joints when the wheels have spin inertia.
+        base : {"planar", "wheels"}
+            Virtual planar base joints (for Pinocchio), or the physical root link with
+            continuous wheel joints, casters and positive masses (for simulators and
+            :func:`mobman.robots.from_urdf`); see :mod:`mobman.model.urdf`.
 
         Returns
         -------
@@ -506,7 +510,7 @@ class Model:
         """
         from mobman.model.urdf import robot_to_urdf
 
-        return robot_to_urdf(self.robot, wheels=wheels)
+        return robot_to_urdf(self.robot, wheels=wheels, base=base)
 
     def to_mjcf(self, **options: Any) -> str:
         """The robot as MJCF for MuJoCo: a free base with wheels and casters on a ground plane.

@@ -1,33 +1,49 @@
-"""URDF export of a :class:`~mobman.robot.RobotSpec` (for Pinocchio, RViz, meshcat).
+"""URDF export of a :class:`~mobman.robot.RobotSpec` (for Pinocchio, RViz, meshcat, simulators).
 
-The URDF describes exactly the robot of the :mod:`mobman.robot` frames:
+Convention (the same as :mod:`mobman.urdf_import` and the MJCF export): mobman's base frame
+has its origin on the ground under the wheel-axle midpoint, x forward, z up; the wheels'
+centres are at (0, -+D, R).
+
+``base="planar"`` (default) describes exactly the robot of the :mod:`mobman.robot` frames
+with virtual joints, as Pinocchio checks it:
 
 - a root link ``world``;
 - the base as a planar chain ``world -> base_x (prismatic, x) -> base_y (prismatic, y) ->
   base_yaw (revolute, z) -> base_link``. The intermediate links ``base_x_link`` and
-  ``base_y_link`` are massless with zero inertia. ``base_link`` has its origin at the axle
-  midpoint, which the model places at height 0 in the world (the world z = 0 plane is
-  the axle plane, not the floor), and carries the base mass at ``base.com`` with inertia
+  ``base_y_link`` are massless with zero inertia. ``base_link`` has its origin at mobman's
+  base frame (world z = 0 is the ground), and carries the base mass at ``base.com`` with inertia
   diag(yaw_inertia, yaw_inertia, yaw_inertia) about the CoM: the base only turns about
   the vertical, so only izz = yaw_inertia enters the dynamics; ixx = iyy = yaw_inertia
   are an arbitrary choice that keeps the tensor physically valid;
 - optionally (``wheels=True`` and ``base.wheel_inertia > 0``) the wheel joints
-  ``wheel_right`` at (0, -D, 0) and ``wheel_left`` at (0, +D, 0) of the base frame, axis
+  ``wheel_right`` at (0, -D, R) and ``wheel_left`` at (0, +D, R) of the base frame, axis
   (0, 1, 0), so that a positive rate rolls the base forward. The wheel links are
   massless (the wheels' mass and yaw inertia belong to the base) and have the inertia
   diag(0, Iw, 0): only the spin inertia, which is invariant under the spin, so the wheels
   add exactly 1/2 Iw phi_dot^2 to the kinetic energy and nothing else. This tensor is
   not physically consistent (it violates the triangle inequality); Pinocchio accepts it,
-  but a physics engine such as Gazebo may not;
+  but a physics engine such as Gazebo may not (use ``base="wheels"``);
 - a fixed joint ``mount`` from ``base_link`` to the link ``mount`` at ``mount_xyz`` /
-  ``mount_rpy``, then for each arm link i (1-based) a joint ``joint{i}`` with the link's
-  origin and axis whose child link is named after the link and carries its mass, CoM and
-  full inertia tensor about the CoM in the link frame; then a fixed joint
-  ``end_effector_joint`` to a massless link ``end_effector`` at ``ee_xyz``.
+  ``mount_rpy``, then for each arm link i (1-based) a joint ``joint{i}`` (revolute or
+  prismatic) with the link's origin and axis whose child link is named after the link and
+  carries its mass, CoM and full inertia tensor about the CoM in the link frame; then a
+  fixed joint ``end_effector_joint`` to a massless link ``end_effector`` at ``ee_xyz``.
 
-All joints are of type ``revolute`` / ``prismatic`` with huge limits (+-1e10), never
-``continuous``: Pinocchio maps a ``continuous`` joint to a 2-dimensional unbounded
-revolute joint (nq = 2, nv = 1), a ``revolute`` one to a 1-dof joint (nq = nv = 1).
+``base="wheels"`` is the physical robot, for simulators (MuJoCo's URDF loader refuses
+massless moving links) and for :func:`mobman.robots.from_urdf`, which gives back the same
+model: the root link ``base_link`` (its origin on the ground), the continuous joints
+``wheel_right_joint`` / ``wheel_left_joint`` at (0, -+D, R) with wheel links of positive
+mass and inertia diag(s/2, s, s/2) (a thin disc, spin s = Iw raised to the MJCF export's
+floor where smaller) and collision cylinders of radius R, fixed caster spheres
+``caster_front`` / ``caster_back`` just clear of the ground, and the same arm. The base
+link holds the rest of the base's mass and yaw inertia
+(:func:`mobman.plants.mjcf.mass_split` with no armature), so base and wheels together have
+mobman's mass, first moments and yaw inertia about the axle midpoint.
+
+In the planar form all joints are of type ``revolute`` / ``prismatic`` with huge limits
+(+-1e9, which :mod:`mobman.urdf_import` reads as none), never ``continuous``: Pinocchio
+maps a ``continuous`` joint to a 2-dimensional unbounded revolute joint (nq = 2, nv = 1),
+a ``revolute`` one to a 1-dof joint (nq = nv = 1).
 
 Joint order in Pinocchio. Pinocchio numbers joints depth first, visiting the child joints
 of a link in alphabetical order of the joint name (not in file order). Here that gives
@@ -52,9 +68,12 @@ import numpy as np
 
 from mobman.robot import RobotSpec, rpy_from_matrix
 
-__all__ = ["robot_to_urdf"]
+__all__ = ["robot_to_urdf", "BASE_FORMS"]
 
-_LIMIT = 1e10
+BASE_FORMS = ("planar", "wheels")
+"""The base forms of the URDF export: virtual planar joints, or the physical wheeled root link."""
+
+_LIMIT = 1e9
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
@@ -121,31 +140,37 @@ def _joint(name: str, kind: str, parent: str, child: str, xyz=_ZERO3, rpy=_ZERO3
            f"    {_origin(xyz, rpy)}"]
     if axis is not None:
         out.append(f'    <axis xyz="{_v(axis)}"/>')
-    if kind != "fixed":
+    if kind not in ("fixed", "continuous"):
         out.append(f'    <limit lower="{_f(-_LIMIT)}" upper="{_f(_LIMIT)}" '
                    f'effort="{_f(_LIMIT)}" velocity="{_f(_LIMIT)}"/>')
     out.append("  </joint>")
     return out
 
 
-def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
+def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True, base: str = "planar") -> str:
     """Return a URDF document describing ``robot``.
 
     The frames, names and conventions are described in the module docstring
-    (:mod:`mobman.model.urdf`): a planar base chain ``base_x``, ``base_y``, ``base_yaw``
-    (1-dof prismatic/revolute joints, so Pinocchio has nq == nv), the arm joints
-    ``joint1`` .. ``joint{n}``, the fixed ``mount`` and ``end_effector`` frames, and
-    optionally the wheel joints ``wheel_right`` / ``wheel_left``. Simple visual geometry
+    (:mod:`mobman.model.urdf`). ``base="planar"``: a planar base chain ``base_x``,
+    ``base_y``, ``base_yaw`` (1-dof prismatic/revolute joints, so Pinocchio has nq == nv),
+    the arm joints ``joint1`` .. ``joint{n}``, the fixed ``mount`` and ``end_effector``
+    frames, and optionally the wheel joints ``wheel_right`` / ``wheel_left``.
+    ``base="wheels"``: the physical robot, the root link ``base_link`` on the ground with
+    continuous wheel joints, caster spheres and positive mass on every moving link, for
+    simulators (MuJoCo, Gazebo) and :func:`mobman.robots.from_urdf`. Simple visual geometry
     (a box for the base, cylinders for the wheels and links, spheres at the link CoMs)
-    is included for RViz and meshcat; there is no collision geometry.
+    is included for RViz and meshcat.
 
     Parameters
     ----------
     robot : RobotSpec
         The robot description.
     wheels : bool, optional
-        Add the two wheel joints carrying the wheel spin inertia (default True). They are
-        left out, whatever this flag, when ``robot.base.wheel_inertia`` is 0.
+        ``base="planar"`` only: add the two wheel joints carrying the wheel spin inertia
+        (default True). They are left out, whatever this flag, when
+        ``robot.base.wheel_inertia`` is 0.
+    base : {"planar", "wheels"}
+        The base as virtual planar joints (default) or as the physical wheeled root link.
 
     Returns
     -------
@@ -155,7 +180,9 @@ def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
     Raises
     ------
     ValueError
-        If a link name collides with one of the generated link or joint names.
+        If a link name collides with one of the generated link or joint names, ``base`` is
+        not one of the two forms, or (``base="wheels"``) the wheels cannot be given mass and
+        inertia within the base's.
 
     Notes
     -----
@@ -163,9 +190,13 @@ def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
     ``model.gravity.linear = np.array([0, 0, -robot.gravity])``). In Pinocchio the joint
     order is ``base_x, base_y, base_yaw, joint1 .. joint{n}, wheel_left, wheel_right``.
     """
-    base = robot.base
+    if base not in BASE_FORMS:
+        raise ValueError(f"base: expected one of {', '.join(BASE_FORMS)}, got {base!r:.60}")
+    if base == "wheels":
+        return _physical_urdf(robot)
+    bb = robot.base
     n = robot.n_links
-    with_wheels = bool(wheels) and base.wheel_inertia > 0
+    with_wheels = bool(wheels) and bb.wheel_inertia > 0
     joint_names = ["base_x", "base_y", "base_yaw", "mount", "end_effector_joint",
                    *(f"joint{i + 1}" for i in range(n))]
     link_names = ["world", "base_x_link", "base_y_link", "base_link", "mount", "end_effector"]
@@ -178,7 +209,7 @@ def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
         raise ValueError(f"robot_to_urdf: link name(s) {', '.join(map(repr, clashes))} clash with "
                          f"generated URDF names (reserved: {', '.join(sorted(reserved))})")
 
-    R, D = base.wheel_radius, base.half_track
+    R, D = bb.wheel_radius, bb.half_track
     radius = 0.05 * D
     zero_inertial = _inertial(0.0, _ZERO3, np.zeros((3, 3)))
     lines = ['<?xml version="1.0"?>',
@@ -197,13 +228,41 @@ def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
     lines += _joint("base_y", "prismatic", "base_x_link", "base_y_link", axis=(0.0, 1.0, 0.0))
     lines += _link("base_y_link", zero_inertial)
     lines += _joint("base_yaw", "revolute", "base_y_link", "base_link", axis=(0.0, 0.0, 1.0))
-    ib = base.yaw_inertia
-    body = _inertial(base.mass, base.com, np.diag([ib, ib, ib]))
+    ib = bb.yaw_inertia
+    body = _inertial(bb.mass, bb.com, np.diag([ib, ib, ib]))
     body += _visual(f'<box size="{_v((1.6 * D, 1.6 * D, 0.5 * R))}"/>', "mobman_base")
     lines += _link("base_link", body)
 
+    lines += _arm(robot, "base_link", radius)
+
+    # ---------------------------------------------------------------- wheels
+    if with_wheels:
+        iw = bb.wheel_inertia
+        for side, y in (("right", -D), ("left", D)):
+            lines += _joint(f"wheel_{side}", "revolute", "base_link", f"wheel_{side}_link",
+                            (0.0, y, R), axis=(0.0, 1.0, 0.0))
+            body = _inertial(0.0, _ZERO3, np.diag([0.0, iw, 0.0]))
+            body += _wheel_geometry(R)
+            lines += _link(f"wheel_{side}_link", body)
+
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
+
+
+def _wheel_geometry(R: float) -> list[str]:
+    """Visual and collision cylinder of a wheel (radius R, along the axle y)."""
+    cyl = f'<cylinder radius="{_f(R)}" length="{_f(0.2 * R)}"/>'
+    return _visual(cyl, "mobman_wheel", rpy=(0.5 * math.pi, 0.0, 0.0)) + [
+        "    <collision>", f"      {_origin(_ZERO3, (0.5 * math.pi, 0.0, 0.0))}", f"      <geometry>{cyl}</geometry>",
+        "    </collision>"]
+
+
+def _arm(robot: RobotSpec, root: str, radius: float) -> list[str]:
+    """The fixed mount, the arm's joints and links, the end-effector frame."""
+    n = robot.n_links
+    lines: list[str] = []
     # ------------------------------------------------------------------- arm
-    lines += _joint("mount", "fixed", "base_link", "mount", robot.mount_xyz, robot.mount_rpy)
+    lines += _joint("mount", "fixed", root, "mount", robot.mount_xyz, robot.mount_rpy)
     lines += _link("mount", [])
     parent = "mount"
     for i, link in enumerate(robot.links):
@@ -218,16 +277,52 @@ def robot_to_urdf(robot: RobotSpec, *, wheels: bool = True) -> str:
     lines += _joint("end_effector_joint", "fixed", parent, "end_effector", robot.ee_xyz)
     lines += _link("end_effector", [])
 
-    # ---------------------------------------------------------------- wheels
-    if with_wheels:
-        iw = base.wheel_inertia
-        for side, y in (("right", -D), ("left", D)):
-            lines += _joint(f"wheel_{side}", "revolute", "base_link", f"wheel_{side}_link",
-                            (0.0, y, 0.0), axis=(0.0, 1.0, 0.0))
-            body = _inertial(0.0, _ZERO3, np.diag([0.0, iw, 0.0]))
-            body += _visual(f'<cylinder radius="{_f(R)}" length="{_f(0.2 * R)}"/>',
-                            "mobman_wheel", rpy=(0.5 * math.pi, 0.0, 0.0))
-            lines += _link(f"wheel_{side}_link", body)
+    return lines
 
+
+def _physical_urdf(robot: RobotSpec) -> str:
+    """The ``base="wheels"`` form (see :func:`robot_to_urdf`)."""
+    from mobman.plants.mjcf import MjcfOptions, mass_split
+
+    n = robot.n_links
+    reserved = {"base_link", "mount", "end_effector", "end_effector_joint", "wheel_right_joint",
+                "wheel_left_joint", "wheel_right_link", "wheel_left_link", "caster_front", "caster_back",
+                "caster_front_link", "caster_back_link", *(f"joint{i + 1}" for i in range(n))}
+    clashes = sorted({link.name for link in robot.links} & reserved)
+    if clashes:
+        raise ValueError(f"robot_to_urdf: link name(s) {', '.join(map(repr, clashes))} clash with "
+                         f"generated URDF names (reserved: {', '.join(sorted(reserved))})")
+    bb = robot.base
+    R, D = bb.wheel_radius, bb.half_track
+    # the wheels' spin inertia all in the wheel bodies (URDF has no armature)
+    split = mass_split(robot, MjcfOptions(wheel_armature=0.0))
+    s, mw = split.wheel_spin, split.wheel_mass
+    reach = float(np.linalg.norm(robot.mount_xyz[:2])) + sum(float(np.linalg.norm(link.origin_xyz))
+                                                               for link in robot.links)
+    rc = R / 4
+    xc = max(D, 1.5 * reach)
+    ib = split.base_inertia
+    lines = ['<?xml version="1.0"?>',
+             f"<robot name={quoteattr(robot.name)}>",
+             "  <!-- generated by mobman.model.urdf.robot_to_urdf(base='wheels'): the root link's origin is on the",
+             "       ground under the wheel-axle midpoint; gravity is not part of URDF:",
+             f"       set it on the loaded model to {_f(robot.gravity)} m/s^2 along -z -->",
+             '  <material name="mobman_base"><color rgba="0.55 0.6 0.7 1"/></material>',
+             '  <material name="mobman_wheel"><color rgba="0.15 0.15 0.15 1"/></material>',
+             '  <material name="mobman_link"><color rgba="0.9 0.55 0.15 1"/></material>',
+             '  <material name="mobman_com"><color rgba="0.2 0.4 0.9 1"/></material>']
+    body = _inertial(split.base_mass, split.base_com, np.diag([ib, ib, ib]))
+    body += _visual(f'<box size="{_v((1.6 * D, 1.6 * D, 0.5 * R))}"/>', "mobman_base", (0.0, 0.0, R))
+    lines += _link("base_link", body)
+    for side, y in (("right", -D), ("left", D)):
+        lines += _joint(f"wheel_{side}_joint", "continuous", "base_link", f"wheel_{side}_link", (0.0, y, R),
+                        axis=(0.0, 1.0, 0.0))
+        lines += _link(f"wheel_{side}_link", _inertial(mw, _ZERO3, np.diag([s / 2, s, s / 2])) + _wheel_geometry(R))
+    for name, x in (("caster_front", xc), ("caster_back", -xc)):
+        lines += _joint(name, "fixed", "base_link", f"{name}_link", (x, 0.0, rc + R / 50))
+        sphere = f'<sphere radius="{_f(rc)}"/>'
+        lines += _link(f"{name}_link", _visual(sphere, "mobman_wheel") + [
+            "    <collision>", f"      {_origin()}", f"      <geometry>{sphere}</geometry>", "    </collision>"])
+    lines += _arm(robot, "base_link", 0.05 * D)
     lines.append("</robot>")
     return "\n".join(lines) + "\n"
