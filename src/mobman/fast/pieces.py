@@ -191,8 +191,10 @@ def invdyn_block(sm: SymbolicModel, sub: dict) -> Block:
 def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
     """Inputs q, e, er, erd; output Y (n_eta, n_set): the regressor in a parameter set, Y_std Pi.
 
-    Column j is the inverse dynamics Mbar erd + Cbar(q, e) er + Gbar of the parameters
-    Pi[:, j] (the dynamics are linear in the parameters); the forward pass is shared.
+    The standard columns come body by body from each body's wrench in its own frame
+    (:meth:`~mobman.model.dynamics.Chain.regressor`, one forward pass); column j of the set
+    is their combination by Pi[:, j] (a selection for the minimal set), then reduced by H^T
+    with the wheels' term.
     """
     from mobman.model.derive import _num
 
@@ -202,13 +204,13 @@ def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
     er, erd = _syms("va", ne), _syms("aa", ne)
     defs, zq, uq = _velocity_defs(sm, er, erd)
     ch = Chain(sm, defs, "f_")
-    kin = ch.forward(uq, sm.qd, zq, _gravity(sm))
+    yq = ch.regressor(uq, sm.qd, zq, _gravity(sm))
     cols = []
     for j in range(n_set):
-        pj = [_num(Pi[k, j]) for k in range(sm.n_p)]
-        tq = ch.invdyn(pj, uq, sm.qd, zq, _gravity(sm), f"S{j}_", kin=kin)
-        tqs = [ch.scalar(f"t{j}_{k}", tq[k]) for k in range(nq)]
-        cols.append(_reduce(sm, tqs, erd, pj[4]))
+        nz = [(k, _num(Pi[k, j])) for k in range(sm.n_p) if Pi[k, j] != 0.0]
+        tq = [sum((c * yq[r][k] for k, c in nz if yq[r][k] != 0), _zero()) for r in range(nq)]
+        tqs = [ch.scalar(f"t{j}_{r}", tq[r]) for r in range(nq)]
+        cols.append(_reduce(sm, tqs, erd, _num(Pi[4, j])))
     Y = [cols[j][i] for i in range(ne) for j in range(n_set)]
     return _block(sm, {"q": sm.q, "e": sm.eta, "er": er, "erd": erd}, defs, [("Y", (ne, n_set), Y)], sub)
 
