@@ -11,11 +11,12 @@ prismatic torso and 7 arm joints when example-robot-data is installed):
 - **cold**: a fresh process and an empty cache folder: ``Model(robot)`` (kinematics and
   dynamics), the regressor, the reduced dynamics and the momentum regressor (every generated part);
 - **cached**: a fresh process on that cache folder, the same calls;
-- **per call** (microseconds, median of repeats) from Python: ``mass_matrix``,
+- **per call** (microseconds, the fastest of repeated timings: the machine is shared) from Python: ``mass_matrix``,
   ``reduced_dynamics``, ``regressor``; the compiled closed loop's right-hand side
   (``rhs_packed``, adaptive controller in the minimal parameter set over a DLS kinematic
   level) and the compile time of that loop from a cold cache; Pinocchio's ``crba`` +
-  ``nonLinearEffects`` on the same robot (loading mobman's URDF export) from Python.
+  ``nonLinearEffects`` on the same robot (loading mobman's URDF export) from Python, timed
+  in alternation with the RHS.
 
 Times are wall clock on this machine: compare them within one run.
 """
@@ -56,8 +57,39 @@ def _build(robot) -> tuple[object, float]:
     return model, time.perf_counter() - t0
 
 
-def _per_call(fn, number: int = 200, repeat: int = 5) -> float:
-    return sorted(timeit.repeat(fn, number=number, repeat=repeat))[repeat // 2] / number * 1e6
+def _per_call(fn, number: int = 200, repeat: int = 15) -> float:
+    """Microseconds per call: the fastest of ``repeat`` timings (the machine is shared)."""
+    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def _pinocchio_call(robot):
+    """crba + nonLinearEffects of Pinocchio on ``robot`` (mobman's URDF export), from Python."""
+    import numpy as np
+    import pinocchio as pin
+
+    from mobman.model.urdf import robot_to_urdf
+
+    model = pin.buildModelFromXML(robot_to_urdf(robot))
+    model.gravity.linear = np.array([0.0, 0.0, -robot.gravity])
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    q, v = rng.uniform(-1, 1, model.nq), rng.uniform(-1, 1, model.nv)
+    crba, nle = pin.crba, pin.nonLinearEffects
+
+    def call():
+        crba(model, data, q)
+        nle(model, data, q, v)
+
+    return call
+
+
+def _paired(f, g, rounds: int = 60, number: int = 2000) -> tuple[float, float]:
+    """Microseconds per call of f and of g, timed in alternation; the fastest round of each."""
+    best_f = best_g = float("inf")
+    for _ in range(rounds):
+        best_f = min(best_f, timeit.timeit(f, number=number) / number * 1e6)
+        best_g = min(best_g, timeit.timeit(g, number=number) / number * 1e6)
+    return best_f, best_g
 
 
 def _loop_case(model):
@@ -79,8 +111,6 @@ def measure_one(name: str, rhs: bool) -> dict:
     """Build (cold or cached: whatever the cache folder holds) and per-call costs of one robot."""
     import numpy as np
 
-    from mobman.benchmarks import _pinocchio_us
-
     robot = _robot(name)
     model, build = _build(robot)
     out = {"robot": name, "links": robot.n_links, "build_s": build, "timings": model.timings}
@@ -91,7 +121,6 @@ def measure_one(name: str, rhs: bool) -> dict:
     out["mass_matrix_us"] = _per_call(lambda: model.mass_matrix(q))
     out["reduced_dynamics_us"] = _per_call(lambda: model.reduced_dynamics(q, e))
     out["regressor_us"] = _per_call(lambda: model.regressor(q, e, e, e))
-    out["pinocchio_us"] = _pinocchio_us(robot, 20000, 5)
     from mobman import fast
 
     ctrl, ref = _loop_case(model)
@@ -101,7 +130,7 @@ def measure_one(name: str, rhs: bool) -> dict:
     x = np.concatenate([q, e, ctrl.initial_state()])
     f, buf = loop.module.rhs_packed, loop.packed()
     f(0.1, x, buf)
-    out["rhs_us"] = _per_call(lambda: f(0.1, x, buf), number=20000)
+    out["rhs_us"], out["pinocchio_us"] = _paired(lambda: f(0.1, x, buf), _pinocchio_call(robot))
     return out
 
 

@@ -159,7 +159,7 @@ def _trig(q):
 
 @pytest.mark.parametrize("velocities", ["wheels", "vw"])
 def test_compiled_pieces_with_prismatic_joints(velocities):
-    """plant_dyn, ctrl_invdyn, ctrl_regressor and ctrl_task's blocks against the numeric model."""
+    """plant_dyn, ctrl_invdyn, ctrl_regressor, ctrl_momentum and ctrl_task's blocks against the numeric model."""
     from mobman.fast import pieces as pc
     from mobman.fast.glue import _bind
 
@@ -181,6 +181,9 @@ def test_compiled_pieces_with_prismatic_joints(velocities):
     reg = pc.reg_block(sm, pi, pc.specialisation(sm, (), translate=False))
     f_reg = _piece_function(reg, _bind(reg, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", er=lambda k: f"v[{k}]",
                                        erd=lambda k: f"a[{k}]", **trig), {"Y": "Y"}, "x, eta, T, v, a, Y")
+    mom = pc.mom_block(sm, pi, pc.specialisation(sm, (), translate=False))
+    f_mom = _piece_function(mom, _bind(mom, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", **trig),
+                            {"Ym": "Ym", "Yr": "Yr"}, "x, eta, T, Ym, Yr")
     kin = pc.kin_block(sm, True, (0, 1, 2), pc.specialisation(sm, (), translate=False))
     f_kin = _piece_function(kin, _bind(kin, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", tr=lambda k: f"x[{k}]",
                                        **trig), {"J": "J", "Jd": "Jd", "pe": "pe"}, "x, eta, T, J, Jd, pe")
@@ -199,6 +202,11 @@ def test_compiled_pieces_with_prismatic_joints(velocities):
         Y = np.zeros((ne, pi.shape[1]))
         f_reg(q, eta, T, v, a, Y)
         assert_close(Y, mm.regressor(q, eta, v, a) @ pi, 1e-13, "ctrl_regressor")
+        Ym, Yr = np.zeros((ne, pi.shape[1])), np.zeros((ne, pi.shape[1]))
+        f_mom(q, eta, T, Ym, Yr)
+        ym, yr = mm.momentum_regressor(q, eta)
+        assert_close(Ym, ym @ pi, 1e-13, "ctrl_momentum Y_m")
+        assert_close(Yr, yr @ pi, 1e-13, "ctrl_momentum Y_r")
         J, Jd, pe = np.zeros((5, ne)), np.zeros((5, ne)), np.zeros(3)
         f_kin(q, eta, T, J, Jd, pe)
         h = mm.constraint_basis(q)

@@ -12,6 +12,9 @@ inputs (``sq``, ``cq``), computed once per call and shared by all blocks. Pieces
   laws);
 - ``reg``: the Slotine-Li regressor in a parameter set, Y_set = Y_std Pi, column j being
   the inverse dynamics with p = Pi[:, j] (the dynamics are linear in p);
+- ``mom``: the momentum-form regressors of composite adaptation in a parameter set,
+  Y_m = d/dp (Mbar eta) and Y_r = d/dp (Gbar - Cbar^T eta) (as
+  :meth:`mobman.model.Model.momentum_regressor`);
 - ``kin``: the task Jacobian rows (base velocity rows H[0:2], end-effector rows of
   (d p_EE/dq) H), their time derivative along eta, and the end-effector coordinates;
 - ``ee``: the end-effector position.
@@ -27,7 +30,7 @@ import symengine as se
 from mobman.model.dynamics import Chain
 from mobman.model.derive import SymbolicModel
 
-__all__ = ["Block", "dyn_block", "invdyn_block", "reg_block", "kin_block", "ee_block", "basis_block",
+__all__ = ["Block", "dyn_block", "invdyn_block", "reg_block", "mom_block", "kin_block", "ee_block", "basis_block",
            "specialisation"]
 
 
@@ -213,6 +216,53 @@ def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
         cols.append(_reduce(sm, tqs, erd, _num(Pi[4, j])))
     Y = [cols[j][i] for i in range(ne) for j in range(n_set)]
     return _block(sm, {"q": sm.q, "e": sm.eta, "er": er, "erd": erd}, defs, [("Y", (ne, n_set), Y)], sub)
+
+
+def mom_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
+    """Inputs q, e; outputs Ym, Yr (n_eta, n_set): Y_m p = Mbar eta, Y_r p = Gbar - Cbar^T eta.
+
+    Cbar^T eta = H_dot^T M q_dot + H^T C^T q_dot with C^T q_dot = 1/2 d/dq (q_dot^T M q_dot),
+    whose entry a is sum_b V_b . W_b, the body velocities dotted with the body wrenches of the
+    symmetrised pass (u, a, b) = (0, q_dot, e_a) (:meth:`~mobman.model.dynamics.Chain.power_regressor`);
+    the wheels' Iw Hw^T Hw eta adds to Y_m. Columns in the set: Y_std Pi.
+    """
+    from mobman.model.derive import _num
+
+    nq, ne, npar = sm.nq, sm.n_eta, sm.n_p
+    Pi = np.asarray(Pi, dtype=float)
+    n_set = Pi.shape[1]
+    defs, _, _ = _velocity_defs(sm, None, None)
+    qd = sm.qd
+    ch = Chain(sm, defs, "f_")
+    zero = [_zero()] * nq
+    dm = ch.regressor(qd, zero, zero, _zero(), "mq")             # d/dp (M qd)
+    dg = ch.regressor(zero, zero, zero, _gravity(sm), "gq")      # d/dp G
+    dk = []                                                      # d/dp (C^T qd)_a = sum_b V_b . W_b(qd, e_a)
+    for a in range(nq):
+        kin = ch.forward(zero, qd, [se.Integer(int(k == a)) for k in range(nq)], _zero(), f"ct{a}_")
+        dk.append(ch.power_regressor(qd, kin, f"pw{a}_"))
+    hw = sm.Hw
+    ww = [sum((sum((hw[r, i] * hw[r, j] for r in range(2)), _zero()) * sm.eta[j] for j in range(ne)), _zero())
+          for i in range(ne)]
+    ym_std = [[None] * npar for _ in range(ne)]
+    yr_std = [[None] * npar for _ in range(ne)]
+    for k in range(npar):
+        dmk = [dm[a][k] for a in range(nq)]
+        dr = [dg[a][k] - dk[a][k] for a in range(nq)]
+        for i in range(ne):
+            ym = sum((sm.H[a, i] * dmk[a] for a in range(nq) if sm.H[a, i] != 0), _zero())
+            if k == 4:
+                ym += ww[i]
+            ym_std[i][k] = ym
+            yr_std[i][k] = (sum((sm.H[a, i] * dr[a] for a in range(nq) if sm.H[a, i] != 0), _zero())
+                            - sum((sm.H_dot[a, i] * dmk[a] for a in range(nq) if sm.H_dot[a, i] != 0), _zero()))
+    ym_set, yr_set = [], []
+    for i in range(ne):
+        for j in range(n_set):
+            ym_set.append(sum((_num(Pi[k, j]) * ym_std[i][k] for k in range(npar) if Pi[k, j] != 0), _zero()))
+            yr_set.append(sum((_num(Pi[k, j]) * yr_std[i][k] for k in range(npar) if Pi[k, j] != 0), _zero()))
+    return _block(sm, {"q": sm.q, "e": sm.eta}, defs, [("Ym", (ne, n_set), ym_set), ("Yr", (ne, n_set), yr_set)],
+                  sub)
 
 
 def kin_block(sm: SymbolicModel, base_rows: bool, ee_rows: tuple[int, ...], sub: dict) -> Block:

@@ -473,7 +473,8 @@ class Model:
         Notes
         -----
         Cbar^T eta = H_dot^T M q_dot + H^T C(q, q_dot)^T q_dot with C^T q_dot = 1/2 d/dq
-        (q_dot^T M q_dot), derived from the symbolic dM/dq; the wheels' constant inertia term
+        (q_dot^T M q_dot), the body velocities dotted with the body wrenches of a Newton-Euler pass
+        (mobman.model.dynamics); the wheels' constant inertia term
         Iw Hw^T Hw adds to Mbar only.
         """
         q = self._vec(q, "q", self.nq)
