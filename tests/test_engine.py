@@ -170,7 +170,7 @@ def test_compiled_pieces_with_prismatic_joints(velocities):
     p = mm.parameter_vector()
     rng = np.random.default_rng(5)
     dyn = pc.dyn_block(sm, pc.specialisation(sm, (), translate=False))
-    T0, trig = _trig(np.zeros(nq))
+    _, trig = _trig(np.zeros(nq))
     f_dyn = _piece_function(dyn, _bind(dyn, q=lambda k: f"x[{k}]", e=lambda k: f"eta[{k}]", p=lambda k: f"p[{k}]",
                                        **trig), {"Mb": "Mb", "bias": "bias"}, "x, eta, T, p, Mb, bias")
     inv = pc.invdyn_block(sm, pc.specialisation(sm, (), translate=False))

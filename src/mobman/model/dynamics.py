@@ -35,11 +35,12 @@ its own frame.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import symengine as se
 
-__all__ = ["Chain", "LOCAL_PARAMETERS"]
+__all__ = ["LOCAL_PARAMETERS", "Chain"]
 
 _Z = se.Integer(0)
 _ONE = se.Integer(1)
@@ -387,6 +388,11 @@ class Chain:
         """
         return self._kinematics(u, a, b, g, tag)
 
+    def _to_body(self, b: int, v: Sequence, name: str) -> list:
+        """A world vector in body b's frame, R_b^T v."""
+        R = self.R[b]
+        return self.vec(name, [sum((R[k, c] * v[k] for k in range(3)), _Z) for c in range(3)])
+
     def _local_wrenches(self, kin: tuple, tag: str):
         """For every body: its parameter indices and, per parameter, the wrench about P0."""
         wa, wb, al, ac = kin
@@ -395,11 +401,9 @@ class Chain:
         out = []
         for i in range(self.n + 1):
             R = self.R[i]
-            loc = lambda v, nm: self.vec(f"{tg}{nm}{i}", [sum((R[k, c] * v[k] for k in range(3)), _Z)  # noqa: E731
-                                                          for c in range(3)])
-            la = loc(wa[i], "wa")
-            lb = la if same else loc(wb[i], "wb")
-            lal, lac = loc(al[i], "al"), loc(ac[i], "ac")
+            la = self._to_body(i, wa[i], f"{tg}wa{i}")
+            lb = la if same else self._to_body(i, wb[i], f"{tg}wb{i}")
+            lal, lac = self._to_body(i, al[i], f"{tg}al{i}"), self._to_body(i, ac[i], f"{tg}ac{i}")
             syms = [se.Symbol(f"{self.ns}{tg}_pi{k}") for k in range(LOCAL_PARAMETERS)]
             m, hl, Jl = self.local_parameters([0] * 5 + syms, 1) if i else \
                 (syms[0], [syms[1], syms[2], _Z], [[_Z, _Z, _Z], [_Z, _Z, _Z], [_Z, _Z, syms[3]]])
