@@ -59,17 +59,23 @@ class SampledPlant(Protocol):
     ne: int
     evaluations: int
 
-    def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None: ...
+    def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None:
+        """Put the plant at (q0, eta0) (standing on the ground, for an engine); evaluations from 0."""
 
-    def reading(self) -> np.ndarray: ...
+    def reading(self) -> np.ndarray:
+        """What the sensors read now, [q, eta] (the controller's measurement before noise)."""
 
-    def hold(self, tau: np.ndarray) -> None: ...
+    def hold(self, tau: np.ndarray) -> None:
+        """Hold the actuator torques tau (n_eta,) until the next call."""
 
-    def advance(self, t0: float, t1: float) -> None: ...
+    def advance(self, t0: float, t1: float) -> None:
+        """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
 
-    def state(self) -> np.ndarray: ...
+    def state(self) -> np.ndarray:
+        """The plant's state now, [q, eta] (what the result records)."""
 
-    def record(self, k: int) -> None: ...
+    def record(self, k: int) -> None:
+        """Record what the plant keeps beyond its state for output sample k."""
 
 
 def u_size(ne: int, nz: int, nzeta: int) -> int:
@@ -77,7 +83,7 @@ def u_size(ne: int, nz: int, nzeta: int) -> int:
     return 3 * ne + nz + 2 * nzeta
 
 
-def period_steps(span: float, step: float, name: str) -> int:
+def period_steps(span: float, step: float, name: str, what: str = "") -> int:
     """``span / step`` as a whole number of steps, or ValueError naming ``name``.
 
     Parameters
@@ -86,6 +92,8 @@ def period_steps(span: float, step: float, name: str) -> int:
         Seconds.
     name : str
         What ``span`` is, for the message.
+    what : str
+        What ``step`` is, for the message.
 
     Returns
     -------
@@ -94,7 +102,8 @@ def period_steps(span: float, step: float, name: str) -> int:
     n = span / step
     k = int(round(n))
     if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
-        raise ValueError(f"{name}: expected a whole multiple of {step:.6g} s, got {span:.6g} s ({n:.6g} steps)")
+        of = f"{what} = {step:.6g} s" if what else f"{step:.6g} s"
+        raise ValueError(f"{name}: expected a whole multiple of {of}, got {span:.6g} s ({n:.6g} steps)")
     return k
 
 
@@ -132,18 +141,23 @@ class OdePlant:
         self._names = lambda i: state_name(i, self.nq, self.ne)
 
     def reset(self, q0: np.ndarray, eta0: np.ndarray) -> None:
+        """Put the plant at (q0, eta0) (standing on the ground, for an engine); evaluations from 0."""
         self._x = np.concatenate([q0, eta0]).astype(float)
 
     def reading(self) -> np.ndarray:
+        """What the sensors read now, [q, eta] (the controller's measurement before noise)."""
         return self._x
 
     def state(self) -> np.ndarray:
+        """The plant's state now, [q, eta] (what the result records)."""
         return self._x
 
     def hold(self, tau: np.ndarray) -> None:
+        """Hold the actuator torques tau (n_eta,) until the next call."""
         self._tau = np.array(tau, dtype=float)
 
     def record(self, k: int) -> None:
+        """Record what the plant keeps beyond its state for output sample k (nothing here)."""
         pass
 
     def _f(self, t: float, x: np.ndarray) -> np.ndarray:
@@ -167,6 +181,7 @@ class OdePlant:
         return out
 
     def advance(self, t0: float, t1: float) -> None:
+        """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
         n = max(1, int(math.ceil((t1 - t0) / self.step * (1 - 1e-9))))
         h = (t1 - t0) / n
         x, t = self._x, t0
@@ -465,7 +480,7 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
     model = plant.model if engine else plant
     ne = model.n_eta
     period = 1.0 / control_rate
-    delay_steps = 0 if delay == 0 else period_steps(delay, period, "delay")
+    delay_steps = 0 if delay == 0 else period_steps(delay, period, "delay", "the control period 1 / control_rate")
     n = a["n_samples"]
     grid = np.linspace(0.0, (n - 1) * a["dt"], n)
     if engine:
