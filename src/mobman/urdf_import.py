@@ -12,11 +12,10 @@ What :func:`from_urdf` does with a URDF
 - **Checks the tree.** One root link, one parent joint per link, no loop, every joint's
   links present.
 - **Keeps the chain** of joints from ``base_link`` (default: the root link) to ``ee_link``:
-  its revolute and continuous joints become the arm's links, in chain order, and fixed
-  joints on it fold into the next link's joint origin. A chain joint named in ``lock``
-  becomes fixed at that value (TIAGo's prismatic ``torso_lift_joint``); a prismatic chain
-  joint that is not locked is refused, as are floating and planar joints and mimic joints
-  on the chain.
+  its revolute, continuous and prismatic joints (TIAGo's ``torso_lift_joint``) become the
+  arm's links, in chain order, and fixed joints on it fold into the next link's joint
+  origin. A chain joint named in ``lock`` becomes fixed at that value; floating and planar
+  joints and mimic joints on the chain are refused.
 - **Finds the differential drive** (when ``base`` is not given): two continuous (or
   revolute without limits) joints off the chain, attached rigidly to the root link, with
   parallel horizontal axes lying on one line, one left (+y of the root) and one right. The
@@ -42,8 +41,8 @@ link's z axis is taken as up; TIAGo's ``base_footprint`` is that frame already. 
 mount frame (``mount_xyz``, ``mount_rpy``) is the ``base_link`` frame placed in the base
 frame, and the end effector is the origin of ``ee_link`` (``RobotSpec.ee_xyz`` in the last
 link's frame). Only the end-effector and joint heights depend on where z = 0 is (the base
-moves in the plane, so M and G do not): mobman's URDF export and ``docs/theory.md`` put z =
-0 at the axle plane, the MJCF export and this import at the ground.
+moves in the plane, so M and G do not): mobman's URDF and MJCF exports and this import all
+put z = 0 at the ground, the base frame's origin under the axle midpoint.
 
 Masses
 ------
@@ -165,9 +164,14 @@ def _in_frame(link: UrdfLink, t: np.ndarray) -> tuple[float, np.ndarray, np.ndar
     return link.mass, r @ link.com + t[:3, 3], r @ link.inertia @ r.T
 
 
+_HUGE_LIMIT = 1e9
+"""Revolute limits at least this large count as none (mobman's planar URDF export writes 1e10)."""
+
+
 def _is_unlimited(j: UrdfJoint) -> bool:
-    return j.type == "continuous" or (j.type == "revolute" and j.limits["lower"] is None
-                                      and j.limits["upper"] is None)
+    lo, hi = j.limits["lower"], j.limits["upper"]
+    return j.type == "continuous" or (j.type == "revolute" and (
+        (lo is None and hi is None) or (lo is not None and hi is not None and -lo >= _HUGE_LIMIT and hi >= _HUGE_LIMIT)))
 
 
 def _tuple3(v: np.ndarray) -> tuple[float, float, float]:
@@ -208,7 +212,7 @@ def _check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, UrdfJoint
 def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
                 lock: Mapping[str, float] | None = None, base: DiffDriveBase | None = None,
                 mount_xyz: Sequence[float] = (0.0, 0.0, 0.0), mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
-                name: str | None = None, wheel_radius: float | None = None) -> UrdfImport:
+                name: str | None = None, wheel_radius: float | None = None, gravity: float = 9.81) -> UrdfImport:
     """Import a URDF and say what was done: :func:`from_urdf` with its record.
 
     Parameters are those of :func:`from_urdf`.
@@ -263,14 +267,12 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             continue
         if j.mimic is not None:
             raise ValueError(f"joint {jn!r}: a mimic joint (of {j.mimic[0]!r}) on the chain is not supported; lock it")
-        if j.type == "prismatic":
-            lo = j.limits["lower"] if j.limits["lower"] is not None else 0.0
-            raise ValueError(f"{jn}: prismatic joints are not supported yet; lock it, e.g. lock={{'{jn}': {lo:g}}}")
         if j.type in ("floating", "planar"):
             raise ValueError(f"joint {jn!r}: {j.type} joints are not supported on the chain")
         moving.append(jn)
     if not moving:
-        raise ValueError(f"ee_link: no revolute or continuous joint between base_link {base_link!r} and {ee_link!r}")
+        raise ValueError(f"ee_link: no revolute, continuous or prismatic joint between base_link {base_link!r} "
+                         f"and {ee_link!r}")
     if len(moving) > MAX_LINKS:
         raise ValueError(f"ee_link: the chain to {ee_link!r} has {len(moving)} moving joints, at most {MAX_LINKS}")
 
@@ -499,7 +501,8 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
                              f"characters, got {j.child[:60]!r}")
         try:
             arm.append(Link(name=j.child, mass=mass, com=_tuple3(com), inertia=tuple(map(tuple, inertia)),
-                            origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis)))
+                            origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis),
+                            joint="prismatic" if j.type == "prismatic" else "revolute"))
         except ValueError as exc:
             raise ValueError(f"joint {jn!r} (link {j.child!r}, merged {names_list(body)}): {exc}") from None
         merged[j.child] = tuple(body)
@@ -511,7 +514,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         raise ValueError(f"name: expected a non-empty printable string of at most 100 characters, "
                          f"got {str(robot_name)[:60]!r}")
     spec = RobotSpec(name=robot_name, base=the_base, links=tuple(arm), mount_xyz=m_xyz, mount_rpy=m_rpy,
-                     ee_xyz=ee_xyz)
+                     ee_xyz=ee_xyz, gravity=gravity)
     locked = {jn: v for jn, v in values.items() if jn not in wheel_set}
     locked.update({jn: v for jn, v in locks.items() if jn in on_chain})
     limits = {jn: dict(joints[jn].limits) for jn in moving}
@@ -523,7 +526,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
 def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
               lock: Mapping[str, float] | None = None, base: DiffDriveBase | None = None,
               mount_xyz: Sequence[float] = (0.0, 0.0, 0.0), mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
-              name: str | None = None, wheel_radius: float | None = None) -> RobotSpec:
+              name: str | None = None, wheel_radius: float | None = None, gravity: float = 9.81) -> RobotSpec:
     """A robot from a URDF: a mobile manipulator, or an arm mounted on a given base.
 
     Parameters
@@ -537,8 +540,8 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         must be fixed or locked. Its frame is the arm's mount frame.
     lock : mapping of str to float, optional
         Joint values to lock at (rad or m). Every joint off the chain is locked, at 0
-        unless given here; a chain joint given here becomes fixed at that value (a
-        prismatic chain joint must be). Values must lie within the joint's limits.
+        unless given here; a chain joint given here becomes fixed at that value. Values
+        must lie within the joint's limits.
     base : DiffDriveBase, optional
         For an arm URDF without wheels (required then; refused when the URDF has a drive,
         unless its wheel joints are locked). Mass fixed at the arm's root is added to it.
@@ -550,6 +553,8 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         Robot name (default: the URDF's robot name, else the file stem).
     wheel_radius : float, optional
         Wheel radius R in m, instead of the wheels' collision cylinders or spheres.
+    gravity : float
+        Gravitational acceleration along -z in m/s^2 (URDF has none; default 9.81).
 
     Returns
     -------
@@ -562,7 +567,7 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         One line naming the element: the file (size, encoding, DOCTYPE/ENTITY, XML), a
         link or joint (numbers, masses, inertias, types, tree), the arguments (``ee_link:
         no link 'foo' in the URDF (links: ...)``), or what mobman cannot represent (a
-        prismatic, mimic, floating or planar joint on the chain, no wheels and no ``base``).
+        mimic, floating or planar joint on the chain, no wheels and no ``base``).
 
     Examples
     --------
@@ -570,4 +575,4 @@ def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     ...                   lock={"torso_lift_joint": 0.15})           # doctest: +SKIP
     """
     return import_urdf(path, ee_link=ee_link, base_link=base_link, lock=lock, base=base, mount_xyz=mount_xyz,
-                       mount_rpy=mount_rpy, name=name, wheel_radius=wheel_radius).spec
+                       mount_rpy=mount_rpy, name=name, wheel_radius=wheel_radius, gravity=gravity).spec
