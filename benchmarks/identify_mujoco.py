@@ -71,7 +71,7 @@ if __name__ == "__main__":
     out = Path(args[args.index("--out") + 1]) if "--out" in args else Path(tempfile.mkdtemp(prefix="idmj-"))
     rows = main(out)
     print(f"(runs in {out})\n")
-    print("| plant | run | noise | worst parameter error / ||p|| | condition number | slip long./lat. max after "
+    print("| plant | run | noise | worst parameter error / norm of p_true | condition number | slip long./lat. max after "
           "1 s [m/s] | tilt max [rad] |")
     print("|---|---|---|---:|---:|---:|---:|")
     for r in rows:
