@@ -415,7 +415,9 @@ def _robust_active(**over):
 
 def _check_active(res, ctrl):
     assert res.status == "success" and res.metadata["effects"]["saturation"] == [3.0, 3.0, 40.0, 15.0]
-    assert np.isclose(res.p_hat[:, 0].max(), ctrl.bounds[1, 0])                   # the projection acts
+    # the projection acts: the estimate reaches its bound and stays there; a fixed step goes through the
+    # bound by at most one step's increment h |p_hat_dot| before the projection holds it (4.3e-4 above 38.02 here)
+    assert np.isclose(res.p_hat[:, 0].max(), ctrl.bounds[1, 0], rtol=1e-4, atol=0.0)
     assert np.any(np.isclose(np.abs(res.tau[:, :2]), 3.0, rtol=0, atol=1e-12))   # so does the saturation
 
 
