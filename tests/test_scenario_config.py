@@ -151,7 +151,7 @@ def test_a_table_that_leaves_options_out_builds_the_constructors_defaults():
     for key in ("K", "K_theta", "epsilon", "lambda_max", "k_sing", "margin"):
         assert getattr(imp.kinematic, key) == getattr(prio, key), key
     # what the rule derives (no actuator limits: the shortest soft start)
-    assert imp.kinematic.ramp == defaults.RAMP_MIN
+    assert imp.kinematic.ramp == defaults.SOFT_START
     Mb = plant.reduced_dynamics(kw["q0"], np.zeros(plant.n_eta))[0]
     np.testing.assert_allclose(imp.K1, defaults.VELOCITY_BANDWIDTH * Mb, rtol=1e-12)
 

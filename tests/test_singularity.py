@@ -121,11 +121,13 @@ def test_improved_gains_follow_the_rule(model):
     np.testing.assert_allclose(g["K1"], defaults.VELOCITY_BANDWIDTH * Mb, rtol=1e-12)
     lam = np.linalg.eigvalsh(g["Gamma"])
     assert lam.min() > 0 and lam.max() / lam.min() <= 1.01e3        # SPD, with the floor
-    assert g["ramp"] == defaults.RAMP_MIN                            # no limits
-    # a limit the unramped start would exceed lengthens the soft start, inversely to the limit
-    hi = defaults.improved_gains(model, kin, Q0, 30.0, parameter_set="thesis6", saturation=1e-3)["ramp"]
-    lo = defaults.improved_gains(model, kin, Q0, 30.0, parameter_set="thesis6", saturation=2e-3)["ramp"]
-    assert hi > defaults.RAMP_MIN and hi == pytest.approx(2 * lo)
+    assert g["ramp"] == defaults.SOFT_START                          # no limits
+    # limits the controller knows bound the torque: the shorter soft start, whatever their size
+    for limit in (1e-3, 200.0, [50.0, 50.0, 100.0, 100.0]):
+        lim = defaults.improved_gains(model, kin, Q0, 30.0, parameter_set="thesis6", saturation=limit)
+        assert lim["ramp"] == defaults.SOFT_START_LIMITED < defaults.SOFT_START
+        np.testing.assert_array_equal(lim["K1"], g["K1"])
+        np.testing.assert_array_equal(lim["Gamma"], g["Gamma"])
     with pytest.raises(ValueError, match="q0: expected 5 numbers, got 4"):
         defaults.improved_gains(model, kin, Q0[:4], 30.0)
 

@@ -5,6 +5,11 @@ eta_e = eta - eta_c. Gamma is symmetric positive definite: with
 V3 = 1/2 eta_e^T Mbar eta_e + 1/2 e_p^T Gamma e_p (e_p = p_hat - p) this gives
 V3_dot = -eta_e^T K1 eta_e (the thesis's tables print Gamma = -10 I and Eq. 3.37 an
 inequality; ERRATA C1, C2).
+
+Anti-windup (an option, off by default): a controller that knows its actuators' limits scales
+the update by the share :func:`saturation_share` the actuators leave: the law above while every
+commanded actuator torque stays below (1 - band) of its limit, no adaptation at the limit,
+where the tracking error is the saturation's and not the parameters'.
 """
 
 from __future__ import annotations
@@ -17,13 +22,13 @@ from numba import njit
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.control.kinematic import BacksteppingKinematic
-from mobman.linalg import matrix_view, spd_solve
+from mobman.linalg import matrix_view, solve, spd_solve
 from mobman.model import Model
 from mobman.reference import RefSample
 from mobman.status import SINGULAR, error_of
 
 __all__ = ["ADAPTATIONS", "AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
-           "composite_rate", "composite_sizes", "known_torque"]
+           "composite_rate", "composite_sizes", "known_torque", "saturation_share"]
 
 ADAPTATIONS = ("gradient", "composite")
 """Update laws of :class:`AdaptiveController`: the tracking-error gradient (Eq. 3.34) or composite."""
@@ -111,6 +116,46 @@ def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: 
         for j in range(n_p):
             if (p_hat[j] >= hi[j] and p_hat_dot[j] > 0.0) or (p_hat[j] <= lo[j] and p_hat_dot[j] < 0.0):
                 p_hat_dot[j] = 0.0
+
+
+@njit(cache=True)
+def saturation_share(HB: np.ndarray, tau_bar: np.ndarray, tau_max: np.ndarray, band: float,
+                     work: np.ndarray) -> float:
+    """The share f in [0, 1] of the update that the actuator limits leave (anti-windup).
+
+    With tau = solve(H^T B, tau_bar) the commanded actuator torques and
+    rho = max_i |tau_i| / tau_max_i, f = smoothstep((1 - rho) / band): 1 while every torque is
+    below (1 - band) of its limit, 0 at the limit, C1 in between. Scaling p_hat_dot by f keeps
+    Eq. 3.34 (and its V3_dot = -eta_e^T K1 eta_e) wherever the actuators do what the law asks,
+    and keeps the estimates from integrating the error that saturation causes.
+
+    Parameters
+    ----------
+    HB : (n, n) ndarray
+        H^T B of the controller's model.
+    tau_bar : (n,) ndarray
+        The law's reduced input.
+    tau_max : (n,) ndarray
+        Actuator limits, positive (inf: none).
+    band : float
+        Width of the transition, a share of the limit in (0, 1].
+    work : (>= n * n + 2 n,) ndarray
+        Scratch space.
+
+    Returns
+    -------
+    float
+        f; 1 where H^T B is singular (the actuators report that themselves).
+    """
+    n = tau_bar.shape[0]
+    tau = work[0:n]
+    if solve(HB, tau_bar, tau, work[n:], 0.0) != 0:
+        return 1.0
+    rho = 0.0
+    for i in range(n):
+        rho = max(rho, abs(tau[i]) / tau_max[i])
+    s = min(1.0, max(0.0, (1.0 - rho) / band))
+    return s * s * (3.0 - 2.0 * s)
 
 
 def composite_sizes(n_eta: int, n_p: int) -> tuple[int, int, int, int]:
@@ -272,6 +317,12 @@ class AdaptiveController:
         kappa > 0, the weight of the prediction error (composite).
     filter_bandwidth : float
         lam > 0 (1/s), the bandwidth of the filter lam / (s + lam) (composite).
+    torque_limits : float or (n_eta,) array_like, optional
+        The actuators' limits |tau_i| <= tau_max_i, known to the controller: the estimates'
+        rate is scaled by :func:`saturation_share` (anti-windup; for composite adaptation the
+        rate of p_hat only). None (default): no limits known, Eq. 3.34 as it is.
+    windup_band : float
+        The share of a limit over which the update fades out, in (0, 1].
 
     Notes
     -----
@@ -282,7 +333,8 @@ class AdaptiveController:
                  parameter_set: str = defaults.PARAMETER_SET, p_hat0=None, adapt: bool = True, sigma: float = defaults.SIGMA,
                  e_modification: bool = defaults.E_MODIFICATION, dead_zone: float = defaults.DEAD_ZONE, bounds=None,
                  adaptation: str = defaults.ADAPTATION, composite_gain: float = defaults.COMPOSITE_GAIN,
-                 filter_bandwidth: float = defaults.FILTER_BANDWIDTH) -> None:
+                 filter_bandwidth: float = defaults.FILTER_BANDWIDTH, torque_limits=None,
+                 windup_band: float = defaults.WINDUP_BAND) -> None:
         self.model = model
         self.kinematic = kinematic
         self.parameter_set = parameter_set
@@ -325,6 +377,16 @@ class AdaptiveController:
                 raise ValueError("controller.adaptation: 'composite' does not combine with sigma, dead_zone or "
                                  "bounds (its least-squares gain keeps the estimates bounded)")
             self.n_state = sum(composite_sizes(model.n_eta, n_p))
+        if not (isinstance(windup_band, (int, float)) and 0 < windup_band <= 1):
+            raise ValueError(f"controller.windup_band: expected a number in (0, 1], got {windup_band!r}")
+        self.windup_band = float(windup_band)
+        self.torque_limits = None
+        if torque_limits is not None:
+            lim = np.asarray(torque_limits, dtype=float)
+            if lim.ndim > 1 or lim.size not in (1, model.n_eta) or np.any(np.isnan(lim)) or np.any(lim <= 0):
+                raise ValueError(f"controller.torque_limits: expected a positive number or {model.n_eta} positive "
+                                 f"numbers, got {np.ravel(lim).tolist()}")
+            self.torque_limits = np.broadcast_to(lim, (model.n_eta,)).astype(float)
 
     def initial_state(self) -> np.ndarray:
         """z(0): p_hat(0); for composite adaptation also tau_f(0) = 0, W_z(0) = 0 and Q(0) = Gamma."""
@@ -349,6 +411,8 @@ class AdaptiveController:
                 "e_modification": self.e_modification, "dead_zone": self.dead_zone,
                 "bounds": None if self.bounds is None else self.bounds.tolist(),
                 "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD",
+                **({"torque_limits": self.torque_limits.tolist(), "windup_band": self.windup_band}
+                   if self.torque_limits is not None else {}),
                 **({"adaptation": "composite", "composite_gain": self.composite_gain,
                     "filter_bandwidth": self.filter_bandwidth, "state": "[p_hat, tau_f, W_z, Q]"}
                    if self.adaptation == "composite" else {})}
@@ -371,6 +435,8 @@ class AdaptiveController:
                 "dz": np.array([self.dead_zone]), "sigma": np.array([self.sigma]),
                 "emod": np.array([float(self.e_modification)]), "p0": self._p0,
                 "bounded": np.array([float(self.bounds is not None)]), "lo": lo, "hi": hi,
+                "tmax": np.full(self.model.n_eta, np.inf) if self.torque_limits is None else self.torque_limits,
+                "wband": np.array([0.0 if self.torque_limits is None else self.windup_band]),
                 **({"kappa": np.array([self.composite_gain]), "lam": np.array([self.filter_bandwidth])}
                    if self.adaptation == "composite" else {})}
 
@@ -394,6 +460,11 @@ class AdaptiveController:
             lo, hi = (self._p0, self._p0) if self.bounds is None else self.bounds
             adaptation_rate(Y, e, z, self._Gamma_inv, self.dead_zone, self.sigma, self.e_modification, self._p0,
                             self.bounds is not None, lo, hi, np.zeros_like(z), z_dot)
+        if self.adapt and self.torque_limits is not None:
+            n = e.size
+            f = saturation_share(np.ascontiguousarray(self.model.reduced_input_map(q), dtype=float), tau_bar,
+                                 self.torque_limits, self.windup_band, np.zeros(n * n + 2 * n))
+            z_dot[:self._p0.size] *= f
         return ControlOutput(tau_bar, z_dot, eta_c, eta_c_dot, _EMPTY, _EMPTY)
 
 

@@ -13,9 +13,9 @@ import numpy as np
 
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
-           "ADAPTATION", "COMPOSITE_GAIN", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
-           "MARGIN", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "RAMP_MIN",
-           "RAMP_TORQUE_SHARE", "improved_gains"]
+           "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
+           "MARGIN", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "SOFT_START",
+           "SOFT_START_LIMITED", "improved_gains"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -46,6 +46,10 @@ COMPOSITE_GAIN = 1.0
 """Weight kappa of the prediction error of the filtered torque (composite adaptation)."""
 FILTER_BANDWIDTH = 5.0
 """Bandwidth lam (1/s) of the first-order filter lam / (s + lam) of composite adaptation."""
+WINDUP_BAND = 0.2
+"""Anti-windup: the update fades out over the last WINDUP_BAND share of an actuator's limit."""
+ANTI_WINDUP = True
+"""The improved controller knows the scenario's actuator limits and pauses its adaptation at them."""
 
 # -- computed torque (ComputedTorqueController; controller.Kp, Kzeta, Ki)
 KP = 1.0
@@ -90,10 +94,14 @@ VELOCITY_BANDWIDTH = 300.0
 """Bandwidth of the velocity loop, 1/s: K1 = VELOCITY_BANDWIDTH Mbar(q0)."""
 ADAPTATION_BANDWIDTH = 5.0
 """Rate of the parameter error's decay along the reference, 1/s (sets Gamma)."""
-RAMP_MIN = 0.5
-"""Shortest soft start, s."""
-RAMP_TORQUE_SHARE = 0.25
-"""Share of an actuator's limit the soft start may spend on accelerating to eta_c(0)."""
+SOFT_START = 0.5
+"""Soft start of the improved controller without known actuator limits, s: it bounds the torque
+peak (case1-z1: 601 N m against 2586 without it) and still meets the 2 s target."""
+SOFT_START_LIMITED = 0.25
+"""Soft start when the controller knows the actuator limits (and pauses its adaptation at them),
+s: the limits bound the torque, a shorter start reaches the reference sooner (case1-z1 at 100
+and 200 N m: EE error max after 2 s 8.8e-3 and 7.6e-3 m, against 1.26e-2 and 1.03e-2 with 0.5 s;
+docs/theory.md section 13)."""
 
 
 def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
@@ -109,9 +117,9 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
       decays at about ADAPTATION_BANDWIDTH along the reference. Y_k is the regressor at
       the states of the kinematic level run on the reference (q_dot = H eta_c, fixed-step
       RK4 over the span), with eta_r = eta_c and eta_r_dot its difference quotient.
-    - ramp = max(RAMP_MIN, 1.5 max_i |tau_i| / (RAMP_TORQUE_SHARE tau_max_i)), tau the
-      actuator torques of Mbar(q0) eta_c(0): a smoothstep of length T accelerates to eta_c(0)
-      with a peak rate of 1.5 / T, so it spends at most that share of each limit.
+    - ramp = SOFT_START without actuator limits, SOFT_START_LIMITED with them (the controller
+      knows them and pauses its adaptation at them, :func:`mobman.control.adaptive.saturation_share`;
+      the limits, not the ramp, then bound the torque).
 
     Parameters
     ----------
@@ -123,7 +131,7 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     t_final : float
     parameter_set : str
     saturation : float or (n_eta,) array_like, optional
-        Actuator limits (None: unlimited).
+        Actuator limits (None: unlimited); only whether there are any sets the soft start.
     n_samples : int
         Regressor samples along the reference.
 
@@ -168,9 +176,5 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     info = 0.5 * (info + np.transpose(info)) / len(qs)
     lam = np.linalg.eigvalsh(info)
     Gamma = (info + max(1e-3 * lam[-1], 1e-9) * np.eye(info.shape[0])) / ADAPTATION_BANDWIDTH
-    ramp = RAMP_MIN
-    if saturation is not None:
-        tau_max = np.broadcast_to(np.asarray(saturation, dtype=float), (n,))
-        tau = np.linalg.solve(model.reduced_input_map(q0), Mb0 @ es[0])
-        ramp = max(RAMP_MIN, float(np.max(1.5 * np.abs(tau) / (RAMP_TORQUE_SHARE * tau_max))))
+    ramp = SOFT_START if saturation is None else SOFT_START_LIMITED
     return {"K1": K1, "Gamma": Gamma, "ramp": ramp}

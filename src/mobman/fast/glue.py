@@ -317,7 +317,7 @@ from mobman import status as st
 from mobman.linalg import matrix_view, matvec, unmanaged
 from mobman.control.kinematic import task_velocity, dls_command, exact_command, pinv_command
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
-from mobman.control.adaptive import adaptive_torque, adaptation_rate, composite_rate, known_torque
+from mobman.control.adaptive import adaptive_torque, adaptation_rate, composite_rate, known_torque, saturation_share
 from mobman.control.computed_torque import computed_torque_reference, computed_torque_output
 from mobman.sim.effects import sensor_noise, actuate, actuator_command, actuator_output
 from mobman.plants.ode import check_state, ode_rhs
@@ -396,6 +396,11 @@ def _control_source(plan, S: _Slots) -> str:
         else:
             b += [f"    taum = {S.w('taum')}", f"    ctrl_invdyn(x, eta, T, ec, ecd, {S.p('pc')}, taum)",
                   "    known_torque(taum, K1, err, tb)"]
+        if plan.kind == "adaptive":     # anti-windup: the update scaled by the share the limits leave
+            b += [f"    if {S.p0('wband')} > 0.0 and {S.p0('adapt')} != 0.0:",
+                  f"        HBc = {S.w('HBc')}", f"        ctrl_basis(x, T, {S.w('Hc')}, HBc)",
+                  f"        f = saturation_share(HBc, tb, {S.p('tmax')}, {S.p0('wband')}, work)",
+                  f"        for j in range({plan.n_set}):", "            zd[j] *= f"]
     elif plan.kind == "computed_torque":
         b += [f"    zeta = {S.w('zeta')}", f"    r = {S.w('r')}", f"    v = {S.w('v')}", f"    a = {S.w('a')}",
               f"    s = computed_torque_reference(q, eta, R, {S.p('Wc')}, {S.p('Kz')}, zeta, r, v, a, work)",

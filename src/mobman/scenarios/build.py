@@ -215,11 +215,12 @@ def build_improved(cfg: ScenarioConfig, source: str):
                 fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=ramp, k_sing=imp.k_sing, margin=imp.margin)
         kin = kinematic(imp.ramp if imp.ramp is not None else 0.0)
         K1, Gamma = imp.K1, imp.Gamma
+        eff = kwargs.get("effects")
+        limits = None if eff is None else eff.saturation     # the actuators the controller drives
         if K1 is None or (Gamma is None and imp.torque != "known") or imp.ramp is None:
             # what the table leaves out comes from the robot, the reference and the actuator limits
-            eff = kwargs.get("effects")
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
-                                     imp.parameter_set, None if eff is None else eff.saturation)
+                                     imp.parameter_set, limits if imp.anti_windup else None)
             K1 = derived["K1"] if K1 is None else K1
             Gamma = derived["Gamma"] if Gamma is None else Gamma
             if imp.ramp is None:
@@ -232,7 +233,9 @@ def build_improved(cfg: ScenarioConfig, source: str):
             ctrl = AdaptiveController(ctrl_model, kin, K1=K1, Gamma=Gamma, parameter_set=imp.parameter_set,
                                       p_hat0=p0, sigma=imp.sigma, e_modification=imp.e_modification,
                                       dead_zone=imp.dead_zone, bounds=imp.bounds, adaptation=imp.adaptation,
-                                      composite_gain=imp.composite_gain, filter_bandwidth=imp.filter_bandwidth)
+                                      composite_gain=imp.composite_gain, filter_bandwidth=imp.filter_bandwidth,
+                                      torque_limits=limits if imp.anti_windup else None,
+                                      windup_band=imp.windup_band)
     return plant, ctrl, reference, kwargs
 
 

@@ -395,6 +395,9 @@ class ImprovedConfig(Table):
     K1, Gamma, parameter_set, sigma, e_modification, dead_zone, bounds, adaptation, composite_gain, filter_bandwidth
         :class:`~mobman.control.AdaptiveController`'s options (``known`` takes K1 only; ``K1``,
         ``Gamma`` None: from the robot and the reference, :func:`mobman.control.defaults.improved_gains`).
+    anti_windup : bool
+        The adaptive torque level knows [actuators].saturation and pauses its adaptation at
+        the limits (``windup_band``: over which share of a limit the update fades out).
     p_hat0 : "zero", "nominal" or tuple of float
         Initial estimates ("nominal": the controller's model's parameters).
     nominal : mapping of str to float, optional
@@ -433,6 +436,8 @@ class ImprovedConfig(Table):
     adaptation: str = _opt(_ADAPTATION, D.ADAPTATION)
     composite_gain: float = _opt(_POS, D.COMPOSITE_GAIN)
     filter_bandwidth: float = _opt(_POS, D.FILTER_BANDWIDTH)
+    anti_windup: bool = _opt(S.boolean(), D.ANTI_WINDUP)
+    windup_band: float = _opt(S.number(gt=0, hi=1), D.WINDUP_BAND)
     nominal: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (the preset's overrides)"))
     sim: SimOptions | None = _opt(SimOptions.as_field())
 
