@@ -340,3 +340,38 @@ def test_links_from_dh_matches_direct_product(convention):
 def test_links_from_dh_rejects_unknown_convention():
     with pytest.raises(ValueError, match="convention"):
         links_from_dh(_dh_rows(), convention="craig")
+
+
+# ---------------------------------------------------------------- joint and actuator limits
+def test_limits_are_checked_every_problem_at_once_with_its_field():
+    with pytest.raises(ValueError) as exc:
+        RobotSpec.from_dict({
+            "name": "r", "base": {"wheel_radius": 0.2, "half_track": 0.3, "mass": 10.0, "yaw_inertia": 0.5,
+                                  "wheel_effort_limit": 0.0},
+            "links": [{"name": "a", "mass": 1.0, "com": [0, 0, 0], "inertia": [list(r) for r in EYE],
+                       "position_limits": [1.0, -1.0], "effort_limit": -5.0},
+                      {"name": "b", "mass": 1.0, "com": [0, 0, 0], "inertia": [list(r) for r in EYE],
+                       "position_limits": [0.0], "velocity_limit": float("inf")}]})
+    msg = str(exc.value)
+    for part in ("base.wheel_effort_limit: expected a positive number, got 0.0",
+                 "links[0].position_limits: expected lower < upper, got [1.0, -1.0]",
+                 "links[0].effort_limit: expected a positive number, got -5.0",
+                 "links[1].position_limits: expected [lower, upper], got [0.0]",
+                 "links[1].velocity_limit: expected a finite number, got inf"):
+        assert part in msg, (part, msg)
+
+
+def test_limits_round_trip_and_come_out_in_actuator_order():
+    base = _base(wheel_effort_limit=6.0, wheel_velocity_limit=10.0)
+    links = (_link(name="a", position_limits=(-1.5, 2.0), effort_limit=40.0),
+             _link(name="b", joint="prismatic", position_limits=(0.0, 0.35), velocity_limit=0.07),
+             _link(name="c"))
+    spec = RobotSpec(name="lim", base=base, links=links)
+    assert RobotSpec.from_toml(spec.to_toml()) == spec
+    np.testing.assert_array_equal(spec.effort_limits(), [6.0, 6.0, 40.0, np.inf, np.inf])
+    np.testing.assert_array_equal(spec.velocity_limits(), [10.0, 10.0, np.inf, 0.07, np.inf])
+    np.testing.assert_array_equal(spec.position_limits(), [[-1.5, 2.0], [0.0, 0.35], [-np.inf, np.inf]])
+    # a robot without limits writes none (its digest, and TOML files written before, unchanged)
+    plain = thesis_5dof()
+    assert "limit" not in plain.to_toml()
+    assert np.all(np.isinf(plain.effort_limits())) and np.all(np.isinf(plain.position_limits()))

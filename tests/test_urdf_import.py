@@ -551,6 +551,15 @@ def test_tiago_import(tiago):
                 if e.find("inertial") is not None)
     assert s.base.mass + sum(link.mass for link in s.links) == pytest.approx(total, rel=1e-12)
     assert s.ee_xyz == (0.0, 0.0, 0.046) and s.mount_xyz == (0.0, 0.0, 0.0)
+    # the limits are kept in the RobotSpec, as the URDF writes them
+    lim = {e.get("name"): e.find("limit") for e in root.findall("joint")}
+    for link, jn in zip(s.links, imp.chain):
+        e = lim[jn]
+        assert link.position_limits == (float(e.get("lower")), float(e.get("upper")))
+        assert (link.effort_limit, link.velocity_limit) == (float(e.get("effort")), float(e.get("velocity")))
+    assert s.base.wheel_effort_limit == float(lim["wheel_right_joint"].get("effort")) == 6.0
+    assert s.base.wheel_velocity_limit == float(lim["wheel_right_joint"].get("velocity"))
+    assert s.effort_limits()[2 + imp.chain.index("arm_5_joint")] == 3.0     # arm_5: 3 N m
 
 
 def check_against_pinocchio(spec: RobotSpec, imp, pr: PinRobot, ee_frame: str, seed: int,

@@ -115,3 +115,23 @@ def test_base_form_checked_and_cli(tmp_path, capsys):
     assert main(["export", "urdf", "thesis_5dof", "--base", "wheels", "-o", str(out)]) == 0
     assert out.read_text() == robot_to_urdf(thesis_5dof(), base="wheels")
     assert 'type="continuous"' in out.read_text() and "base_x" not in out.read_text()
+
+
+def test_limits_survive_both_urdf_forms(tmp_path):
+    """Position, velocity and effort limits written by the export come back from the import
+    (arm joints in both forms; the wheels' in the physical form, where wheels are joints)."""
+    from mobman.robot import DiffDriveBase, Link, RobotSpec
+
+    r = thesis_5dof()
+    links = (dataclasses.replace(r.links[0], position_limits=(-2.0, 2.5), effort_limit=80.0, velocity_limit=3.0),
+             dataclasses.replace(r.links[1], position_limits=(-0.5, 1.6)))
+    robot = RobotSpec(name="limited", base=DiffDriveBase(**{**dataclasses.asdict(r.base), "wheel_effort_limit": 20.0,
+                                                           "wheel_velocity_limit": 12.0}),
+                      links=links, mount_xyz=r.mount_xyz, ee_xyz=r.ee_xyz, gravity=r.gravity)
+    path = tmp_path / "limited.urdf"
+    path.write_text(robot_to_urdf(robot, base="wheels"))
+    back = from_urdf(path, ee_link="end_effector")
+    np.testing.assert_array_equal(back.position_limits(), robot.position_limits())
+    np.testing.assert_array_equal(back.effort_limits(), robot.effort_limits())
+    np.testing.assert_array_equal(back.velocity_limits(), robot.velocity_limits())
+    assert isinstance(back.links[1], Link) and back.links[1].effort_limit is None   # none stays none

@@ -172,6 +172,8 @@ class DiffDriveBase:
         CoM of the base in the base frame (origin at the axle midpoint), m.
     wheel_inertia : float
         Spin inertia Iw of each wheel about its axle, kg m^2 (default 0).
+    wheel_effort_limit, wheel_velocity_limit : float, optional
+        Each wheel motor's torque limit (N m) and spin rate limit (rad/s); None: none given.
     """
 
     wheel_radius: float
@@ -180,6 +182,8 @@ class DiffDriveBase:
     yaw_inertia: float
     com: Vec3 = (0.0, 0.0, 0.0)
     wheel_inertia: float = 0.0
+    wheel_effort_limit: float | None = None
+    wheel_velocity_limit: float | None = None
 
     def __post_init__(self) -> None:
         errors: list[str] = []
@@ -194,6 +198,9 @@ class DiffDriveBase:
         s(self, "yaw_inertia", _scalar(self.yaw_inertia, prefix + "yaw_inertia", errors, nonnegative=True))
         s(self, "com", _vec3(self.com, prefix + "com", errors))
         s(self, "wheel_inertia", _scalar(self.wheel_inertia, prefix + "wheel_inertia", errors, nonnegative=True))
+        for key in ("wheel_effort_limit", "wheel_velocity_limit"):
+            if getattr(self, key) is not None:
+                s(self, key, _scalar(getattr(self, key), prefix + key, errors, positive=True))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -218,6 +225,10 @@ class Link:
     joint : {"revolute", "prismatic"}
         The joint's type: a rotation about ``axis`` by q_i (rad) or a translation along it
         by q_i (m).
+    position_limits : 2 floats, optional
+        The joint's range [lower, upper] (rad or m), lower < upper; None: unlimited.
+    velocity_limit, effort_limit : float, optional
+        Largest |q_i_dot| (rad/s or m/s) and |tau_i| (N m or N); None: none given.
     """
 
     name: str
@@ -228,6 +239,9 @@ class Link:
     origin_rpy: Vec3 = (0.0, 0.0, 0.0)
     axis: Vec3 = (0.0, 0.0, 1.0)
     joint: str = "revolute"
+    position_limits: tuple[float, float] | None = None
+    velocity_limit: float | None = None
+    effort_limit: float | None = None
 
     def __post_init__(self) -> None:
         errors: list[str] = []
@@ -254,6 +268,20 @@ class Link:
         s(self, "axis", axis)
         if self.joint not in JOINT_TYPES:
             errors.append(f"{prefix}joint: expected one of {', '.join(JOINT_TYPES)}, got {self.joint!r:.60}")
+        if self.position_limits is not None:
+            lim = self.position_limits
+            if isinstance(lim, (str, bytes)) or not isinstance(lim, Sequence) or len(lim) != 2:
+                errors.append(f"{prefix}position_limits: expected [lower, upper], got {lim!r:.60}")
+            else:
+                n_err = len(errors)
+                lo = _scalar(lim[0], prefix + "position_limits[0]", errors)
+                hi = _scalar(lim[1], prefix + "position_limits[1]", errors)
+                if len(errors) == n_err and not lo < hi:
+                    errors.append(f"{prefix}position_limits: expected lower < upper, got [{lo}, {hi}]")
+                s(self, "position_limits", (lo, hi))
+        for key in ("velocity_limit", "effort_limit"):
+            if getattr(self, key) is not None:
+                s(self, key, _scalar(getattr(self, key), prefix + key, errors, positive=True))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -326,11 +354,49 @@ class RobotSpec:
         """Number of generalized coordinates, 3 + n."""
         return 3 + len(self.links)
 
+    # ---------------------------------------------------------------- limits
+    def position_limits(self) -> np.ndarray:
+        """The arm joints' ranges.
+
+        Returns
+        -------
+        (n, 2) ndarray
+            [lower, upper] per arm joint in chain order (q[3:]); -inf, inf where none is given.
+        """
+        return np.array([link.position_limits if link.position_limits is not None else (-np.inf, np.inf)
+                         for link in self.links], dtype=float)
+
+    def effort_limits(self) -> np.ndarray:
+        """The actuators' torque limits in mobman's actuator order.
+
+        Returns
+        -------
+        (2 + n,) ndarray
+            [right wheel, left wheel, arm joints...] in N m (N for a prismatic joint); inf
+            where none is given. Usable as ``[actuators] saturation``.
+        """
+        w = np.inf if self.base.wheel_effort_limit is None else self.base.wheel_effort_limit
+        return np.array([w, w] + [np.inf if link.effort_limit is None else link.effort_limit
+                                  for link in self.links], dtype=float)
+
+    def velocity_limits(self) -> np.ndarray:
+        """The actuators' rate limits in the same order (rad/s, m/s; inf where none is given).
+
+        Returns
+        -------
+        (2 + n,) ndarray
+        """
+        w = np.inf if self.base.wheel_velocity_limit is None else self.base.wheel_velocity_limit
+        return np.array([w, w] + [np.inf if link.velocity_limit is None else link.velocity_limit
+                                  for link in self.links], dtype=float)
+
     # ------------------------------------------------------------- TOML I/O
     def to_dict(self) -> dict[str, Any]:
         """Return the description as plain nested dicts and lists (TOML-ready)."""
         d = asdict(self)
-        d["links"] = [dict(link) for link in d["links"]]
+        # optional limits appear only when given (TOML has no null; an absent key reads back as None)
+        d["base"] = {k: v for k, v in d["base"].items() if v is not None}
+        d["links"] = [{k: v for k, v in link.items() if v is not None} for link in d["links"]]
 
         def lists(x: Any) -> Any:
             if isinstance(x, tuple):

@@ -103,7 +103,9 @@ class UrdfImport:
         Position and rotation of mobman's base frame in the root link's frame.
     limits : dict of str to dict
         For each chain joint, its URDF ``lower``, ``upper``, ``velocity`` and ``effort``
-        (None when absent). The RobotSpec does not hold joint limits.
+        (None when absent), as read; the RobotSpec holds them too (``Link.position_limits``,
+        ``velocity_limit``, ``effort_limit``; the wheels' in ``DiffDriveBase``), without the
+        ones that mean none (a continuous joint's range, values of 1e9 and more).
     """
 
     spec: RobotSpec
@@ -172,6 +174,20 @@ def _is_unlimited(j: UrdfJoint) -> bool:
     lo, hi = j.limits["lower"], j.limits["upper"]
     return j.type == "continuous" or (j.type == "revolute" and (
         (lo is None and hi is None) or (lo is not None and hi is not None and -lo >= _HUGE_LIMIT and hi >= _HUGE_LIMIT)))
+
+
+def _rate_limit(value: float | None) -> float | None:
+    """A URDF velocity or effort limit as RobotSpec keeps it: None for none (absent, not
+    positive, or at least _HUGE_LIMIT, the export's stand-in for none)."""
+    return None if value is None or not 0 < value < _HUGE_LIMIT else float(value)
+
+
+def _range(j: UrdfJoint) -> tuple[float, float] | None:
+    """A chain joint's position limits as RobotSpec keeps them (None: unlimited)."""
+    lo, hi = j.limits["lower"], j.limits["upper"]
+    if _is_unlimited(j) or lo is None or hi is None or not lo < hi:
+        return None
+    return (float(lo), float(hi))
 
 
 def _tuple3(v: np.ndarray) -> tuple[float, float, float]:
@@ -457,8 +473,13 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             raise ValueError(f"wheels: spin inertias differ ({right}: {wheel_iw[0]:g}, {left}: {wheel_iw[1]:g} "
                              "kg m^2); mobman's two wheels are alike")
         try:
+            # one limit for both motors: the smaller of the two wheel joints' (mobman's wheels are alike)
+            w_lim = {}
+            for key, field_name in (("effort", "wheel_effort_limit"), ("velocity", "wheel_velocity_limit")):
+                vals = [_rate_limit(joints[jw].limits[key]) for jw in wheel_pair]  # type: ignore[union-attr]
+                w_lim[field_name] = None if None in vals else min(vals)
             the_base = DiffDriveBase(wheel_radius=R, half_track=half_track, mass=m_b, yaw_inertia=float(i_b[2, 2]),
-                                     com=_tuple3(c_b), wheel_inertia=iw)
+                                     com=_tuple3(c_b), wheel_inertia=iw, **w_lim)
         except ValueError as exc:
             raise ValueError(f"base (merged {names_list(base_members)}): {exc}") from None
     elif m_b > 0:
@@ -467,7 +488,9 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         i0 = np.diag([0.0, 0.0, base.yaw_inertia])
         m_t, c_t, i_t = _composite([(m0, c0, i0), (m_b, c_b, i_b)])
         the_base = DiffDriveBase(wheel_radius=base.wheel_radius, half_track=base.half_track, mass=m_t,
-                                 yaw_inertia=float(i_t[2, 2]), com=_tuple3(c_t), wheel_inertia=base.wheel_inertia)
+                                 yaw_inertia=float(i_t[2, 2]), com=_tuple3(c_t), wheel_inertia=base.wheel_inertia,
+                                 wheel_effort_limit=base.wheel_effort_limit,
+                                 wheel_velocity_limit=base.wheel_velocity_limit)
     else:
         the_base = base
 
@@ -502,7 +525,9 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         try:
             arm.append(Link(name=j.child, mass=mass, com=_tuple3(com), inertia=tuple(map(tuple, inertia)),
                             origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis),
-                            joint="prismatic" if j.type == "prismatic" else "revolute"))
+                            joint="prismatic" if j.type == "prismatic" else "revolute", position_limits=_range(j),
+                            velocity_limit=_rate_limit(j.limits["velocity"]),
+                            effort_limit=_rate_limit(j.limits["effort"])))
         except ValueError as exc:
             raise ValueError(f"joint {jn!r} (link {j.child!r}, merged {names_list(body)}): {exc}") from None
         merged[j.child] = tuple(body)

@@ -133,16 +133,22 @@ def _link(name: str, body: list[str]) -> list[str]:
 
 
 def _joint(name: str, kind: str, parent: str, child: str, xyz=_ZERO3, rpy=_ZERO3,
-           axis=None) -> list[str]:
+           axis=None, position=None, effort=None, velocity=None) -> list[str]:
+    """A joint; the limits given (RobotSpec's position_limits, effort_limit, velocity_limit),
+    +-_LIMIT for those not given."""
     out = [f"  <joint name={quoteattr(name)} type={quoteattr(kind)}>",
            f"    <parent link={quoteattr(parent)}/>",
            f"    <child link={quoteattr(child)}/>",
            f"    {_origin(xyz, rpy)}"]
     if axis is not None:
         out.append(f'    <axis xyz="{_v(axis)}"/>')
+    eff = _f(_LIMIT if effort is None else effort)
+    vel = _f(_LIMIT if velocity is None else velocity)
     if kind not in ("fixed", "continuous"):
-        out.append(f'    <limit lower="{_f(-_LIMIT)}" upper="{_f(_LIMIT)}" '
-                   f'effort="{_f(_LIMIT)}" velocity="{_f(_LIMIT)}"/>')
+        lo, hi = (-_LIMIT, _LIMIT) if position is None else position
+        out.append(f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{eff}" velocity="{vel}"/>')
+    elif kind == "continuous" and (effort is not None or velocity is not None):
+        out.append(f'    <limit effort="{eff}" velocity="{vel}"/>')
     out.append("  </joint>")
     return out
 
@@ -267,7 +273,7 @@ def _arm(robot: RobotSpec, root: str, radius: float) -> list[str]:
     parent = "mount"
     for i, link in enumerate(robot.links):
         lines += _joint(f"joint{i + 1}", link.joint, parent, link.name, link.origin_xyz,
-                        link.origin_rpy, link.axis)
+                        link.origin_rpy, link.axis, link.position_limits, link.effort_limit, link.velocity_limit)
         end = (robot.links[i + 1].origin_xyz if i + 1 < n else robot.ee_xyz)
         body = _inertial(link.mass, link.com, link.inertia)
         body += _segment(np.zeros(3), np.asarray(end, dtype=float), radius, "mobman_link")
@@ -316,7 +322,7 @@ def _physical_urdf(robot: RobotSpec) -> str:
     lines += _link("base_link", body)
     for side, y in (("right", -D), ("left", D)):
         lines += _joint(f"wheel_{side}_joint", "continuous", "base_link", f"wheel_{side}_link", (0.0, y, R),
-                        axis=(0.0, 1.0, 0.0))
+                        axis=(0.0, 1.0, 0.0), effort=bb.wheel_effort_limit, velocity=bb.wheel_velocity_limit)
         lines += _link(f"wheel_{side}_link", _inertial(mw, _ZERO3, np.diag([s / 2, s, s / 2])) + _wheel_geometry(R))
     for name, x in (("caster_front", xc), ("caster_back", -xc)):
         lines += _joint(name, "fixed", "base_link", f"{name}_link", (x, 0.0, rc + R / 50))
