@@ -2,10 +2,15 @@
 
 For every reference of :mod:`references` (seed 15) a scenario file is written, and for each
 controller a sweep (:func:`mobman.sweep.run_sweep`) runs it with the actuators limited to
-1e6 N m (never reached: the same compiled loop as the limited run) and to 200 N m:
+1e6 N m (never reached: the same compiled loop as the limited runs), to 200 N m (the issue's
+target; these references never need it) and to 20 N m (below their unlimited peaks of 26 to
+30 N m: the runs saturate):
 
 - ``defaults``: ``--controller improved`` with no [improved] table (gains from the robot,
-  the reference and the limit; :func:`mobman.control.defaults.improved_gains`);
+  the reference and the limits; :func:`mobman.control.defaults.improved_gains`), knowing the
+  limits (anti-windup, the limited soft start);
+- ``defaults-no-antiwindup``: the same with ``anti_windup = false`` (the adaptation does not
+  know the limits; the unlimited soft start);
 - ``tuned``: case1-z1's [improved] table (K1 = 500, Gamma = 0.1, ramp 0.5 s, ...), with
   the singularity barrier at its default;
 - ``tuned-nobarrier``: the same with ``k_sing = 0``, the improved controller before issue 15;
@@ -15,7 +20,7 @@ Every run starts on the reference at rest with p_hat(0) = 0. The target is an en
 error max after 5 s of at most 2e-3 m on every reference. Time spent at the limit is
 measured from the recorded (saturated) torques of each limited run, re-run outside the sweep.
 
-    python benchmarks/random_references.py --out /tmp/issue15 [--n 30] [--part 0/2]
+    python benchmarks/random_references.py --out /tmp/issue15 [--n 30] [--part 0/2] [--variants defaults,seed]
 
 ``--part K/M`` runs every M-th reference from the K-th (two processes on two cores);
 ``--report`` only reads the sweeps' tables and prints the summary (markdown).
@@ -38,11 +43,12 @@ import references as refgen
 from mobman.scenarios import load_scenario
 from mobman.sweep import Axis, SweepSpec, load_table, run_sweep
 
-LIMITS = (1e6, 200.0)
+LIMITS = (1e6, 200.0, 20.0)
 TUNED = {f"improved.{k}": v for k, v in {
     "K": 2.6, "K_theta": 2.0, "w_speed": 0.0, "w_heading": 1.0, "w_yaw": 1.0, "epsilon": 0.1, "lambda_max": 0.1,
     "ramp": 0.5, "K1": 500.0, "Gamma": 0.1, "parameter_set": "thesis6"}.items()}
-VARIANTS = {"defaults": ("improved", {}), "tuned": ("improved", TUNED),
+VARIANTS = {"defaults": ("improved", {}), "defaults-no-antiwindup": ("improved", {"improved.anti_windup": False}),
+            "tuned": ("improved", TUNED),
             "tuned-nobarrier": ("improved", {**TUNED, "improved.k_sing": 0.0}), "seed": ("seed", {})}
 
 
@@ -70,9 +76,10 @@ def time_at_limit(path: Path, controller: str, overrides: dict, limit: float) ->
     return float(np.sum(dt[at])), float(m["torque"]["peak"])
 
 
-def run(out: Path, paths: list[Path], part: tuple[int, int]) -> None:
+def run(out: Path, paths: list[Path], part: tuple[int, int], variants: list[str]) -> None:
     k, mm = part
-    for name, (controller, ov) in VARIANTS.items():      # variant by variant: the defaults first
+    for name in variants:                                 # variant by variant: the defaults first
+        controller, ov = VARIANTS[name]
         for i, p in enumerate(paths):
             if i % mm != k:
                 continue
@@ -81,9 +88,15 @@ def run(out: Path, paths: list[Path], part: tuple[int, int]) -> None:
             spec = SweepSpec(str(p), controller=controller, grid=[Axis("actuators.saturation", LIMITS)],
                              overrides=ov)
             run_sweep(spec, folder, executor="serial", quiet=True, figures=False, table_format="csv")
-            sat = time_at_limit(p, controller, ov, LIMITS[1])
-            (folder / "saturation.json").write_text(json.dumps({"time_at_limit": sat[0], "peak": sat[1]}))
+            sat = {f"{lim:g}": time_at_limit(p, controller, ov, lim) for lim in LIMITS[1:]}
+            (folder / "saturation.json").write_text(json.dumps(
+                {lim: {"time_at_limit": v[0], "peak": v[1]} for lim, v in sat.items()}))
             print(f"{p.stem} {name} {time.perf_counter() - t0:.1f} s", flush=True)
+
+
+def _stat(f, x: np.ndarray) -> float:
+    """f(x), NaN for no values (every run of a row failed)."""
+    return float(f(x)) if x.size else float("nan")
 
 
 def report(out: Path) -> str:
@@ -101,7 +114,7 @@ def report(out: Path) -> str:
                          "ee5": r.get("ee_error.max_after.5", np.nan), "ee2": r.get("ee_error.max_after.2", np.nan),
                          "bv5": r.get("base_velocity_error.max_after.5", np.nan),
                          "peak": r.get("torque.peak", np.nan),
-                         "t_sat": sat.get("time_at_limit", np.nan) if lim < 1e5 else 0.0})
+                         "t_sat": sat.get(f"{lim:g}", {}).get("time_at_limit", np.nan) if lim < 1e5 else 0.0})
     lines = [("| variant | limit [N m] | runs | failed | EE err max after 5 s: median | worst | worst ref | "
              "<= 2e-3 m | torque peak median / max [N m] | time at limit median / max [s] |"),
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -119,17 +132,19 @@ def report(out: Path) -> str:
             lines.append(f"| {variant} | {'none' if lim > 1e5 else f'{lim:g}'} | {len(sel)} | {len(sel) - len(ok)} | "
                          f"{np.median(ee):.2e} | {ee.max():.2e} | {w['ref']} ({refs[w['ref']]['kind']}, "
                          f"{refs[w['ref']]['arm']}) | {int(np.sum(ee <= 2e-3))}/{len(sel)} | "
-                         f"{np.median(pk):.0f} / {pk.max():.0f} | "
-                         f"{(np.median(ts) if lim < 1e5 else 0):.2f} / {(ts.max() if lim < 1e5 else 0):.2f} |")
-    worst = {}
-    for r in rows:
-        if r["variant"] == "defaults" and r["limit"] == LIMITS[1]:
-            v = r["ee5"] if r["status"] == "success" else np.inf
-            if not worst or v > worst["ee5"]:
-                worst = {**r, "ee5": v}
-    if worst:
+                         f"{_stat(np.median, pk):.0f} / {_stat(np.max, pk):.0f} | "
+                         f"{(_stat(np.median, ts) if lim < 1e5 else 0):.2f} / {(_stat(np.max, ts) if lim < 1e5 else 0):.2f} |")
+    for lim in LIMITS[1:]:
+        worst = {}
+        for r in rows:
+            if r["variant"] == "defaults" and r["limit"] == lim:
+                v = r["ee5"] if r["status"] == "success" else np.inf
+                if not worst or v > worst["ee5"]:
+                    worst = {**r, "ee5": v}
+        if not worst:
+            continue
         ref = refs[worst["ref"]]
-        lines += ["", (f"Worst reference with the defaults at 200 N m: {worst['ref']} ({ref['kind']}, arm fixed in the "
+        lines += ["", (f"Worst reference with the defaults at {lim:g} N m: {worst['ref']} ({ref['kind']}, arm fixed in the "
                   f"{ref['arm']} frame, speeds base/EE {ref['max_speed'][0]:.3f}/{ref['max_speed'][1]:.3f} m/s, "
                   f"theta_1 of the exact solution in [{ref['theta1_range'][0]:.2f}, {ref['theta1_range'][1]:.2f}]): "
                   f"EE error max after 2 s {worst['ee2']:.2e} m, after 5 s {worst['ee5']:.2e} m, base velocity "
@@ -144,6 +159,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--n", type=int, default=30)
     ap.add_argument("--seed", type=int, default=15)
     ap.add_argument("--part", default="0/1")
+    ap.add_argument("--variants", default=",".join(VARIANTS),
+                    help=f"comma-separated, of {', '.join(VARIANTS)}")
     ap.add_argument("--report", action="store_true")
     a = ap.parse_args(argv)
     out = Path(a.out)
@@ -151,7 +168,11 @@ def main(argv: list[str] | None = None) -> None:
     if not a.report:
         paths = write_scenarios(out, a.n, a.seed)
         k, mm = (int(v) for v in a.part.split("/"))
-        run(out, paths, (k, mm))
+        names = [v for v in a.variants.split(",") if v]
+        unknown = [v for v in names if v not in VARIANTS]
+        if unknown:
+            ap.error(f"--variants: expected names of {', '.join(VARIANTS)}, got {unknown[0]!r}")
+        run(out, paths, (k, mm), names)
     print(report(out))
 
 

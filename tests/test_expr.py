@@ -3,7 +3,6 @@ text, what it refuses never runs, and every refusal names the field in one line.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
