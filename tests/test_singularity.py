@@ -157,3 +157,66 @@ def test_heading_error_shape_is_the_error_up_to_2_rad_and_c1_through_pi():
     assert np.abs(np.diff(slope)).max() < 1e-2                          # no jump in the slope
     inner = ~small & (np.abs(x) < np.pi - 1e-9)
     assert np.all(np.sign(y[inner]) == np.sign(x[inner]))               # still turns the right way
+
+
+# ------------------------------------------------------------ the yaw row on other robots
+def _prismatic_first():
+    """thesis_5dof with a vertical prismatic lift before its arm (TIAGo's layout)."""
+    from mobman.robot import Link
+
+    r = mobman.robots.thesis_5dof()
+    lift = Link(name="lift", mass=3.0, com=(0.0, 0.0, 0.05), inertia=((0.01, 0, 0), (0, 0.01, 0), (0, 0, 0.01)),
+                axis=(0.0, 0.0, 1.0), joint="prismatic")
+    return r.replace(links=(lift, *r.links))
+
+
+def test_the_yaw_row_turns_the_first_vertical_revolute_joint_and_only_that():
+    """theta_b_dot + theta_1_dot = 0 is the arm's world yaw only where theta_1 turns about the
+    vertical: the thesis robot's first joint; after a prismatic lift, the joint after it; with
+    a first revolute joint that is not vertical, no joint, and the row is not used."""
+    from mobman.control.priority import TaskPriorityKinematic, yaw_joint
+    from conftest import three_link_robot
+
+    ref = Reference(x_dot="0.1", y_dot="0.0", ee_x="1 + 0.1*t", ee_y="0", ee_z="1")
+    thesis = mobman.Model(mobman.robots.thesis_5dof())
+    assert yaw_joint(thesis.robot) == (0, 1.0)
+    lifted = mobman.Model(_prismatic_first())
+    assert yaw_joint(lifted.robot) == (1, 1.0)
+    for model, col in ((thesis, 2), (lifted, 3)):
+        kin = TaskPriorityKinematic(model, ref)
+        row = kin.secondary_jacobian[2]
+        want = np.zeros(model.n_eta)
+        want[:2], want[col] = model.to_vw[1], 1.0
+        np.testing.assert_array_equal(row, defaults.W_YAW * want)   # never the lift's rate
+        # the row holds the arm's world yaw: the rate of theta_b + theta_1 along q_dot = H eta
+        eta = np.arange(1.0, model.n_eta + 1)
+        qd = model.constraint_basis(np.zeros(model.nq)) @ eta
+        assert row @ eta == pytest.approx(defaults.W_YAW * (qd[2] + qd[col + 1]), rel=1e-12)
+    tilted = three_link_robot()                  # mount and shoulder origins rotated: not vertical
+    assert yaw_joint(tilted) is None
+    kin = TaskPriorityKinematic(mobman.Model(tilted), ref)
+    assert kin.w[2] == 0.0 and not np.any(kin.secondary_jacobian[2]) and kin.describe()["yaw_joint"] is None
+
+
+def test_the_joint_limit_objective_takes_the_robots_limits_or_names_what_is_missing(tmp_path):
+    import dataclasses
+
+    data = load_scenario("case1-z1").data
+    data["improved"].update(objective="joint_limits", k_objective=1.0)
+    from mobman.scenarios import scenario_from_data
+
+    with pytest.raises(ValueError, match=r"improved\.joint_limits: expected \(lo, hi\) for every arm joint .*"
+                                         r"the robot gives none for link1, link2"):
+        scenario_from_data(data, "<test>").build("improved")
+    data["improved"]["joint_limits"] = [[-3.0, 3.0], [-1.0, 2.0]]
+    _, ctrl, _, _ = scenario_from_data(data, "<test>").build("improved")
+    np.testing.assert_array_equal(ctrl.kinematic.joint_limits, [[-3.0, 3.0], [-1.0, 2.0]])
+    # a robot that has them: its own
+    r = mobman.robots.thesis_5dof()
+    limited = r.replace(links=(dataclasses.replace(r.links[0], position_limits=(-2.0, 2.0)),
+                               dataclasses.replace(r.links[1], position_limits=(-0.5, 1.8))))
+    limited.save(tmp_path / "limited.toml")
+    del data["improved"]["joint_limits"]
+    data["robot"] = {"file": str(tmp_path / "limited.toml")}
+    _, ctrl, _, _ = scenario_from_data(data, "<test>").build("improved")
+    np.testing.assert_array_equal(ctrl.kinematic.joint_limits, [[-2.0, 2.0], [-0.5, 1.8]])

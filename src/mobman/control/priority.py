@@ -18,7 +18,9 @@ The secondary task respects the rolling constraint: the desired base velocity
 turn rate omega commanded as theta_d_dot + K_theta f(wrap(theta_d - theta_b)) (``w_heading``; f the
 identity up to 2 rad, fading to 0 at +-pi),
 and the arm's world yaw rate theta_b_dot + theta_1_dot commanded to zero (``w_yaw``) so that
-turning the base does not swing the end effector. An optional tertiary objective
+turning the base does not swing the end effector (theta_1: the first revolute arm joint, when
+its axis is vertical whatever q, as on the thesis robot; TIAGo's arm_1 after its prismatic
+torso; without such a joint the row is not used: :func:`yaw_joint`). An optional tertiary objective
 (manipulability or joint-limit distance, gradient projection) uses what freedom is left.
 
 eta_c_dot: eta_c is a smooth function f(q, t) of the configuration and time, so
@@ -180,6 +182,33 @@ def joint_limit_gradient(q: np.ndarray, limits: np.ndarray, grad: np.ndarray) ->
         lo = limits[i, 0]
         hi = limits[i, 1]
         grad[2 + i] = -2.0 * (q[3 + i] - (lo + hi) / 2) / (hi - lo) ** 2
+
+
+def yaw_joint(robot) -> tuple[int, float] | None:
+    """The arm joint that turns the arm about the base's vertical axis, for the yaw row.
+
+    The first revolute arm joint, if only prismatic joints come before it (so that its axis
+    keeps its direction in the base frame for every q) and that axis is vertical.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+
+    Returns
+    -------
+    (int, float) or None
+        Its index among the arm joints and the sign of its axis' z component; None if the
+        first revolute joint is not vertical (or there is none).
+    """
+    from mobman.model.derive import rpy_matrix
+
+    r = rpy_matrix(*robot.mount_rpy)
+    for i, link in enumerate(robot.links):
+        r = r @ rpy_matrix(*link.origin_rpy)
+        if link.joint == "revolute":
+            a = r @ np.asarray(link.axis, dtype=float)
+            return (i, float(np.sign(a[2]))) if abs(abs(a[2]) - 1.0) < 1e-9 else None
+    return None
 
 
 @njit(cache=True)
@@ -577,8 +606,12 @@ class TaskPriorityKinematic:
         J2 = np.zeros((3, n))
         J2[0, :2] = to_vw[0]
         J2[1, :2] = to_vw[1]
-        J2[2, :2] = to_vw[1]
-        J2[2, 2] = 1.0
+        self.yaw_joint = yaw_joint(model.robot)
+        if self.yaw_joint is None:          # no arm joint turns about the vertical: no yaw row
+            self.w[2] = 0.0
+        else:
+            J2[2, :2] = to_vw[1]
+            J2[2, 2 + self.yaw_joint[0]] = self.yaw_joint[1]
         self._J2 = np.ascontiguousarray(self.w[:, None] * J2)
         self._keep = self.w > 0
         self.ee_idx = np.array(self.idx, dtype=np.int64)
@@ -602,7 +635,8 @@ class TaskPriorityKinematic:
         return {"kinematic": "task_priority", "ee_rows": list(self.rows), "K": self.K, "K_theta": self.K_theta,
                 "w_speed_heading_yaw": self.w.tolist(), "epsilon": self.epsilon, "lambda_max": self.lambda_max,
                 "objective": self.objective, "k_objective": self.k_objective, "fd_step": self.fd_step,
-                "fd_order": self.fd_order, "ramp": self.ramp, "k_sing": self.k_sing, "margin": self.margin}
+                "fd_order": self.fd_order, "ramp": self.ramp, "k_sing": self.k_sing, "margin": self.margin,
+                "yaw_joint": None if self.yaw_joint is None else self.yaw_joint[0]}
 
     # ------------------------------------------------------------------
     def _objective_grad(self, q: np.ndarray) -> np.ndarray:
