@@ -3,14 +3,18 @@
 For every reference of :mod:`references` (seed 15) a scenario file is written, and for each
 controller a sweep (:func:`mobman.sweep.run_sweep`) runs it with the actuators limited to
 1e6 N m (never reached: the same compiled loop as the limited runs), to 200 N m (the issue's
-target; these references never need it) and to 20 N m (below their unlimited peaks of 26 to
-30 N m: the runs saturate):
+target; these references never need it) and to 28 N m (below their unlimited peaks of 25 to
+31 N m, above the elbow's holding torque of at most 27 N m on the three references checked:
+the runs saturate now and then; at 20 N m, below the holding torque, every run of every
+variant spends the whole 30 s at the limit):
 
 - ``defaults``: ``--controller improved`` with no [improved] table (gains from the robot,
   the reference and the limits; :func:`mobman.control.defaults.improved_gains`), knowing the
   limits (anti-windup, the limited soft start);
 - ``defaults-no-antiwindup``: the same with ``anti_windup = false`` (the adaptation does not
   know the limits; the unlimited soft start);
+- ``defaults-band-0.2``: the update fading out over the last 20 % of a limit instead of 1 %
+  (it then slows the adaptation of runs that work near the limit without reaching it);
 - ``tuned``: case1-z1's [improved] table (K1 = 500, Gamma = 0.1, ramp 0.5 s, ...), with
   the singularity barrier at its default;
 - ``tuned-nobarrier``: the same with ``k_sing = 0``, the improved controller before issue 15;
@@ -43,11 +47,12 @@ import references as refgen
 from mobman.scenarios import load_scenario
 from mobman.sweep import Axis, SweepSpec, load_table, run_sweep
 
-LIMITS = (1e6, 200.0, 20.0)
+LIMITS = (1e6, 200.0, 28.0)
 TUNED = {f"improved.{k}": v for k, v in {
     "K": 2.6, "K_theta": 2.0, "w_speed": 0.0, "w_heading": 1.0, "w_yaw": 1.0, "epsilon": 0.1, "lambda_max": 0.1,
     "ramp": 0.5, "K1": 500.0, "Gamma": 0.1, "parameter_set": "thesis6"}.items()}
 VARIANTS = {"defaults": ("improved", {}), "defaults-no-antiwindup": ("improved", {"improved.anti_windup": False}),
+            "defaults-band-0.2": ("improved", {"improved.windup_band": 0.2}),
             "tuned": ("improved", TUNED),
             "tuned-nobarrier": ("improved", {**TUNED, "improved.k_sing": 0.0}), "seed": ("seed", {})}
 

@@ -63,7 +63,7 @@ def test_the_controller_scales_only_the_estimates_rate_by_the_share(model):
     plain = AdaptiveController(model, kin, **common)(1.0, q, eta, z, r)
     tau = np.linalg.solve(model.reduced_input_map(q), plain.tau_bar)
     for limit, expect in ((10 * np.max(np.abs(tau)), 1.0), (0.5 * np.max(np.abs(tau)), 0.0),
-                          (np.max(np.abs(tau)) / 0.9, None)):
+                          (np.max(np.abs(tau)) / (1 - defaults.WINDUP_BAND / 2), None)):   # inside the band
         out = AdaptiveController(model, kin, torque_limits=limit, **common)(1.0, q, eta, z, r)
         np.testing.assert_array_equal(out.tau_bar, plain.tau_bar)          # the torque law is unchanged
         f = _share(model.reduced_input_map(q), plain.tau_bar, np.full(4, limit), defaults.WINDUP_BAND)
@@ -140,7 +140,9 @@ def test_the_compiled_loop_runs_the_same_anti_windup_per_call():
     from mobman.sim import simulate
     from mobman.sim.simulate import closed_loop_rhs
 
-    plant, ctrl, ref, kw = load_scenario("case1-z1", {"actuators.saturation": 100.0}).build("improved")
+    # a wide band, so that the recorded states fall below, inside and beyond it
+    plant, ctrl, ref, kw = load_scenario("case1-z1", {"actuators.saturation": 100.0,
+                                                      "improved.windup_band": 0.2}).build("improved")
     eff = kw["effects"]
     loop = fast.get_loop(plant, ctrl, ref, effects=eff)
     assert loop is not None and loop.plan.kind == "adaptive"

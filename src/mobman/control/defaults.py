@@ -46,8 +46,11 @@ COMPOSITE_GAIN = 1.0
 """Weight kappa of the prediction error of the filtered torque (composite adaptation)."""
 FILTER_BANDWIDTH = 5.0
 """Bandwidth lam (1/s) of the first-order filter lam / (s + lam) of composite adaptation."""
-WINDUP_BAND = 0.2
-"""Anti-windup: the update fades out over the last WINDUP_BAND share of an actuator's limit."""
+WINDUP_BAND = 0.01
+"""Anti-windup: the update fades out over the last WINDUP_BAND share of an actuator's limit (a
+wider band also slows the adaptation of a robot that works near its limits without reaching
+them: 30 random references at 28 N m, the elbow holding up to 96 % of it, meet 2e-3 m on 30
+with 0.01, on 25 with 0.2; benchmarks/random_references.py)."""
 ANTI_WINDUP = True
 """The improved controller knows the scenario's actuator limits and pauses its adaptation at them."""
 
@@ -100,7 +103,7 @@ peak (case1-z1: 601 N m against 2586 without it) and still meets the 2 s target.
 SOFT_START_LIMITED = 0.25
 """Soft start when the controller knows the actuator limits (and pauses its adaptation at them),
 s: the limits bound the torque, a shorter start reaches the reference sooner (case1-z1 at 100
-and 200 N m: EE error max after 2 s 8.8e-3 and 7.6e-3 m, against 1.26e-2 and 1.03e-2 with 0.5 s;
+and 200 N m: EE error max after 2 s 8.8e-3 and 7.5e-3 m, against 1.25e-2 and 1.01e-2 with 0.5 s;
 docs/theory.md section 13)."""
 
 
