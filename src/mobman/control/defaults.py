@@ -15,7 +15,7 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "SOFT_START",
-           "SOFT_START_LIMITED", "improved_gains"]
+           "SOFT_START_LIMITED", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -107,6 +107,23 @@ and 200 N m: EE error max after 2 s 8.8e-3 and 7.5e-3 m, against 1.25e-2 and 1.0
 docs/theory.md section 13)."""
 
 
+def soft_start(saturation=None) -> float:
+    """The improved controller's soft start: SOFT_START, or SOFT_START_LIMITED when it knows
+    actuator limits.
+
+    Parameters
+    ----------
+    saturation : float or array_like, optional
+        The limits the controller knows (None: none).
+
+    Returns
+    -------
+    float
+        The ramp time in s.
+    """
+    return SOFT_START if saturation is None else SOFT_START_LIMITED
+
+
 def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
                    saturation=None, n_samples: int = 121) -> dict:
     """K1, Gamma and the soft start of the improved controller, from the robot and the reference.
@@ -179,5 +196,4 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     info = 0.5 * (info + np.transpose(info)) / len(qs)
     lam = np.linalg.eigvalsh(info)
     Gamma = (info + max(1e-3 * lam[-1], 1e-9) * np.eye(info.shape[0])) / ADAPTATION_BANDWIDTH
-    ramp = SOFT_START if saturation is None else SOFT_START_LIMITED
-    return {"K1": K1, "Gamma": Gamma, "ramp": ramp}
+    return {"K1": K1, "Gamma": Gamma, "ramp": soft_start(saturation)}

@@ -221,18 +221,20 @@ def build_improved(cfg: ScenarioConfig, source: str):
                 w_heading=imp.w_heading, w_yaw=imp.w_yaw, epsilon=imp.epsilon, lambda_max=imp.lambda_max,
                 objective=imp.objective, k_objective=imp.k_objective, joint_limits=joint_limits,
                 fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=ramp, k_sing=imp.k_sing, margin=imp.margin)
-        kin = kinematic(imp.ramp if imp.ramp is not None else 0.0)
-        K1, Gamma = imp.K1, imp.Gamma
         eff = kwargs.get("effects")
         limits = None if eff is None else eff.saturation     # the actuators the controller drives
-        if K1 is None or (Gamma is None and imp.torque != "known") or imp.ramp is None:
-            # what the table leaves out comes from the robot, the reference and the actuator limits
+        known_limits = limits if imp.anti_windup else None
+        from mobman.control.defaults import soft_start
+
+        kin = kinematic(imp.ramp if imp.ramp is not None else soft_start(known_limits))
+        K1, Gamma = imp.K1, imp.Gamma
+        if K1 is None or (Gamma is None and imp.torque != "known"):
+            # what the table leaves out comes from the robot and the reference (a run along it:
+            # only when needed; a Monte Carlo sweep over masses would otherwise redo it every run)
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
-                                     imp.parameter_set, limits if imp.anti_windup else None)
+                                     imp.parameter_set, known_limits)
             K1 = derived["K1"] if K1 is None else K1
             Gamma = derived["Gamma"] if Gamma is None else Gamma
-            if imp.ramp is None:
-                kin = kinematic(derived["ramp"])
         if imp.torque == "known":
             ctrl = KnownParameterController(ctrl_model, kin, K1=K1)
         else:
