@@ -7,7 +7,8 @@ import pytest
 
 import mobman
 from mobman.control import AdaptiveController, BacksteppingKinematic
-from mobman.control.priority import TaskPriorityKinematic, damped_pinv
+from mobman.control.damping import damped_pinv
+from mobman.control.priority import TaskPriorityKinematic
 from mobman.feasibility import check_reference
 from mobman.reference import Reference
 from mobman.scenarios import load_scenario

@@ -10,10 +10,8 @@ from scipy.integrate import solve_ivp
 
 import mobman
 from mobman.control import defaults
-from mobman.control.priority import (
-    TaskPriorityKinematic,
-    smallest_singular_value_gradient,
-)
+from mobman.control.damping import smallest_singular_value_gradient
+from mobman.control.priority import TaskPriorityKinematic
 from mobman.reference import Reference
 from mobman.scenarios import load_scenario
 
