@@ -400,7 +400,9 @@ def _types(g: _Gen) -> None:
             g.mutate("types", base, table, value, "error", desc=f"{base}: {table} = {_short(value)} ({rname})",
                      controller="improved" if table == "improved" else "seed")
         base = bases[0]
-        empty_expect = {"model": "run", "noise": "either", "disturbance": "either", "actuators": "either"}
+        # an empty [improved] table is a valid one: every gain from the robot (issue 15)
+        empty_expect = {"model": "run", "noise": "either", "disturbance": "either", "actuators": "either",
+                        "improved": "run"}
         g.mutate("types", base, table, {}, empty_expect.get(table, "error"), desc=f"{base}: {table} = {{}}",
                  controller="improved" if table == "improved" else "seed",
                  names=("kind", "controller") if table == "controller" else ("q", "initial") if table == "initial"
@@ -501,8 +503,8 @@ def _keys(g: _Gen) -> None:
         else:
             expect = "error"
         g.remove("keys", base, path, expect, names=names)
-    for base, path in (("case1", "improved"), ("robust", "improved")):
-        g.remove("keys", base, path, "error", names=("improved",), controller="improved")
+    for base, path in (("case1", "improved"), ("robust", "improved")):   # no [improved]: the defaults (issue 15)
+        g.remove("keys", base, path, "run", controller="improved")
     # missing optional keys: defaults apply
     for base, path in (("case1", "model"), ("case3", "summary"), ("case1", "initial.eta"), ("case2", "sim.dt"),
                        ("case1-z1", "sim.method"), ("case3", "sim.rtol"), ("case1", "sim.atol"),
