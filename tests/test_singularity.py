@@ -218,3 +218,66 @@ def test_the_joint_limit_objective_takes_the_robots_limits_or_names_what_is_miss
     data["robot"] = {"file": str(tmp_path / "limited.toml")}
     _, ctrl, _, _ = scenario_from_data(data, "<test>").build("improved")
     np.testing.assert_array_equal(ctrl.kinematic.joint_limits, [[-2.0, 2.0], [-0.5, 1.8]])
+
+
+# ------------------------------------------------------------------ the joint-limit barrier
+def _limited(lo: float, hi: float):
+    import dataclasses
+
+    r = mobman.robots.thesis_5dof()
+    return r.replace(links=(dataclasses.replace(r.links[0], position_limits=(lo, hi)), r.links[1]))
+
+
+def test_the_joint_limit_barrier_keeps_a_joint_inside_its_range_and_the_task_exact():
+    """On CROSSING the base turns under the arm: theta_1 runs from -1.97 to -4.43 rad. With a
+    range of [-3.5, -1] the barrier turns the base less instead (the null space), theta_1 stays
+    inside and the end-effector task stays exact; k_limit = 0 crosses the limit."""
+    model = mobman.Model(_limited(-3.5, -1.0))
+    ref = Reference(**CROSSING)
+
+    def run(kin):
+        sol = solve_ivp(lambda t, q: model.constraint_basis(q) @ kin.velocity(q, t), (0, 30.0), Q0,
+                        rtol=1e-8, atol=1e-10, dense_output=True, max_step=0.05)
+        ts = np.linspace(0.0, 30.0, 601)
+        qs = np.array([sol.sol(t) for t in ts])
+        err = max(np.linalg.norm(model.ee_position(q) - ref(t).ee) for t, q in zip(ts, qs) if t >= 5.0)
+        return qs[:, 3].min(), err
+
+    low0, err0 = run(TaskPriorityKinematic(model, ref, k_limit=0.0))
+    low1, err1 = run(TaskPriorityKinematic(model, ref))
+    assert low0 < -4.0 and err0 < 1e-8                      # the task alone crosses the limit
+    assert -3.5 < low1 and err1 < 1e-8                       # inside, the task as exact
+    # no range given (the thesis robot): the barrier never acts
+    plain = mobman.Model(mobman.robots.thesis_5dof())
+    kin = TaskPriorityKinematic(plain, ref)
+    assert np.all(np.isinf(kin.position_limits)) and kin.k_limit == defaults.K_LIMIT
+    q = Q0 + np.array([0.0, 0.0, 0.3, -2.5, 0.1])
+    np.testing.assert_array_equal(kin.velocity(q, 3.0), TaskPriorityKinematic(plain, ref, k_limit=0.0).velocity(q, 3.0))
+
+
+def test_the_compiled_loop_runs_the_same_joint_limit_barrier_per_call(tmp_path):
+    from mobman import fast
+    from mobman.scenarios import scenario_from_data
+    from mobman.sim.simulate import closed_loop_rhs
+
+    _limited(-0.3, 0.3).save(tmp_path / "limited.toml")
+    data = load_scenario("case1-z1").data
+    data["robot"] = {"file": str(tmp_path / "limited.toml")}
+    plant, ctrl, ref, kw = scenario_from_data(data, "<test>").build("improved")
+    assert ctrl.kinematic.position_limits[0].tolist() == [-0.3, 0.3]
+    loop = fast.get_loop(plant, ctrl, ref)
+    assert loop is not None
+    rhs = closed_loop_rhs(plant, ctrl, ref)
+    free = TaskPriorityKinematic(ctrl.model, ref, k_limit=0.0, **{k: getattr(ctrl.kinematic, k) for k in (
+        "K", "K_theta", "epsilon", "lambda_max", "k_sing", "margin", "ramp")})
+    rng = np.random.default_rng(11)
+    acted, worst = 0, 0.0
+    for _ in range(16):
+        t = float(rng.uniform(0.6, 4.0))
+        q = kw["q0"] + np.array([0.0, 0.0, 0.0, rng.uniform(-0.5, 0.5), -0.5]) + 0.05 * rng.normal(size=5)
+        x = np.concatenate([q, 0.1 * rng.normal(size=4), ctrl.initial_state()])
+        acted += not np.allclose(ctrl.kinematic.velocity(q, t), free.velocity(q, t, ramp=ctrl.kinematic.ramp))
+        a, b = loop.rhs(t, x), rhs(t, x)
+        worst = max(worst, float(np.max(np.abs(a - b)) / np.max(np.abs(b))))
+    assert acted >= 4
+    assert worst <= 1e-9

@@ -14,7 +14,7 @@ import numpy as np
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
-           "MARGIN", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "SOFT_START",
+           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "SOFT_START",
            "SOFT_START_LIMITED", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -91,6 +91,11 @@ value may approach MARGIN no faster than sigma_dot = -K_SING (sigma - MARGIN).""
 MARGIN = 2 * EPSILON
 """The singular value of the end-effector task the barrier keeps it above: twice the default
 damping threshold, so that the damping never starts (docs/theory.md)."""
+
+K_LIMIT = 5.0
+"""Rate of the joint-limit barrier, 1/s (0: off): an arm joint may approach its range's margin
+no faster than q_dot = -K_LIMIT (distance to the margin); it acts only on joints whose
+RobotSpec gives a range."""
 
 # -- the improved controller's gains from the robot (improved_gains; an [improved] table overrides)
 VELOCITY_BANDWIDTH = 300.0

@@ -59,6 +59,10 @@ can hardly raise sigma_min (the arm straight up under an end-effector height row
 stays bounded; where it can, at least 99 % of the shortfall is made up."""
 
 
+LIMIT_MARGIN = 0.05
+"""The joint-limit barrier keeps each arm joint this share of its range inside the range."""
+
+
 HEADING_LINEAR = 2.0
 """Heading errors up to this (rad) are fed back as they are; beyond it the feedback fades
 smoothly to zero at +-pi (see :func:`heading_error_shape`)."""
@@ -148,8 +152,8 @@ def velocity_work_size(m: int, n: int) -> int:
 def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R: np.ndarray,
                       ee_idx: np.ndarray, K: float, K_theta: float, J2: np.ndarray, w: np.ndarray,
                       keep: np.ndarray, epsilon: float, lambda_max: float, grad: np.ndarray, k_objective: float,
-                      ramp: float, Jd1: np.ndarray, k_sing: float, margin: float, out: np.ndarray,
-                      work: np.ndarray) -> int:
+                      ramp: float, Jd1: np.ndarray, k_sing: float, margin: float, limits: np.ndarray,
+                      k_limit: float, out: np.ndarray, work: np.ndarray) -> int:
     """eta_c = f(q, t) of the task-priority level (see the module docstring).
 
     eta1 = J1^# nu1, nu1 = p_dot_d + K (p_d - p); with secondary rows J2 (those kept, and the
@@ -164,6 +168,10 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
     max(0, s)).
     The secondary rows keep the rest of the null space; far from the singularity (where the
     barrier holds by itself) the law is the strict priority above, exactly.
+    The joint-limit barrier does the same for each arm joint i with a finite range [lo, hi]:
+    q_i_dot = eta_(2+i) >= -k_limit (q_i - lo - d) and <= k_limit (hi - d - q_i), d =
+    LIMIT_MARGIN (hi - lo), made up where short by lam N1 e_(2+i) (lam = smax(s) / (N1_ii +
+    BARRIER_FLOOR)), joint after joint: the end-effector task is never given up for it.
 
     Parameters
     ----------
@@ -199,6 +207,10 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         Rate of the singularity barrier, 1/s (0: off).
     margin : float
         The singular value of J1 it keeps the task above.
+    limits : (n_eta - 2, 2) ndarray
+        [lo, hi] per arm joint (-inf, inf: none).
+    k_limit : float
+        Rate of the joint-limit barrier, 1/s (0: off).
     out : (n_eta,) ndarray
         Output.
     work : (>= velocity_work_size(m, n_eta),) ndarray
@@ -349,6 +361,23 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
             lam = sm / (a2 + BARRIER_FLOOR * g2 + 1e-300)
             for i in range(n):
                 eta[i] += lam * v1[i]
+    if k_limit > 0.0:
+        for j in range(limits.shape[0]):
+            lo = limits[j, 0]
+            hi = limits[j, 1]
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                continue
+            d = LIMIT_MARGIN * (hi - lo)
+            e = 2 + j
+            for side in (1.0, -1.0):        # lower bound, then upper bound
+                bound = -k_limit * (q[3 + j] - lo - d) if side > 0.0 else k_limit * (hi - d - q[3 + j])
+                short = side * (bound - eta[e])
+                if short > 0.0:
+                    delta = BARRIER_SMOOTH * k_limit * d
+                    sm = short * short / (2.0 * delta) if short < delta else short - 0.5 * delta
+                    lam = side * sm / (N1[e, e] + BARRIER_FLOOR)
+                    for i in range(n):
+                        eta[i] += lam * N1[i, e]
     sc = 1.0
     if ramp > 0.0 and t < ramp:
         u = max(t, 0.0) / ramp
@@ -422,7 +451,8 @@ class TaskPriorityKinematic:
                  epsilon: float = defaults.EPSILON, lambda_max: float = defaults.LAMBDA_MAX, objective: str = defaults.OBJECTIVE,
                  k_objective: float = defaults.K_OBJECTIVE, joint_limits=None, fd_step: float | None = None,
                  fd_order: int = defaults.FD_ORDER, ramp: float = defaults.RAMP,
-                 k_sing: float = defaults.K_SING, margin: float = defaults.MARGIN) -> None:
+                 k_sing: float = defaults.K_SING, margin: float = defaults.MARGIN,
+                 k_limit: float = defaults.K_LIMIT, position_limits=None) -> None:
         rows = tuple(ee_rows)
         if not rows or any(r not in ("x", "y", "z") for r in rows) or len(set(rows)) != len(rows):
             raise ValueError(f"ee_rows: expected distinct entries of ('x', 'y', 'z'), got {list(rows)}")
@@ -433,7 +463,8 @@ class TaskPriorityKinematic:
             raise ValueError(f"objective: expected 'none', 'manipulability' or 'joint_limits', got {objective!r}")
         for name, val in (("K", K), ("K_theta", K_theta), ("w_speed", w_speed), ("w_heading", w_heading),
                           ("w_yaw", w_yaw), ("epsilon", epsilon), ("lambda_max", lambda_max),
-                          ("k_objective", k_objective), ("ramp", ramp), ("k_sing", k_sing), ("margin", margin)):
+                          ("k_objective", k_objective), ("ramp", ramp), ("k_sing", k_sing), ("margin", margin),
+                          ("k_limit", k_limit)):
             if not np.isfinite(val) or val < 0:
                 raise ValueError(f"{name}: expected a non-negative number, got {val}")
         self.model = model
@@ -452,6 +483,12 @@ class TaskPriorityKinematic:
         self.fd_step, self.fd_order = float(fd_step), int(fd_order)
         self.ramp = float(ramp)
         self.k_sing, self.margin = float(k_sing), float(margin)
+        self.k_limit = float(k_limit)
+        lim = model.robot.position_limits() if position_limits is None else np.asarray(position_limits, dtype=float)
+        if lim.shape != (model.nq - 3, 2) or np.any(np.isnan(lim)) or np.any(lim[:, 1] <= lim[:, 0]):
+            raise ValueError(f"position_limits: expected {model.nq - 3} (lo, hi) pairs with lo < hi "
+                             f"(-inf, inf for none)")
+        self.position_limits = np.ascontiguousarray(lim)
         if objective == "joint_limits":
             lim = np.asarray(joint_limits, dtype=float)
             if lim.shape != (model.nq - 3, 2) or np.any(lim[:, 1] <= lim[:, 0]):
@@ -486,7 +523,8 @@ class TaskPriorityKinematic:
                 "keep": self._keep.astype(float), "eps": np.array([self.epsilon]),
                 "lmax": np.array([self.lambda_max]), "kobj": np.array([self.k_objective]),
                 "ramp": np.array([self.ramp]), "fdh": np.array([self.fd_step]), "jl": jl,
-                "ksing": np.array([self.k_sing]), "margin": np.array([self.margin])}
+                "ksing": np.array([self.k_sing]), "margin": np.array([self.margin]),
+                "plim": self.position_limits, "klim": np.array([self.k_limit])}
 
     def describe(self) -> dict:
         """Options, JSON-ready."""
@@ -494,7 +532,9 @@ class TaskPriorityKinematic:
                 "w_speed_heading_yaw": self.w.tolist(), "epsilon": self.epsilon, "lambda_max": self.lambda_max,
                 "objective": self.objective, "k_objective": self.k_objective, "fd_step": self.fd_step,
                 "fd_order": self.fd_order, "ramp": self.ramp, "k_sing": self.k_sing, "margin": self.margin,
-                "yaw_joint": None if self.yaw_joint is None else self.yaw_joint[0]}
+                "yaw_joint": None if self.yaw_joint is None else self.yaw_joint[0], "k_limit": self.k_limit,
+                "position_limits": [[float(a), float(b)] if np.isfinite(a) and np.isfinite(b) else None
+                                    for a, b in self.position_limits]}
 
     # ------------------------------------------------------------------
     def _objective_grad(self, q: np.ndarray) -> np.ndarray:
@@ -538,8 +578,8 @@ class TaskPriorityKinematic:
         out = np.zeros(n)
         code = priority_velocity(float(t), q, J1, pe, ref.packed(), self.ee_idx, self.K, self.K_theta, self._J2,
                                  self.w, self._keep, self.epsilon, self.lambda_max, grad, self.k_objective,
-                                 self.ramp if ramp is None else float(ramp), Jd1, self.k_sing, self.margin, out,
-                                 np.zeros(velocity_work_size(len(self.idx), n)))
+                                 self.ramp if ramp is None else float(ramp), Jd1, self.k_sing, self.margin,
+                                 self.position_limits, self.k_limit, out, np.zeros(velocity_work_size(len(self.idx), n)))
         if code != st.OK:
             raise st.error_of(code, rows=self.rows)
         return out

@@ -441,7 +441,7 @@ def _priority_source(plan, S: _Slots) -> str:
             f"{S.w('pet')})")]
     at += [f"    return priority_velocity(tt, qq, J, pe, Rs, EE_IDX, {S.p0('K')}, {S.p0('Kth')}, {S.p('J2')}, "
            f"{S.p('w')}, KEEP, {S.p0('eps')}, {S.p0('lmax')}, grad, {S.p0('kobj')}, {S.p0('ramp')}, Jd1, "
-           f"{S.p0('ksing')}, {S.p0('margin')}, out, {S.w('pwork')})"]
+           f"{S.p0('ksing')}, {S.p0('margin')}, {S.p('plim')}, {S.p0('klim')}, out, {S.w('pwork')})"]
     f1 = "\n".join(["@njit(cache=True, error_model='numpy', fastmath=_FM)",
                     "def priority_at(tt, qq, P, W, out):",
                     '    """The task-priority velocity f(qq, tt) into out; a status."""',

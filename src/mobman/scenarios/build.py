@@ -220,7 +220,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
                 ctrl_model, reference, ee_rows=rows, K=imp.K, K_theta=imp.K_theta, w_speed=imp.w_speed,
                 w_heading=imp.w_heading, w_yaw=imp.w_yaw, epsilon=imp.epsilon, lambda_max=imp.lambda_max,
                 objective=imp.objective, k_objective=imp.k_objective, joint_limits=joint_limits,
-                fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=ramp, k_sing=imp.k_sing, margin=imp.margin)
+                fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=ramp, k_sing=imp.k_sing, margin=imp.margin,
+                k_limit=imp.k_limit)
         eff = kwargs.get("effects")
         limits = None if eff is None else eff.saturation     # the actuators the controller drives
         known_limits = limits if imp.anti_windup else None

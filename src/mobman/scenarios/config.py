@@ -371,7 +371,7 @@ class ImprovedConfig(Table):
     ee_rows : tuple of str, optional
         End-effector rows of the primary task; None: those the reference has.
     K, K_theta, w_speed, w_heading, w_yaw, epsilon, lambda_max, objective, k_objective, joint_limits,
-    fd_step, fd_order, ramp, k_sing, margin
+    fd_step, fd_order, ramp, k_sing, margin, k_limit
         :class:`~mobman.control.priority.TaskPriorityKinematic`'s options (``fd_step`` None:
         set by ``fd_order``; ``ramp`` None: from the actuator limits, see
         :func:`mobman.control.defaults.improved_gains`).
@@ -406,6 +406,7 @@ class ImprovedConfig(Table):
     fd_order: int = _opt(S.number(integer=True, lo=2, hi=4), D.FD_ORDER)
     ramp: float | None = _opt(_NONNEG)
     k_sing: float = _opt(_NONNEG, D.K_SING)
+    k_limit: float = _opt(_NONNEG, D.K_LIMIT)
     margin: float = _opt(_NONNEG, D.MARGIN)
     torque: str = _opt(S.string(choices=("adaptive", "known")), "adaptive")
     K1: Gain | None = _opt(_GAIN)
