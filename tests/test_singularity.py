@@ -281,3 +281,15 @@ def test_the_compiled_loop_runs_the_same_joint_limit_barrier_per_call(tmp_path):
         worst = max(worst, float(np.max(np.abs(a - b)) / np.max(np.abs(b))))
     assert acted >= 4
     assert worst <= 1e-9
+
+
+def test_the_rules_bandwidths_are_options_of_the_table():
+    """K1 scales with velocity_bandwidth; Gamma with K1^-1 and 1 / adaptation_bandwidth."""
+    base = load_scenario("case1-z1", {"improved": None}).build("improved")[1]
+    fast = load_scenario("case1-z1", {"improved": {"velocity_bandwidth": 3000.0, "adaptation_bandwidth": 20.0}})
+    ctrl = fast.build("improved")[1]
+    np.testing.assert_allclose(ctrl.K1, 10 * base.K1, rtol=1e-12)
+    # info = mean Y^T K1^-1 Y is 10 x smaller, Gamma = info / omega_a another 4 x: 40 x in all
+    np.testing.assert_allclose(ctrl.Gamma, base.Gamma / 40, rtol=1e-9, atol=1e-12 * np.abs(base.Gamma).max())
+    with pytest.raises(ValueError, match=r"improved\.velocity_bandwidth: expected a number > 0"):
+        load_scenario("case1-z1", {"improved.velocity_bandwidth": 0.0})

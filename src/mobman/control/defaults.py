@@ -130,7 +130,8 @@ def soft_start(saturation=None) -> float:
 
 
 def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
-                   saturation=None, n_samples: int = 121) -> dict:
+                   saturation=None, n_samples: int = 121, velocity_bandwidth: float = VELOCITY_BANDWIDTH,
+                   adaptation_bandwidth: float = ADAPTATION_BANDWIDTH) -> dict:
     """K1, Gamma and the soft start of the improved controller, from the robot and the reference.
 
     The rule (docs/theory.md, "Default gains"):
@@ -159,6 +160,8 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
         Actuator limits (None: unlimited); only whether there are any sets the soft start.
     n_samples : int
         Regressor samples along the reference.
+    velocity_bandwidth, adaptation_bandwidth : float
+        The rule's two rates, 1/s (positive; defaults VELOCITY_BANDWIDTH, ADAPTATION_BANDWIDTH).
 
     Returns
     -------
@@ -170,9 +173,12 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
         raise ValueError(f"q0: expected {model.nq} numbers, got {q0.size}")
     if not (np.isfinite(t_final) and t_final >= 0):
         raise ValueError(f"t_final: expected a non-negative number, got {t_final}")
+    for name, val in (("velocity_bandwidth", velocity_bandwidth), ("adaptation_bandwidth", adaptation_bandwidth)):
+        if not (np.isfinite(val) and val > 0):
+            raise ValueError(f"{name}: expected a positive number, got {val}")
     n = model.n_eta
     Mb0 = model.reduced_dynamics(q0, np.zeros(n))[0]
-    K1 = VELOCITY_BANDWIDTH * 0.5 * (Mb0 + Mb0.T)
+    K1 = velocity_bandwidth * 0.5 * (Mb0 + Mb0.T)
     K1_inv = np.linalg.inv(K1)
     # the kinematic level on the reference (no soft start): states, eta_c, its difference quotient
     span = max(float(t_final), 1e-3)
@@ -200,5 +206,5 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
         info = info + Y.T @ K1_inv @ Y
     info = 0.5 * (info + np.transpose(info)) / len(qs)
     lam = np.linalg.eigvalsh(info)
-    Gamma = (info + max(1e-3 * lam[-1], 1e-9) * np.eye(info.shape[0])) / ADAPTATION_BANDWIDTH
+    Gamma = (info + max(1e-3 * lam[-1], 1e-9) * np.eye(info.shape[0])) / adaptation_bandwidth
     return {"K1": K1, "Gamma": Gamma, "ramp": soft_start(saturation)}

@@ -233,7 +233,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
             # what the table leaves out comes from the robot and the reference (a run along it:
             # only when needed; a Monte Carlo sweep over masses would otherwise redo it every run)
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
-                                     imp.parameter_set, known_limits)
+                                     imp.parameter_set, known_limits, imp.velocity_bandwidth,
+                                     imp.adaptation_bandwidth)
             K1 = derived["K1"] if K1 is None else K1
             Gamma = derived["Gamma"] if Gamma is None else Gamma
         if imp.torque == "known":
@@ -253,7 +254,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
 _GAINS: dict = {}
 
 
-def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str, saturation) -> dict:
+def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str, saturation,
+                   velocity_bandwidth: float, adaptation_bandwidth: float) -> dict:
     """:func:`mobman.control.defaults.improved_gains`, computed once per process for each set of
     what it depends on (a sweep builds the same run again and again)."""
     import json
@@ -263,11 +265,13 @@ def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str
     sat = None if saturation is None else np.asarray(saturation, dtype=float).tobytes()
     key = (model.key, np.asarray(model.parameter_vector(), float).tobytes(),
            json.dumps(reference.to_dict(), sort_keys=True, default=str), np.asarray(q0, float).tobytes(),
-           float(t_final), json.dumps(kin.describe(), sort_keys=True, default=str), parameter_set, sat)
+           float(t_final), json.dumps(kin.describe(), sort_keys=True, default=str), parameter_set, sat,
+           float(velocity_bandwidth), float(adaptation_bandwidth))
     if key not in _GAINS:
         if len(_GAINS) > 256:
             _GAINS.clear()
-        _GAINS[key] = improved_gains(model, kin, q0, t_final, parameter_set=parameter_set, saturation=saturation)
+        _GAINS[key] = improved_gains(model, kin, q0, t_final, parameter_set=parameter_set, saturation=saturation,
+                                     velocity_bandwidth=velocity_bandwidth, adaptation_bandwidth=adaptation_bandwidth)
     return {k: np.array(v, copy=True) if isinstance(v, np.ndarray) else v for k, v in _GAINS[key].items()}
 
 

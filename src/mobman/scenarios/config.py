@@ -382,6 +382,8 @@ class ImprovedConfig(Table):
     anti_windup : bool
         The adaptive torque level knows [actuators].saturation and pauses its adaptation at
         the limits (``windup_band``: over which share of a limit the update fades out).
+    velocity_bandwidth, adaptation_bandwidth : float
+        The rates (1/s) of the rule that derives K1 and Gamma when the table leaves them out.
     p_hat0 : "zero", "nominal" or tuple of float
         Initial estimates ("nominal": the controller's model's parameters).
     nominal : mapping of str to float, optional
@@ -423,6 +425,8 @@ class ImprovedConfig(Table):
     filter_bandwidth: float = _opt(_POS, D.FILTER_BANDWIDTH)
     anti_windup: bool = _opt(S.boolean(), D.ANTI_WINDUP)
     windup_band: float = _opt(S.number(gt=0, hi=1), D.WINDUP_BAND)
+    velocity_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.VELOCITY_BANDWIDTH)
+    adaptation_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.ADAPTATION_BANDWIDTH)
     nominal: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (the preset's overrides)"))
     sim: SimOptions | None = _opt(SimOptions.as_field())
 
