@@ -293,3 +293,23 @@ def test_the_rules_bandwidths_are_options_of_the_table():
     np.testing.assert_allclose(ctrl.Gamma, base.Gamma / 40, rtol=1e-9, atol=1e-12 * np.abs(base.Gamma).max())
     with pytest.raises(ValueError, match=r"improved\.velocity_bandwidth: expected a number > 0"):
         load_scenario("case1-z1", {"improved.velocity_bandwidth": 0.0})
+
+
+def test_the_joint_limit_barrier_caps_a_joint_rate_at_its_limit():
+    """theta_1 turns at up to 4.2 rad/s on CROSSING; with a rate limit of 0.1 rad/s in the
+    RobotSpec the barrier keeps it there (within its smoothing, 10 % of the limit) and the base
+    makes up the rest: the task stays exact."""
+    import dataclasses
+
+    r = mobman.robots.thesis_5dof()
+    model = mobman.Model(r.replace(links=(dataclasses.replace(r.links[0], velocity_limit=0.1), r.links[1])))
+    ref = Reference(**CROSSING)
+    kin = TaskPriorityKinematic(model, ref)
+    sol = solve_ivp(lambda t, q: model.constraint_basis(q) @ kin.velocity(q, t), (0, 30.0), Q0,
+                    rtol=1e-8, atol=1e-10, dense_output=True, max_step=0.05)
+    ts = np.linspace(0.0, 30.0, 601)
+    rate = max(abs(kin.velocity(sol.sol(t), t)[2]) for t in ts)
+    err = max(np.linalg.norm(model.ee_position(sol.sol(t)) - ref(t).ee) for t in ts if t >= 5.0)
+    assert 0.09 < rate <= 0.11 and err < 1e-8
+    free = TaskPriorityKinematic(model, ref, k_limit=0.0)
+    assert max(abs(free.velocity(sol.sol(t), t)[2]) for t in ts) > 0.5      # without it: not capped

@@ -61,6 +61,9 @@ stays bounded; where it can, at least 99 % of the shortfall is made up."""
 
 LIMIT_MARGIN = 0.05
 """The joint-limit barrier keeps each arm joint this share of its range inside the range."""
+LIMIT_SWEEPS = 3
+"""Passes of the joint-limit barrier over the joints (each joint's correction moves the others
+along N1; three passes make up what one pass leaves)."""
 
 
 HEADING_LINEAR = 2.0
@@ -170,8 +173,8 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
     barrier holds by itself) the law is the strict priority above, exactly.
     The joint-limit barrier does the same for each arm joint i with a finite range [lo, hi]:
     q_i_dot = eta_(2+i) >= -k_limit (q_i - lo - d) and <= k_limit (hi - d - q_i), d =
-    LIMIT_MARGIN (hi - lo), made up where short by lam N1 e_(2+i) (lam = smax(s) / (N1_ii +
-    BARRIER_FLOOR)), joint after joint: the end-effector task is never given up for it.
+    LIMIT_MARGIN (hi - lo), each bound capped by the rate limit v_max, made up where short by lam N1 e_(2+i) (lam = smax(s) / (N1_ii +
+    BARRIER_FLOOR)), joint after joint, LIMIT_SWEEPS times: the end-effector task is never given up for it.
 
     Parameters
     ----------
@@ -207,8 +210,9 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         Rate of the singularity barrier, 1/s (0: off).
     margin : float
         The singular value of J1 it keeps the task above.
-    limits : (n_eta - 2, 2) ndarray
-        [lo, hi] per arm joint (-inf, inf: none).
+    limits : (n_eta - 2, 3) ndarray
+        [lo, hi, v_max] per arm joint (-inf, inf, inf: none): the range and the rate limit
+        |q_i_dot| <= v_max, which caps both bounds.
     k_limit : float
         Rate of the joint-limit barrier, 1/s (0: off).
     out : (n_eta,) ndarray
@@ -361,19 +365,25 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
             lam = sm / (a2 + BARRIER_FLOOR * g2 + 1e-300)
             for i in range(n):
                 eta[i] += lam * v1[i]
-    if k_limit > 0.0:
+    for _sweep in range(LIMIT_SWEEPS if k_limit > 0.0 else 0):   # a correction moves other joints too
         for j in range(limits.shape[0]):
             lo = limits[j, 0]
             hi = limits[j, 1]
             if not (math.isfinite(lo) and math.isfinite(hi)):
-                continue
+                lo, hi = -1e300, 1e300         # a rate limit alone
+                if not math.isfinite(limits[j, 2]):
+                    continue
             d = LIMIT_MARGIN * (hi - lo)
             e = 2 + j
+            vmax = limits[j, 2]
             for side in (1.0, -1.0):        # lower bound, then upper bound
-                bound = -k_limit * (q[3 + j] - lo - d) if side > 0.0 else k_limit * (hi - d - q[3 + j])
+                if side > 0.0:
+                    bound = max(-k_limit * (q[3 + j] - lo - d), -vmax)
+                else:
+                    bound = min(k_limit * (hi - d - q[3 + j]), vmax)
                 short = side * (bound - eta[e])
                 if short > 0.0:
-                    delta = BARRIER_SMOOTH * k_limit * d
+                    delta = BARRIER_SMOOTH * min(k_limit * d, vmax)     # a rate's scale
                     sm = short * short / (2.0 * delta) if short < delta else short - 0.5 * delta
                     lam = side * sm / (N1[e, e] + BARRIER_FLOOR)
                     for i in range(n):
@@ -489,6 +499,8 @@ class TaskPriorityKinematic:
             raise ValueError(f"position_limits: expected {model.nq - 3} (lo, hi) pairs with lo < hi "
                              f"(-inf, inf for none)")
         self.position_limits = np.ascontiguousarray(lim)
+        self.rate_limits = np.ascontiguousarray(model.robot.velocity_limits()[2:])
+        self._limits = np.ascontiguousarray(np.column_stack([lim, self.rate_limits]))
         if objective == "joint_limits":
             lim = np.asarray(joint_limits, dtype=float)
             if lim.shape != (model.nq - 3, 2) or np.any(lim[:, 1] <= lim[:, 0]):
@@ -524,7 +536,7 @@ class TaskPriorityKinematic:
                 "lmax": np.array([self.lambda_max]), "kobj": np.array([self.k_objective]),
                 "ramp": np.array([self.ramp]), "fdh": np.array([self.fd_step]), "jl": jl,
                 "ksing": np.array([self.k_sing]), "margin": np.array([self.margin]),
-                "plim": self.position_limits, "klim": np.array([self.k_limit])}
+                "plim": self._limits, "klim": np.array([self.k_limit])}
 
     def describe(self) -> dict:
         """Options, JSON-ready."""
@@ -579,7 +591,7 @@ class TaskPriorityKinematic:
         code = priority_velocity(float(t), q, J1, pe, ref.packed(), self.ee_idx, self.K, self.K_theta, self._J2,
                                  self.w, self._keep, self.epsilon, self.lambda_max, grad, self.k_objective,
                                  self.ramp if ramp is None else float(ramp), Jd1, self.k_sing, self.margin,
-                                 self.position_limits, self.k_limit, out, np.zeros(velocity_work_size(len(self.idx), n)))
+                                 self._limits, self.k_limit, out, np.zeros(velocity_work_size(len(self.idx), n)))
         if code != st.OK:
             raise st.error_of(code, rows=self.rows)
         return out
