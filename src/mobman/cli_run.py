@@ -32,8 +32,10 @@ def set_option(text: str) -> tuple[str, Any]:
 def _cmd_list(args: argparse.Namespace) -> int:
     from mobman.scenarios import list_scenarios
 
-    for name, summary in list_scenarios().items():
-        print(f"{name:10s} {summary}")
+    scenarios = list_scenarios()
+    width = max(map(len, scenarios), default=0)
+    for name, summary in scenarios.items():
+        print(f"{name:{width}s} {summary}")
     return 0
 
 

@@ -163,7 +163,8 @@ def tiago(*, head: tuple[float, float] = (0.0, 0.0)) -> RobotSpec:
                                                           "head_2_joint": float(head[1])}, name="tiago")
 
 
-PRESETS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007}
+PRESETS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007, "tiago": tiago}
+"""The presets by name; ``tiago`` needs the example-robot-data package (``mobman[robots]``)."""
 
 
 def preset_defaults(name: str) -> dict[str, float]:
@@ -185,7 +186,8 @@ def get(name: str, **overrides: Any) -> RobotSpec:
     Raises
     ------
     ValueError
-        If ``name`` is not a preset.
+        If ``name`` is not a preset, an override is not the preset's, or the preset needs a
+        package that is missing (``tiago``: example-robot-data).
     """
     if not isinstance(name, str) or name not in PRESETS:
         raise ValueError(f"robot.preset: expected one of {', '.join(PRESETS)}, got {name!r:.60}")
@@ -215,3 +217,5 @@ def get(name: str, **overrides: Any) -> RobotSpec:
         return PRESETS[name](**overrides)
     except ValueError as exc:
         raise ValueError(f"robot.overrides ({name}): {exc}") from None
+    except (ModuleNotFoundError, FileNotFoundError) as exc:    # tiago: example-robot-data's URDF
+        raise ValueError(f"robot.preset: {name!r} needs {exc}") from None
