@@ -37,7 +37,7 @@ from mobman.urdf_import import MAX_URDF_BYTES, from_urdf, import_urdf
 
 pin = pytest.importorskip("pinocchio")
 
-N_STATES = 20
+N_STATES = 100          # the issue: 100 seeded states within the joint limits
 RTOL = 1e-9
 
 
