@@ -273,6 +273,29 @@ def test_bench_smoke(tmp_path):
     assert res["scaling"][0]["links"] == 2 and res["scaling"][0]["status"] == "success"
 
 
+@pytest.mark.slow   # a loop of its own (the robot's case), about 12 s cold
+def test_bench_robot_times_the_rhs_against_pinocchio_on_that_robot(tmp_path, capsys):
+    from mobman.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--repeats", "1", "--number", "200", "--no-baseline", "--no-scaling",
+                 "--robot", "thesis_5dof", "--json", str(out)]) == 0
+    import json
+
+    row = json.loads(out.read_text())["robots"][0]
+    assert row["robot"] == "thesis_5dof" and row["nq"] == 5 and row["n_params"] == 14
+    assert 0 < row["rhs_compiled_us"] and 0 < row["pinocchio_us"]
+    assert "thesis_5dof" in capsys.readouterr().out
+
+
+def test_bench_robot_refuses_an_unknown_robot_in_one_line(capsys):
+    from mobman.cli import main
+
+    assert main(["bench", "--no-baseline", "--no-scaling", "--robot", "nosuch"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "robot: expected a preset" in err[0] and "'nosuch'" in err[0]
+
+
 # ------------------------------------------------------------------ improved controller, effects
 def _improved(name, kin=None, ctrl=None, ref=None, **over):
     """The scenario's improved controller with kinematic / adaptive options (and the

@@ -130,6 +130,26 @@ def test_robust_adaptation_options(model, ref):
         AdaptiveController(model, kin, parameter_set="thesis6", bounds=[hi, lo])
 
 
+def test_a_diagonal_gamma_takes_the_entrywise_product_with_the_same_numbers():
+    """adaptation_rate's diagonal branch (n_p operations) gives what the dense product gives."""
+    from mobman.control.adaptive import adaptation_rate
+
+    rng = np.random.default_rng(4)
+    Y, e, z = rng.normal(size=(4, 6)), rng.normal(size=4), rng.normal(size=6)
+    Gi = np.diag(rng.uniform(0.1, 2.0, 6))
+    out = {}
+    for diag in (True, False):
+        zd = np.zeros(6)
+        adaptation_rate(Y, e, z, Gi, diag, 0.0, 0.3, False, np.zeros(6), False, z, z, np.zeros(6), zd)
+        out[diag] = zd
+    np.testing.assert_array_equal(out[True], out[False])
+    np.testing.assert_allclose(out[True], Gi @ (-Y.T @ e - 0.3 * z), rtol=1e-13)
+    kin = BacksteppingKinematic(mobman.Model(mobman.robots.thesis_5dof()))
+    assert AdaptiveController(kin.model, kin, Gamma=10.0, parameter_set="thesis6")._diagonal
+    full = np.eye(6) + 0.1
+    assert not AdaptiveController(kin.model, kin, Gamma=full, parameter_set="thesis6")._diagonal
+
+
 def test_feasibility_flags_thesis_cases_and_passes_a_feasible_reference(model):
     def status(name):
         plant, _, r, kw = load_scenario(name).build()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import mobman
 from mobman import robots
 from mobman.scenarios import load_scenario
 

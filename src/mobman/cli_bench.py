@@ -14,9 +14,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.repeats < 1 or args.number < 1:
         raise ValueError("bench: --repeats and --number must be >= 1")
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    from mobman.cli import _robot
+
+    specs = [(name, _robot(name)) for name in args.robot]      # each checked before anything runs
     res = run_bench(repeats=args.repeats, number=args.number, baseline_repeats=args.baseline_repeats,
                     links=tuple(args.links), baseline=not args.no_baseline, scaling=not args.no_scaling,
-                    cold=args.cold, log=log)
+                    cold=args.cold, log=log, robots=specs)
     res["command"] = "mobman bench " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["bench"] else "mobman bench"
     if args.json:
         main_json(res, args.json)
@@ -36,6 +39,9 @@ def add_bench_command(sub) -> None:
     b.add_argument("--number", type=int, default=20000, help="RHS calls per timing repeat (default 20000)")
     b.add_argument("--baseline-repeats", type=int, default=3, help="runs of the slow baseline (default 3)")
     b.add_argument("--links", type=int, nargs="*", default=[2, 4, 6], help="arm sizes of the scaling study")
+    b.add_argument("--robot", action="append", default=[], metavar="ROBOT",
+                   help="also time the closed-loop RHS on this robot (a preset or a robot TOML) against "
+                        "Pinocchio on the same robot; repeatable")
     b.add_argument("--no-baseline", action="store_true", help="skip the sympy/numpy/scipy baseline")
     b.add_argument("--no-scaling", action="store_true", help="skip the scaling study")
     b.add_argument("--cold", action="store_true",

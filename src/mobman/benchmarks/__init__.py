@@ -28,7 +28,7 @@ import statistics
 import sys
 import time
 import timeit
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -138,6 +138,41 @@ def scaling_case(n_links: int):
     return plant, ctrl, ref, kw
 
 
+def robot_case(robot):
+    """The scaling study's case-1-like task for any robot: the base velocity reference of
+    case 1, the end effector moving with it from where it starts (arm joints at the middle of
+    their ranges, 0.3 where there is none), seed controller over the minimal parameter set.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+
+    Returns
+    -------
+    plant, controller, reference, kwargs
+        As :func:`scaling_case`.
+    """
+    from mobman.control import AdaptiveController, BacksteppingKinematic
+    from mobman.model import Model
+    from mobman.reference import Reference
+
+    plant = Model(robot, velocities="wheels")
+    q0 = np.zeros(plant.nq)
+    lim = robot.position_limits()
+    finite = np.all(np.isfinite(lim), axis=1)
+    arm = np.full(plant.nq - 3, 0.3)
+    arm[finite] = lim[finite].mean(axis=1)
+    q0[3:] = arm
+    p0 = plant.ee_position(q0)
+    ref = Reference(x_dot="0.1 + 0.05*sin(t)", y_dot="0.1 + 0.05*cos(t)",
+                    ee_x=f"0.1*t - 0.05*cos(t) + 0.05 + {float(p0[0])!r}",
+                    ee_y=f"0.1*t + 0.05*sin(t) + {float(p0[1])!r}", ee_z=repr(float(p0[2])))
+    kin = BacksteppingKinematic(plant, rows=("x_dot", "y_dot", "x", "y", "z"), inverse="dls", damping=0.1, gain=2.6)
+    ctrl = AdaptiveController(plant, kin, K1=80.0, Gamma=10.0, parameter_set="minimal")
+    kw = dict(q0=q0, eta0=np.zeros(plant.n_eta), t_final=10.0, dt=0.01, method="RK45", rtol=1e-6, atol=1e-9)
+    return plant, ctrl, ref, kw
+
+
 def _pinocchio_us(robot, number: int, repeats: int) -> float | None:
     try:
         import pinocchio as pin
@@ -206,7 +241,7 @@ def _cold_compile_s(n_links: int | None) -> float:
 
 def run_bench(*, repeats: int = 7, number: int = 20000, baseline_repeats: int = 3, links=(2, 4, 6),
               baseline: bool = True, scaling: bool = True, cold: bool = False,
-              log: Callable[[str], None] | None = None) -> dict:
+              log: Callable[[str], None] | None = None, robots: Sequence[tuple[str, Any]] = ()) -> dict:
     """Run the benchmark; returns the JSON-ready results (times in s unless named _us).
 
     Parameters
@@ -223,6 +258,9 @@ def run_bench(*, repeats: int = 7, number: int = 20000, baseline_repeats: int = 
         Run (c) (takes a few seconds per run).
     cold : bool
         Also measure generation + compilation from an empty cache, in a subprocess.
+    robots : sequence of (str, RobotSpec)
+        Robots whose closed-loop RHS (:func:`robot_case`) is timed against Pinocchio's crba +
+        nonLinearEffects on the same robot (mobman's URDF export), by name.
     """
     from mobman import fast
     from mobman.scenarios import load_scenario
@@ -305,6 +343,18 @@ def run_bench(*, repeats: int = 7, number: int = 20000, baseline_repeats: int = 
             res["scaling_exponent_rhs_python"] = math.log(b_["rhs_us"] / a["rhs_us"]) / math.log(ratio)
             per_call = [r["case_s"] / r["nfev"] for r in (a, b_)]
             res["scaling_exponent_case_per_rhs"] = math.log(per_call[1] / per_call[0]) / math.log(ratio)
+    if robots:
+        rows = []
+        for name, spec in robots:
+            say(f"robot {name} (its loop is generated and compiled on first use, cached afterwards) ...")
+            p_, c_, r_, kw_ = robot_case(spec)
+            lp, wall, comp = _loop_with_compile(p_, c_, r_)
+            x0 = np.concatenate([kw_["q0"], kw_["eta0"] + 0.1, c_.initial_state() + 0.1])
+            py, cu = _rhs_timings(lp, x0, 0.5, max(2000, number // 4), repeats)
+            pin_us = _pinocchio_us(spec, max(2000, number // 4), repeats)
+            rows.append({"robot": name, "nq": p_.nq, "n_params": c_.n_state, "rhs_us": py, "rhs_compiled_us": cu,
+                         "pinocchio_us": pin_us, "compile_s": comp if comp is not None else wall})
+        res["robots"] = rows
     if cold:
         say("cold generation + compilation (fresh cache, fresh process) ...")
         res["cold_compile_case1_s"] = _cold_compile_s(None)
@@ -356,6 +406,15 @@ def format_table(res: dict) -> str:
                          f"RHS compiled k = {res['scaling_exponent_rhs']:.2f}, from Python k = "
                          f"{res['scaling_exponent_rhs_python']:.2f}, run time per RHS call k = "
                          f"{res['scaling_exponent_case_per_rhs']:.2f} (target: about <= 2)")
+    if res.get("robots"):
+        lines += ["", "robots (case-1-like task, minimal parameter set; Pinocchio crba + nonLinearEffects on the same robot):",
+                  f"{'robot':16s} {'nq':>3s} {'params':>6s} {'RHS py':>9s} {'RHS comp':>9s} {'Pinocchio':>10s} "
+                  f"{'py / Pin':>8s} {'compile':>8s}"]
+        for r in res["robots"]:
+            pin_us = r["pinocchio_us"]
+            ratio = f"{r['rhs_us'] / pin_us:8.2f}" if pin_us else f"{'n/a':>8s}"
+            lines.append(f"{r['robot'][:16]:16s} {r['nq']:3d} {r['n_params']:6d} {r['rhs_us']:7.2f}us "
+                         f"{r['rhs_compiled_us']:7.2f}us {f(pin_us, 'us'):>10s} {ratio} {r['compile_s']:7.1f}s")
     return "\n".join(lines)
 
 

@@ -62,9 +62,9 @@ def adaptive_torque(Y: np.ndarray, p_hat: np.ndarray, K1: np.ndarray, e: np.ndar
 
 
 @njit(cache=True)
-def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: np.ndarray, dead_zone: float,
-                    sigma: float, e_modification: bool, p_hat0: np.ndarray, bounded: bool, lo: np.ndarray,
-                    hi: np.ndarray, update: np.ndarray, p_hat_dot: np.ndarray) -> None:
+def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: np.ndarray, diagonal: bool,
+                    dead_zone: float, sigma: float, e_modification: bool, p_hat0: np.ndarray, bounded: bool,
+                    lo: np.ndarray, hi: np.ndarray, update: np.ndarray, p_hat_dot: np.ndarray) -> None:
     """p_hat_dot = Gamma^-1 u, u = -Y^T e with the robust options.
 
     Dead zone: u is scaled by min(1, max(0, |e| / dz - 1)) (no adaptation while |e| <= dz, a
@@ -78,6 +78,9 @@ def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: 
     e : (n_eta,) ndarray
     p_hat, p_hat0 : (n_p,) ndarray
     Gamma_inv : (n_p, n_p) ndarray
+    diagonal : bool
+        Gamma_inv is diagonal: its product with the update is taken entry by entry (n_p
+        operations instead of n_p^2; TIAGo's minimal set has 50 parameters).
     dead_zone, sigma : float
         0: off.
     e_modification, bounded : bool
@@ -107,11 +110,15 @@ def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: 
         for j in range(n_p):
             leak = sigma * (p_hat[j] - p_hat0[j])
             update[j] -= leak * norm if e_modification else leak
-    for j in range(n_p):
-        acc = 0.0
-        for k in range(n_p):
-            acc += Gamma_inv[j, k] * update[k]
-        p_hat_dot[j] = acc
+    if diagonal:
+        for j in range(n_p):
+            p_hat_dot[j] = Gamma_inv[j, j] * update[j]
+    else:
+        for j in range(n_p):
+            acc = 0.0
+            for k in range(n_p):
+                acc += Gamma_inv[j, k] * update[k]
+            p_hat_dot[j] = acc
     if bounded:
         for j in range(n_p):
             if (p_hat[j] >= hi[j] and p_hat_dot[j] > 0.0) or (p_hat[j] <= lo[j] and p_hat_dot[j] < 0.0):
@@ -343,6 +350,7 @@ class AdaptiveController:
         self.K1 = as_gain_matrix(K1, model.n_eta, "controller.K1")
         self.Gamma = as_gain_matrix(Gamma, n_p, "controller.Gamma")
         self._Gamma_inv = np.linalg.inv(self.Gamma)
+        self._diagonal = bool(np.all(self._Gamma_inv == np.diag(np.diag(self._Gamma_inv))))
         if p_hat0 is None:
             p0 = np.zeros(n_p)
         else:
@@ -431,7 +439,8 @@ class AdaptiveController:
         """The run-time inputs of the compiled law (gains and options), by name."""
         n_p = self._p0.size
         lo, hi = (np.full(n_p, -np.inf), np.full(n_p, np.inf)) if self.bounds is None else self.bounds
-        return {"K1": self.K1, "Gi": self._Gamma_inv, "adapt": np.array([float(self.adapt)]),
+        return {"K1": self.K1, "Gi": self._Gamma_inv, "gdiag": np.array([float(self._diagonal)]),
+                "adapt": np.array([float(self.adapt)]),
                 "dz": np.array([self.dead_zone]), "sigma": np.array([self.sigma]),
                 "emod": np.array([float(self.e_modification)]), "p0": self._p0,
                 "bounded": np.array([float(self.bounds is not None)]), "lo": lo, "hi": hi,
@@ -458,7 +467,8 @@ class AdaptiveController:
                 raise error_of(code)
         elif self.adapt:
             lo, hi = (self._p0, self._p0) if self.bounds is None else self.bounds
-            adaptation_rate(Y, e, z, self._Gamma_inv, self.dead_zone, self.sigma, self.e_modification, self._p0,
+            adaptation_rate(Y, e, z, self._Gamma_inv, self._diagonal, self.dead_zone, self.sigma, self.e_modification,
+                            self._p0,
                             self.bounds is not None, lo, hi, np.zeros_like(z), z_dot)
         if self.adapt and self.torque_limits is not None:
             n = e.size

@@ -389,7 +389,7 @@ def _control_source(plan, S: _Slots) -> str:
             b += [f"    Y = {S.w('Y')}", "    ctrl_regressor(x, eta, T, ec, ecd, Y)",
                   "    adaptive_torque(Y, z, K1, err, tb)",
                   f"    if {S.p0('adapt')} != 0.0:",
-                  f"        adaptation_rate(Y, err, z, {S.p('Gi')}, {S.p0('dz')}, {S.p0('sigma')}, "
+                  f"        adaptation_rate(Y, err, z, {S.p('Gi')}, {S.p0('gdiag')} != 0.0, {S.p0('dz')}, {S.p0('sigma')}, "
                   f"{S.p0('emod')} != 0.0, {S.p('p0')}, {S.p0('bounded')} != 0.0, {S.p('lo')}, {S.p('hi')}, "
                   f"{S.w('upd')}, zd)",
                   "    else:", "        zd[:] = 0.0"]
