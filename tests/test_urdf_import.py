@@ -560,6 +560,10 @@ def test_tiago_import(tiago):
     assert s.base.wheel_effort_limit == float(lim["wheel_right_joint"].get("effort")) == 6.0
     assert s.base.wheel_velocity_limit == float(lim["wheel_right_joint"].get("velocity"))
     assert s.effort_limits()[2 + imp.chain.index("arm_5_joint")] == 3.0     # arm_5: 3 N m
+    # the RobotSpec records what the import did, and its TOML keeps it
+    assert s.source.startswith("imported from the URDF tiago_no_hand.urdf (ee_link arm_tool_link)")
+    assert imp.summary() in s.source and "R = 0.0985 m" in s.source and "head_1_joint = 0" in s.source
+    assert RobotSpec.from_toml(s.to_toml()).source == s.source
 
 
 def check_against_pinocchio(spec: RobotSpec, imp, pr: PinRobot, ee_frame: str, seed: int,

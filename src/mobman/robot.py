@@ -302,6 +302,9 @@ class RobotSpec:
         End-effector point in the last link's frame.
     gravity : float
         Gravitational acceleration g in m/s^2 along -z (non-negative).
+    source : str, optional
+        Where the description came from and how (``from_urdf`` records its summary: the
+        file, the chain, the locked and merged joints, R and D); at most 20,000 characters.
     """
 
     name: str
@@ -311,6 +314,7 @@ class RobotSpec:
     mount_rpy: Vec3 = (0.0, 0.0, 0.0)
     ee_xyz: Vec3 = (0.0, 0.0, 0.0)
     gravity: float = 9.81
+    source: str | None = None
 
     def __post_init__(self) -> None:
         errors: list[str] = []
@@ -341,6 +345,9 @@ class RobotSpec:
         s(self, "mount_rpy", _vec3(self.mount_rpy, "mount_rpy", errors))
         s(self, "ee_xyz", _vec3(self.ee_xyz, "ee_xyz", errors))
         s(self, "gravity", _scalar(self.gravity, "gravity", errors, nonnegative=True))
+        if self.source is not None and not (isinstance(self.source, str) and len(self.source) <= 20000):
+            errors.append(f"source: expected a string of at most 20000 characters, got {type(self.source).__name__}"
+                          + (f" of {len(self.source)}" if isinstance(self.source, str) else ""))
         _raise(errors, "robot")
 
     # ------------------------------------------------------------------ dims
@@ -394,6 +401,8 @@ class RobotSpec:
     def to_dict(self) -> dict[str, Any]:
         """Return the description as plain nested dicts and lists (TOML-ready)."""
         d = asdict(self)
+        if d["source"] is None:
+            del d["source"]
         # optional limits appear only when given (TOML has no null; an absent key reads back as None)
         d["base"] = {k: v for k, v in d["base"].items() if v is not None}
         d["links"] = [{k: v for k, v in link.items() if v is not None} for link in d["links"]]

@@ -56,6 +56,8 @@ the base and is added to it.
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import numbers
 from dataclasses import dataclass, field
@@ -543,9 +545,12 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     locked = {jn: v for jn, v in values.items() if jn not in wheel_set}
     locked.update({jn: v for jn, v in locks.items() if jn in on_chain})
     limits = {jn: dict(joints[jn].limits) for jn in moving}
-    return UrdfImport(spec=spec, chain=tuple(moving), locked=locked, merged=merged, wheels=wheel_pair,
-                      wheel_signs=signs, wheel_radius_source=radius_src,
-                      base_pose=(_tuple3(t_base[:3, 3]), tuple(map(_tuple3, t_base[:3, :3]))), limits=limits)
+    imp = UrdfImport(spec=spec, chain=tuple(moving), locked=locked, merged=merged, wheels=wheel_pair,
+                     wheel_signs=signs, wheel_radius_source=radius_src,
+                     base_pose=(_tuple3(t_base[:3, 3]), tuple(map(_tuple3, t_base[:3, :3]))), limits=limits)
+    # the RobotSpec records what the import did (its TOML keeps it)
+    source = f"imported from the URDF {Path(path).name} (ee_link {ee_link})\n{imp.summary()}"
+    return dataclasses.replace(imp, spec=dataclasses.replace(spec, source=source[:20000]))
 
 
 def from_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
