@@ -23,6 +23,7 @@ robot derives nothing again.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib
@@ -337,14 +338,34 @@ _CHILD_CODE = {
 }
 
 
+@contextlib.contextmanager
+def _process_lock(path: Path):
+    """An exclusive lock on ``path`` across processes (sweep workers, test workers): one
+    process at a time checks, compiles and loads a loop, so that a second one waits for the
+    first one's child and then loads its cached code instead of compiling the same loop in
+    parallel (or in-process, with other last bits). No-op where fcntl is missing."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def load_loop(plan: Plan, part: str = "continuous"):
     """The compiled module of ``plan``: from this process, from disk, or generated now; the
     functions of ``part`` ("continuous" or "sampled", :data:`PART_FUNCTIONS`) compiled in a
     child process the first time (:func:`compile_in_child`)."""
     key = plan.key
-    with _LOCK:
+    path = fast_cache_dir() / f"loop_{key}" / "loop.py"
+    with _LOCK, _process_lock(path.parent / ".lock"):
         mod = _LOADED.get(key)
-        path = fast_cache_dir() / f"loop_{key}" / "loop.py"
         if mod is not None:
             if part not in mod._mobman_parts:   # loaded for the other part: this one's code from a child too
                 if not _cfuncs_cached(path, part) and _child_can_compile(plan):
