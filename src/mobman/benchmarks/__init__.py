@@ -117,35 +117,22 @@ def general_robot(n_links: int, prismatic: tuple[int, ...] = (), seed: int | Non
 
 def scaling_case(n_links: int):
     """Case 1's task for an arm of ``n_links``: the same base velocity and end-effector motion,
-    relative to the initial end-effector position; seed controller (DLS damping 0.1 for
-    these shorter arms), minimal parameter set."""
-    from mobman.control import AdaptiveController, BacksteppingKinematic
-    from mobman.model import Model
-    from mobman.reference import Reference
-
-    plant = Model(scaling_robot(n_links), velocities="wheels")
-    q0 = np.zeros(plant.nq)
-    q0[1] = 1.0
-    q0[3:] = 0.3
-    p0 = plant.ee_position(q0)
-    ref = Reference(x_dot="0.1 + 0.05*sin(t)", y_dot="0.1 + 0.05*cos(t)",
-                    ee_x=f"0.1*t - 0.05*cos(t) + 0.05 + {float(p0[0])!r}",
-                    ee_y=f"0.1*t + 0.05*sin(t) + {float(p0[1])!r}",
-                    ee_z=repr(float(p0[2])))
-    kin = BacksteppingKinematic(plant, rows=("x_dot", "y_dot", "x", "y", "z"), inverse="dls", damping=0.1, gain=2.6)
-    ctrl = AdaptiveController(plant, kin, K1=80.0, Gamma=10.0, parameter_set="minimal")
-    kw = dict(q0=q0, eta0=np.zeros(plant.n_eta), t_final=10.0, dt=0.01, method="RK45", rtol=1e-6, atol=1e-9)
-    return plant, ctrl, ref, kw
+    relative to the initial end-effector position (:func:`robot_case` on
+    :func:`scaling_robot`, the base starting at y = 1)."""
+    return robot_case(scaling_robot(n_links), y0=1.0)
 
 
-def robot_case(robot):
+def robot_case(robot, y0: float = 0.0):
     """The scaling study's case-1-like task for any robot: the base velocity reference of
     case 1, the end effector moving with it from where it starts (arm joints at the middle of
-    their ranges, 0.3 where there is none), seed controller over the minimal parameter set.
+    their ranges, 0.3 where there is none), seed controller (DLS damping 0.1) over the
+    minimal parameter set.
 
     Parameters
     ----------
     robot : RobotSpec
+    y0 : float
+        The base's initial y.
 
     Returns
     -------
@@ -158,6 +145,7 @@ def robot_case(robot):
 
     plant = Model(robot, velocities="wheels")
     q0 = np.zeros(plant.nq)
+    q0[1] = y0
     lim = robot.position_limits()
     finite = np.all(np.isfinite(lim), axis=1)
     arm = np.full(plant.nq - 3, 0.3)

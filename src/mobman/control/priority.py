@@ -369,21 +369,21 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         for j in range(limits.shape[0]):
             lo = limits[j, 0]
             hi = limits[j, 1]
-            if not (math.isfinite(lo) and math.isfinite(hi)):
-                lo, hi = -1e300, 1e300         # a rate limit alone
-                if not math.isfinite(limits[j, 2]):
-                    continue
-            d = LIMIT_MARGIN * (hi - lo)
-            e = 2 + j
             vmax = limits[j, 2]
+            ranged = math.isfinite(lo) and math.isfinite(hi)
+            if not (ranged or math.isfinite(vmax)):
+                continue
+            d = LIMIT_MARGIN * (hi - lo) if ranged else 0.0
+            scale = min(k_limit * d, vmax) if ranged else vmax       # the bounds' rate scale
+            e = 2 + j
             for side in (1.0, -1.0):        # lower bound, then upper bound
                 if side > 0.0:
-                    bound = max(-k_limit * (q[3 + j] - lo - d), -vmax)
+                    bound = max(-k_limit * (q[3 + j] - lo - d), -vmax) if ranged else -vmax
                 else:
-                    bound = min(k_limit * (hi - d - q[3 + j]), vmax)
+                    bound = min(k_limit * (hi - d - q[3 + j]), vmax) if ranged else vmax
                 short = side * (bound - eta[e])
                 if short > 0.0:
-                    delta = BARRIER_SMOOTH * min(k_limit * d, vmax)     # a rate's scale
+                    delta = BARRIER_SMOOTH * scale
                     sm = short * short / (2.0 * delta) if short < delta else short - 0.5 * delta
                     lam = side * sm / (N1[e, e] + BARRIER_FLOOR)
                     for i in range(n):
@@ -501,6 +501,13 @@ class TaskPriorityKinematic:
         self.position_limits = np.ascontiguousarray(lim)
         self.rate_limits = np.ascontiguousarray(model.robot.velocity_limits()[2:])
         self._limits = np.ascontiguousarray(np.column_stack([lim, self.rate_limits]))
+        if objective == "joint_limits" and joint_limits is None:    # the robot's own, if it has them all
+            lim = model.robot.position_limits()
+            if not np.all(np.isfinite(lim)):
+                missing = [lk.name for lk, row in zip(model.robot.links, lim) if not np.all(np.isfinite(row))]
+                raise ValueError(f"joint_limits: expected (lo, hi) for every arm joint (objective 'joint_limits'; "
+                                 f"the robot gives none for {', '.join(missing)})")
+            joint_limits = lim
         if objective == "joint_limits":
             lim = np.asarray(joint_limits, dtype=float)
             if lim.shape != (model.nq - 3, 2) or np.any(lim[:, 1] <= lim[:, 0]):

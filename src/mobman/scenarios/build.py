@@ -207,19 +207,11 @@ def build_improved(cfg: ScenarioConfig, source: str):
             except ValueError as exc:
                 raise ValueError(f"improved.nominal: {exc}") from None
             ctrl_model = Model(nominal, velocities=plant.velocities)
-        joint_limits = imp.joint_limits
-        if imp.objective == "joint_limits" and joint_limits is None:   # the robot's own, if it has them all
-            lim = ctrl_model.robot.position_limits()
-            if not np.all(np.isfinite(lim)):
-                missing = [lk.name for lk, row in zip(ctrl_model.robot.links, lim) if not np.all(np.isfinite(row))]
-                raise ValueError(f"improved.joint_limits: expected (lo, hi) for every arm joint (objective "
-                                 f"'joint_limits'; the robot gives none for {', '.join(missing)})")
-            joint_limits = lim.tolist()
         def kinematic(ramp: float):
             return TaskPriorityKinematic(
                 ctrl_model, reference, ee_rows=rows, K=imp.K, K_theta=imp.K_theta, w_speed=imp.w_speed,
                 w_heading=imp.w_heading, w_yaw=imp.w_yaw, epsilon=imp.epsilon, lambda_max=imp.lambda_max,
-                objective=imp.objective, k_objective=imp.k_objective, joint_limits=joint_limits,
+                objective=imp.objective, k_objective=imp.k_objective, joint_limits=imp.joint_limits,
                 fd_step=imp.fd_step, fd_order=imp.fd_order, ramp=ramp, k_sing=imp.k_sing, margin=imp.margin,
                 k_limit=imp.k_limit)
         eff = kwargs.get("effects")
