@@ -15,7 +15,7 @@ import sys
 import time
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 import mobman
 from mobman.control import LawController
@@ -23,7 +23,7 @@ from mobman.reference import Reference
 from mobman.sim import simulate
 
 
-@njit(cache=True)
+@jit
 def pd_gravity(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_bar, z_dot):
     """tau_bar = Gbar - Kd eta - Kp (q_arm - q_arm_d); params = [Kp, Kd], q_arm_d from ref's zeta."""
     kp, kd = params[0], params[1]

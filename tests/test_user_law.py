@@ -14,11 +14,12 @@ from numba import njit
 
 import mobman
 from mobman.control import LawController
+from mobman.jit import jit
 from mobman.reference import Reference
 from mobman.sim import simulate
 
 
-@njit(cache=True)
+@jit
 def pid_law(t, q, eta, z, ref, Mbar, bias, gbar, J, J_dot, p_ee, params, tau_bar, z_dot):
     """Joint-space PID on the arm, params = [Kp, Kd, Ki, gravity (0/1), t_fail]: tau_bar =
     gravity Gbar - Kd eta - Kp e - Ki z with z_dot = e (e = q_arm - q_arm_d from ref's zeta);
@@ -94,3 +95,13 @@ def test_bad_arguments_are_named(model):
         LawController(model, pid_law, [1.0], n_state=-1)
     with pytest.raises(ValueError, match=r"^z0: expected 2 finite numbers"):
         LawController(model, pid_law, [1.0], n_state=2, z0=[1.0])
+
+
+def test_a_law_without_its_flags_warns(model):
+    """numba compiles a law that leaves fastmath and error_model unset with its first caller's
+    flags (mobman.jit); the controller says so and names the fix."""
+    bare = njit(pid_law.py_func)
+    with pytest.warns(UserWarning, match=r"^law: fastmath and error_model not set: .*mobman\.jit\.jit"):
+        LawController(model, bare, [1.0])
+    with pytest.warns(UserWarning, match=r"^law: error_model not set"):
+        LawController(model, njit(fastmath=True)(pid_law.py_func), [1.0])

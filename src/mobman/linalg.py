@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 from numba.core import cgutils
 from numba.extending import intrinsic
 
@@ -71,7 +71,7 @@ def matrix_view(typingctx, flat, rows, cols):
     return sig, codegen
 
 
-@njit(cache=True)
+@jit
 def lu_factor(A: np.ndarray, piv: np.ndarray, n: int, tol: float) -> int:
     """In-place LU with partial pivoting of A[:n, :n].
 
@@ -113,7 +113,7 @@ def lu_factor(A: np.ndarray, piv: np.ndarray, n: int, tol: float) -> int:
     return 0
 
 
-@njit(cache=True)
+@jit
 def lu_solve(A: np.ndarray, piv: np.ndarray, n: int, b: np.ndarray) -> None:
     """Solve with the factors of :func:`lu_factor`, in place on b[:n]."""
     for k in range(n):
@@ -134,7 +134,7 @@ def lu_solve(A: np.ndarray, piv: np.ndarray, n: int, b: np.ndarray) -> None:
         b[i] = acc / A[i, i]
 
 
-@njit(cache=True)
+@jit
 def solve(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray, tol: float) -> int:
     """x = A^-1 b by partial-pivoting LU (A and b untouched).
 
@@ -168,7 +168,7 @@ def solve(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray, tol: fl
     return 0
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def ldl_factor(A: np.ndarray, L: np.ndarray, d: np.ndarray) -> bool:
     """LDL^T of a symmetric A (lower triangle read): True if every pivot is positive.
 
@@ -202,7 +202,7 @@ def ldl_factor(A: np.ndarray, L: np.ndarray, d: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def ldl_solve(L: np.ndarray, d: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
     """x = (L D L^T)^-1 b with the factors of :func:`ldl_factor`."""
     n = d.shape[0]
@@ -218,7 +218,7 @@ def ldl_solve(L: np.ndarray, d: np.ndarray, b: np.ndarray, x: np.ndarray) -> Non
         x[i] = acc
 
 
-@njit(cache=True)
+@jit
 def spd_solve(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) -> int:
     """x = A^-1 b for a symmetric A: LDL^T while the pivots are positive, else LU.
 
@@ -247,7 +247,7 @@ def spd_solve(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) -> 
     return 0
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def matvec(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """out = A x."""
     for i in range(A.shape[0]):
@@ -257,7 +257,7 @@ def matvec(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         out[i] = acc
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def rmatvec(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """out = A^T x."""
     for j in range(A.shape[1]):
@@ -267,7 +267,7 @@ def rmatvec(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         out[j] = acc
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out = A B (small matrices; out must not alias A or B)."""
     for i in range(A.shape[0]):
@@ -278,7 +278,7 @@ def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
             out[i, j] = acc
 
 
-@njit(cache=True)
+@jit
 def jacobi_svd(G: np.ndarray, R: np.ndarray, sv: np.ndarray) -> None:
     """One-sided (Hestenes) Jacobi SVD of a small matrix, in place.
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
@@ -37,7 +37,7 @@ _EMPTY = np.zeros(0)
 
 
 # ---------------------------------------------------------------- the laws (compiled, called from both paths)
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def adaptive_torque(Y: np.ndarray, p_hat: np.ndarray, K1: np.ndarray, e: np.ndarray, tau_bar: np.ndarray) -> None:
     """tau_bar = Y p_hat - K1 e (Eq. 3.34), e = eta - eta_c.
 
@@ -61,7 +61,7 @@ def adaptive_torque(Y: np.ndarray, p_hat: np.ndarray, K1: np.ndarray, e: np.ndar
         tau_bar[i] = acc
 
 
-@njit(cache=True)
+@jit
 def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: np.ndarray, diagonal: bool,
                     dead_zone: float, sigma: float, e_modification: bool, p_hat0: np.ndarray, bounded: bool,
                     lo: np.ndarray, hi: np.ndarray, update: np.ndarray, p_hat_dot: np.ndarray) -> None:
@@ -125,7 +125,7 @@ def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: 
                 p_hat_dot[j] = 0.0
 
 
-@njit(cache=True)
+@jit
 def saturation_share(HB: np.ndarray, tau_bar: np.ndarray, tau_max: np.ndarray, band: float,
                      work: np.ndarray) -> float:
     """The share f in [0, 1] of the update that the actuator limits leave (anti-windup).
@@ -181,7 +181,7 @@ def composite_sizes(n_eta: int, n_p: int) -> tuple[int, int, int, int]:
     return n_p, n_eta, n_eta * n_p, n_p * n_p
 
 
-@njit(cache=True)
+@jit
 def composite_rate(Y: np.ndarray, e: np.ndarray, tau_bar: np.ndarray, Ym: np.ndarray, Yr: np.ndarray,
                    z: np.ndarray, lam: float, kappa: float, work: np.ndarray, z_dot: np.ndarray) -> int:
     """Composite adaptation (Slotine-Li) in the momentum form, with the least-squares gain.
@@ -266,7 +266,7 @@ def composite_rate(Y: np.ndarray, e: np.ndarray, tau_bar: np.ndarray, Ym: np.nda
     return 0
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def known_torque(tau_model: np.ndarray, K1: np.ndarray, e: np.ndarray, tau_bar: np.ndarray) -> None:
     """tau_bar = (Mbar eta_c_dot + Cbar eta_c + Gbar) - K1 e (Eq. 3.31), the first term given.
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman import status as st
 from mobman.control import defaults
@@ -33,7 +33,7 @@ _EMPTY = np.zeros(0)
 
 
 # ---------------------------------------------------------------- the law (compiled, called from both paths)
-@njit(cache=True)
+@jit
 def computed_torque_reference(q: np.ndarray, eta: np.ndarray, R: np.ndarray, Wm: np.ndarray, Kz: np.ndarray,
                               zeta: np.ndarray, r: np.ndarray, v: np.ndarray, a: np.ndarray,
                               work: np.ndarray) -> int:
@@ -106,7 +106,7 @@ def computed_torque_reference(q: np.ndarray, eta: np.ndarray, R: np.ndarray, Wm:
     return st.OK
 
 
-@njit(cache=True)
+@jit
 def computed_torque_output(q: np.ndarray, Wm: np.ndarray, tau_model: np.ndarray, r: np.ndarray,
                            z: np.ndarray, Kp: np.ndarray, Ki: np.ndarray, integral: bool,
                            tau_bar: np.ndarray, work: np.ndarray) -> int:

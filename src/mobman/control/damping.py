@@ -10,7 +10,7 @@ from __future__ import annotations
 
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman.linalg import jacobi_svd, matrix_view
 
@@ -22,7 +22,7 @@ def pinv_work_size(m: int, n: int) -> int:
     return 2 * n * m + m * m + m
 
 
-@njit(cache=True)
+@jit
 def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv: np.ndarray,
                           N: np.ndarray, work: np.ndarray) -> float:
     """Pseudo-inverse of J (m <= n, rank m) with variable damping and the null-space projector.
@@ -90,7 +90,7 @@ def variable_damping_pinv(J: np.ndarray, epsilon: float, lambda_max: float, inv:
     return smin
 
 
-@njit(cache=True)
+@jit
 def smallest_singular_value_gradient(Jd: np.ndarray, U: np.ndarray, sv: np.ndarray, V: np.ndarray,
                                      grad: np.ndarray) -> float:
     """The end-effector task's smallest singular value and its gradient in eta-space.

@@ -12,7 +12,7 @@ the thesis's MATLAB code, ERRATA C5).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman import status as st
 from mobman.linalg import ldl_factor, ldl_solve, matrix_view, rmatvec, solve
@@ -30,7 +30,7 @@ INVERSE_CODES = {"exact": 0, "pinv": 1, "dls": 2}
 
 
 # ---------------------------------------------------------------- the law (compiled, called from both paths)
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def task_velocity(R: np.ndarray, J: np.ndarray, pe: np.ndarray, eta: np.ndarray, gain: np.ndarray,
                   base_rows: bool, ee_idx: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray) -> int:
     """The task velocity nu and its derivative (the backstepping rows, ERRATA C3).
@@ -82,7 +82,7 @@ def task_velocity(R: np.ndarray, J: np.ndarray, pe: np.ndarray, eta: np.ndarray,
     return st.OK
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, damping: float,
                 eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
     """eta_c = A nu and eta_c_dot = A_dot nu + A nu_dot, A = J^T (J J^T + k^2 I)^-1 (Eq. 3.22).
@@ -146,7 +146,7 @@ def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.nda
     return st.OK
 
 
-@njit(cache=True)
+@jit
 def exact_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray,
                   eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
     """eta_c = J^-1 nu and eta_c_dot = J^-1 (nu_dot - J_dot eta_c) for a square J.
@@ -177,7 +177,7 @@ def exact_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.n
     return st.OK
 
 
-@njit(cache=True)
+@jit
 def pinv_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray,
                  eta_c: np.ndarray, eta_c_dot: np.ndarray) -> int:
     """eta_c = J^+ nu and eta_c_dot = d(J^+)/dt nu + J^+ nu_dot (Moore-Penrose, rcond 1e-10).
@@ -199,7 +199,7 @@ def pinv_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.nd
     return st.OK
 
 
-@njit(cache=True)
+@jit
 def inverse_command(code: int, J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray,
                     damping: float, eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
     """The inverse of :data:`INVERSE_CODES` ``code`` applied to (nu, nu_dot); a status."""

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman import status as st
 from mobman.linalg import jacobi_svd, matmul, matrix_view, matvec
@@ -71,7 +71,7 @@ HEADING_LINEAR = 2.0
 smoothly to zero at +-pi (see :func:`heading_error_shape`)."""
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def heading_error_shape(d: float) -> float:
     """The heading error fed back, a C1 function of the wrapped error d in [-pi, pi).
 
@@ -97,7 +97,7 @@ def heading_error_shape(d: float) -> float:
     return math.copysign(a * h, d)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def joint_limit_gradient(q: np.ndarray, limits: np.ndarray, grad: np.ndarray) -> None:
     """Gradient in eta-space of -sum ((q_i - mid_i) / span_i)^2 over the arm joints.
 
@@ -151,7 +151,7 @@ def velocity_work_size(m: int, n: int) -> int:
     return m + 2 * n * m + 3 * n * n + 6 * n + 9 * n + 18 + pinv_work_size(m, n) + pinv_work_size(3, n)
 
 
-@njit(cache=True)
+@jit
 def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R: np.ndarray,
                       ee_idx: np.ndarray, K: float, K_theta: float, J2: np.ndarray, w: np.ndarray,
                       keep: np.ndarray, epsilon: float, lambda_max: float, grad: np.ndarray, k_objective: float,
@@ -409,7 +409,7 @@ def fd_stencil(order: int) -> tuple[np.ndarray, np.ndarray]:
     raise ValueError(f"fd_order: expected 2 or 4, got {order!r}")
 
 
-@njit(cache=True)
+@jit
 def fd_combine(F: np.ndarray, weights: np.ndarray, h: float, out: np.ndarray) -> None:
     """out = sum_k weights[k] F[k] / h (the central difference of :func:`fd_stencil`)."""
     for i in range(out.shape[0]):

@@ -29,6 +29,7 @@ import importlib
 import importlib.util
 import inspect
 import json
+import warnings
 from typing import Any, Callable
 
 import numpy as np
@@ -101,7 +102,9 @@ class LawController:
     model : Model
         The controller's own model (geometry and its own parameter values).
     law : numba dispatcher
-        The law, decorated with ``numba.njit`` (``cache=True`` recommended).
+        The law, decorated with :func:`mobman.jit.jit` (``numba.njit`` with ``cache``,
+        ``fastmath`` and ``error_model`` set; a law without the last two is compiled with the
+        flags of its first caller, and warns).
     params : array_like
         Its run-time parameters, a flat float array.
     n_state : int
@@ -118,6 +121,11 @@ class LawController:
             raise ValueError(f"model: expected a mobman Model, got {type(model).__name__}")
         if not hasattr(law, "py_func"):
             raise ValueError(f"law: expected a numba.njit function, got {type(law).__name__}")
+        unset = [k for k in ("fastmath", "error_model") if k not in getattr(law, "targetoptions", {})]
+        if unset:
+            warnings.warn(f"law: {' and '.join(unset)} not set: numba then compiles it with the flags of whichever "
+                          "caller compiles it first (the loop's fastmath, or none from Python), so its numbers "
+                          "depend on that; decorate it with mobman.jit.jit", UserWarning, stacklevel=2)
         p = np.ascontiguousarray(np.atleast_1d(np.asarray(params, dtype=float)).ravel())
         if not np.all(np.isfinite(p)):
             raise ValueError(f"params: expected finite numbers, got {p.tolist()}")

@@ -36,7 +36,9 @@ status but ``ST_DIVERGED``, info[5] is the time: of the failing right-hand-side 
 import math
 
 import numpy as np
-from numba import njit, types
+from numba import types
+
+from mobman.jit import jit
 
 from mobman import status as _st
 
@@ -100,7 +102,7 @@ from mobman.linalg import jacobi_svd, lu_factor, lu_solve  # noqa: E402,F401
 from mobman.plants.ode import check_state  # noqa: E402,F401
 
 
-@njit(cache=True)
+@jit
 def _stop(st, t, W, info, n_ok):
     info[1] = st
     info[2] = W[0]
@@ -110,7 +112,7 @@ def _stop(st, t, W, info, n_ok):
     return n_ok
 
 
-@njit(cache=True)
+@jit
 def _out_of_nfev(t, info, n_ok):
     info[1] = ST_MAX_NFEV
     info[5] = t
@@ -118,7 +120,7 @@ def _out_of_nfev(t, info, n_ok):
 
 
 # ---------------------------------------------------------------- RK4 (simulate._rk4)
-@njit(cache=True)
+@jit
 def rk4_run(rhs, grid, k0, k1, substeps, bound, P, W, xs, info, max_nfev):
     """Intervals k0 <= k < k1 of the grid; xs[k0] is the state at grid[k0].
 
@@ -179,7 +181,7 @@ def rk4_run(rhs, grid, k0, k1, substeps, bound, P, W, xs, info, max_nfev):
 
 
 # ---------------------------------------------------------------- RK45 (scipy's RK45, stepped as simulate._scipy)
-@njit(cache=True)
+@jit
 def _rms(v, n):
     acc = 0.0
     for i in range(n):
@@ -187,7 +189,7 @@ def _rms(v, n):
     return math.sqrt(acc) / math.sqrt(n)
 
 
-@njit(cache=True)
+@jit
 def _rk45_init(rhs, t0, y, tb, rtol, atol, max_step, P, W, f, tmp, f1, info, max_nfev):
     """RK45.__init__: f = rhs(t0, y) and select_initial_step; returns (status, h_abs)
     (info[5] = time of a failing call; ST_MAX_NFEV before a call beyond max_nfev)."""
@@ -236,7 +238,7 @@ def _rk45_init(rhs, t0, y, tb, rtol, atol, max_step, P, W, f, tmp, f1, info, max
     return 0, min(100 * h0, h1, interval, max_step)
 
 
-@njit(cache=True)
+@jit
 def _halt(st, t, W, info, S, k, npg):
     """Stop rk45_run with status st. For the integrator's own stops (ST_MAX_NFEV,
     ST_STEP_TOO_SMALL, ST_MIN_STEP) info[5] = t, the solver's time; otherwise info[2:5] =
@@ -253,7 +255,7 @@ def _halt(st, t, W, info, S, k, npg):
     S[4] = npg
 
 
-@njit(cache=True)
+@jit
 def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog, lim):
     """scipy's RK45 from grid[0] to grid[-1], stepped and sampled as simulate._scipy.
 
@@ -461,7 +463,7 @@ def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog
 
 
 # ---------------------------------------------------------------- result assembly
-@njit(cache=True)
+@jit
 def assemble(output, t, xs, n, P, W, o, eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d, zeta, zeta_d, ok):
     """What simulate._assemble computes, for the first n rows.
 
@@ -495,7 +497,7 @@ def assemble(output, t, xs, n, P, W, o, eta_c, eta_c_dot, tau_bar, tau, ee, ee_d
 
 
 # ---------------------------------------------------------------- benchmark
-@njit(cache=True)
+@jit
 def bench_rhs(rhs, n, t, x, P, W, out):
     """n RHS calls inside compiled code (t varied so that no call can be hoisted)."""
     acc = 0.0

@@ -53,7 +53,8 @@ _LOADED: dict[str, Any] = {}
 _SOURCES = ("mobman.fast.glue", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.loopgen",
             "mobman.fast.kernels", "mobman.model.derive", "mobman.model.dynamics", "mobman.model.codegen", "mobman.linalg", "mobman.status",
             "mobman.control.kinematic", "mobman.control.priority", "mobman.control.adaptive",
-            "mobman.control.computed_torque", "mobman.sim.effects", "mobman.plants.ode")
+            "mobman.control.computed_torque", "mobman.control.damping", "mobman.sim.effects", "mobman.plants.ode",
+            "mobman.jit")
 
 
 def fast_cache_dir() -> Path:
@@ -400,9 +401,23 @@ def _child_can_compile(plan: Plan) -> bool:
     return importable(plan.user)
 
 
+def _numba_cache_dir(py_file: Path) -> Path:
+    """Where numba caches the functions of ``py_file``: the first of its locators that applies
+    (``NUMBA_CACHE_DIR`` when set, else ``__pycache__`` beside the file when writable, else the
+    user-wide cache)."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)   # numba >= 0.59, older
+    for cls in getattr(impl, "_locator_classes", ()):
+        loc = cls.from_function(_numba_cache_dir, str(py_file))
+        if loc is not None:
+            return Path(loc.get_cache_path())
+    return py_file.parent / "__pycache__"
+
+
 def _cfuncs_cached(path: Path, part: str = "continuous") -> bool:
-    """True if numba's cache beside the loop module ``path`` holds the functions of ``part``."""
-    cache = path.parent / "__pycache__"
+    """True if numba's cache of the loop module ``path`` holds the functions of ``part``."""
+    cache = _numba_cache_dir(path)
     return all(any(cache.glob(f"{path.stem}.{name}-*.nbi")) for name in PART_FUNCTIONS[part])
 
 

@@ -32,7 +32,7 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman.fast.kernels import (
     ST_DIVERGED,
@@ -106,7 +106,7 @@ RW_GI = np.ascontiguousarray(_T["gamma_i"])
 RW_G = float(_T["g"][0])
 
 
-@njit(cache=True)
+@jit
 def _wnorm(v, y, y_new, atol, rtol):
     """scipy's error norm: rms of v / (atol + max(|y|, |y_new|) rtol)."""
     n = v.size
@@ -117,7 +117,7 @@ def _wnorm(v, y, y_new, atol, rtol):
     return math.sqrt(acc) / math.sqrt(n)
 
 
-@njit(cache=True)
+@jit
 def _halt(st, t, W, info, S, k, npg):
     """Stop with status st (as kernels._halt: the integrator's own stops record the solver's
     time in info[5]; the right-hand side's stops copy W[0:3] to info[2:5])."""
@@ -132,7 +132,7 @@ def _halt(st, t, W, info, S, k, npg):
     S[4] = npg
 
 
-@njit(cache=True)
+@jit
 def ros34pw2_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, J, k_stop, prog, lim):
     """ROS34PW2 from grid[0] to grid[-1], stepped and sampled as rk45_run.
 

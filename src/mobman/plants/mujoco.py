@@ -40,7 +40,7 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman.plants.mjcf import MjcfOptions, equivalent_robot, robot_to_mjcf
 from mobman.status import Diverged
@@ -89,7 +89,7 @@ _ROUTED = [False]
 log = logging.getLogger(__name__)
 
 
-@njit(cache=True)
+@jit
 def read_sensors(qpos: np.ndarray, qvel: np.ndarray, qb: int, qa: np.ndarray, va: np.ndarray, vw: np.ndarray,
                  F: np.ndarray, yaw: float, X: np.ndarray) -> tuple[float, float]:
     """What the robot's sensors read off MuJoCo's state: X = [x, y, yaw, arm joints, base

@@ -7,7 +7,7 @@ the controller's internal state z carried along with its derivative.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman import status as st
 from mobman.linalg import matvec, spd_solve
@@ -15,7 +15,7 @@ from mobman.linalg import matvec, spd_solve
 __all__ = ["ode_rhs", "check_state"]
 
 
-@njit(cache=True)
+@jit
 def check_state(t: float, x: np.ndarray, bound: float, W: np.ndarray) -> bool:
     """False (and W[0:3] = t, index, value of the first bad entry) for a non-finite or
     out-of-bounds state: the divergence test of both paths.
@@ -44,7 +44,7 @@ def check_state(t: float, x: np.ndarray, bound: float, W: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def ode_rhs(H: np.ndarray, eta: np.ndarray, Mb: np.ndarray, bias: np.ndarray, tau_bar: np.ndarray,
             z_dot: np.ndarray, out: np.ndarray, work: np.ndarray) -> int:
     """x_dot = [H eta, Mbar^-1 (tau_bar - bias), z_dot].

@@ -13,7 +13,7 @@ from typing import Any, Mapping
 import math
 
 import numpy as np
-from numba import njit
+from mobman.jit import jit
 
 from mobman import expr as _expr
 from mobman import status as st
@@ -24,7 +24,7 @@ __all__ = ["Disturbance", "SensorNoise", "Effects", "sensor_noise", "actuate", "
 
 
 # ---------------------------------------------------------------- the laws (compiled, called from both paths)
-@njit(cache=True)
+@jit
 def sensor_noise(t: float, x: np.ndarray, w: np.ndarray, ph: np.ndarray, amp: np.ndarray, xm: np.ndarray) -> None:
     """What the sensors report: xm_i = x_i + a_i sum_k sin(w_ik t + phi_ik) on the first
     ``amp.size`` entries (q and eta), the rest (the controller's own state) copied.
@@ -51,7 +51,7 @@ def sensor_noise(t: float, x: np.ndarray, w: np.ndarray, ph: np.ndarray, amp: np
         xm[i] = x[i]
 
 
-@njit(cache=True)
+@jit
 def actuator_command(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray, tau: np.ndarray,
                      work: np.ndarray) -> int:
     """The actuator torques of a reduced input: tau = clip(solve(H^T B, tau_bar), -s, s).
@@ -84,7 +84,7 @@ def actuator_command(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray
     return st.OK
 
 
-@njit(cache=True)
+@jit
 def actuator_output(HB: np.ndarray, tau: np.ndarray, disturbance: np.ndarray, tau_bar_applied: np.ndarray,
                     work: np.ndarray) -> None:
     """What reaches the plant from actuator torques tau: H^T B (tau + disturbance).
@@ -109,7 +109,7 @@ def actuator_output(HB: np.ndarray, tau: np.ndarray, disturbance: np.ndarray, ta
     matvec(HB, applied, tau_bar_applied)
 
 
-@njit(cache=True)
+@jit
 def actuate(HB: np.ndarray, tau_bar: np.ndarray, saturation: np.ndarray, disturbance: np.ndarray,
             tau: np.ndarray, tau_bar_applied: np.ndarray, work: np.ndarray) -> int:
     """The actuators: tau = clip(solve(H^T B, tau_bar), -s, s) and what reaches the plant,
