@@ -23,6 +23,7 @@ import textwrap
 import pytest
 from numba.core.registry import CPUDispatcher
 
+from mobman import jit as mjit
 from mobman.jit import FLAGS
 
 MODULES = ("mobman.linalg", "mobman.control.kinematic", "mobman.control.priority", "mobman.control.damping",
@@ -47,6 +48,24 @@ def test_every_library_function_sets_the_inherited_flags():
     assert not bad
     uncached = [k for k, d in found.items() if type(d._cache).__name__ == "NullCache"]
     assert not uncached
+
+
+def test_the_library_cache_is_stamped_with_all_its_sources():
+    """numba stamps a cache with its own file only; a law would keep old helpers inlined after
+    linalg changed. Every file with compiled functions is in LIBRARY, and their caches carry the
+    digest of all of LIBRARY; other code keeps numba's own locators."""
+    from pathlib import Path
+
+    root = Path(mjit.__file__).parent
+    with_jit = sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
+                      if "\n@jit" in p.read_text() and p.name != "glue.py")
+    assert with_jit and set(with_jit) <= set(mjit.LIBRARY)
+    for name, d in _dispatchers():
+        assert d._cache._impl.locator.get_source_stamp() == "mobman-library-" + mjit.library_digest(), name
+    from numba import njit
+
+    plain = njit(cache=True)(test_the_library_cache_is_stamped_with_all_its_sources)
+    assert not type(plain._cache._impl.locator).__name__.startswith("MobmanLibrary")
 
 
 _CHILD = textwrap.dedent("""

@@ -12,15 +12,33 @@ zero gives inf or nan, as in the compiled loop), from Python and inside the loop
 
 Use it for your own compiled law too (``from mobman.jit import jit``), or give ``numba.njit``
 both flags yourself.
+
+numba keys a function's cache by its own file's content only, so a law whose module is
+unchanged kept its cached code, with the old helpers of :mod:`mobman.linalg` inlined, after
+linalg changed (seen in a working tree; after an upgrade that leaves the old cache files
+beside the package it would run old code). Importing this module puts locators in front
+of numba's that, for the modules of :data:`LIBRARY` only, stamp the cache with the digest of
+all of them: a change to any invalidates every one.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+from pathlib import Path
 from typing import Any, Callable
 
 from numba import njit
+from numba.core import caching
 
-__all__ = ["FLAGS", "jit"]
+__all__ = ["FLAGS", "LIBRARY", "jit", "library_digest"]
+
+LIBRARY: tuple[str, ...] = ("jit.py", "linalg.py", "status.py", "control/kinematic.py", "control/priority.py",
+                            "control/damping.py", "control/adaptive.py", "control/computed_torque.py",
+                            "fast/kernels.py", "fast/stiff.py", "sim/effects.py", "plants/ode.py", "plants/mujoco.py")
+"""The package's files with compiled functions, and what they call (paths inside the package)."""
+
+_ROOT = Path(__file__).resolve().parent
 
 FLAGS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy"}
 """The flags of every compiled function of the library (cached on disk; see the module docstring)."""
@@ -44,3 +62,55 @@ def jit(fn: Callable | None = None, **options: Any) -> Any:
     if fn is None:
         return lambda f: njit(**flags)(f)
     return njit(**flags)(fn)
+
+
+@functools.lru_cache(maxsize=None)
+def library_digest() -> str:
+    """The digest of the sources of :data:`LIBRARY`: the source stamp of their numba caches.
+
+    Returns
+    -------
+    str
+    """
+    h = hashlib.sha256()
+    for rel in LIBRARY:
+        h.update(rel.encode() + b"\0" + (_ROOT / rel).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _in_library(py_file: str) -> bool:
+    try:
+        rel = Path(py_file).resolve().relative_to(_ROOT).as_posix()
+    except ValueError:
+        return False
+    return rel in LIBRARY
+
+
+def _library_locator(base: type) -> type:
+    """``base`` (one of numba's file-backed locators), for the library's files only, with the
+    library's digest as the source stamp."""
+
+    class Locator(base):
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            return super().from_function(py_func, py_file) if _in_library(py_file) else None
+
+        def get_source_stamp(self):
+            return "mobman-library-" + library_digest()
+
+    Locator.__name__ = Locator.__qualname__ = f"MobmanLibrary{base.__name__}"
+    return Locator
+
+
+def _install_locators() -> None:
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)   # numba >= 0.59, older
+    classes = getattr(impl, "_locator_classes", None)
+    if classes is None or any(c.__name__.startswith("MobmanLibrary") for c in classes):
+        return
+    bases = [c for c in (getattr(caching, n, None) or getattr(caching, "_" + n, None)
+                         for n in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator"))
+             if c is not None]
+    classes[:0] = [_library_locator(b) for b in bases]
+
+
+_install_locators()

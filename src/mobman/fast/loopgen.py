@@ -432,7 +432,9 @@ def compile_in_child(path: Path, name: str, part: str = "continuous") -> bool:
     but the first-class functions compiled afresh, 90,206), and an adaptive integrator turns
     that into another step sequence. Compiling in a throw-away child means every process,
     the first one included, runs the same cached code: a run gives the same numbers whether
-    its loop was compiled today or loaded.
+    its loop was compiled today or loaded. (Much of that difference was numba's flag
+    inheritance, a law compiled with its first caller's fastmath, which :mod:`mobman.jit`
+    removes; the child also keeps the compilation's memory and time out of this process.)
 
     Returns
     -------
