@@ -170,8 +170,9 @@ def _prismatic_first():
 
 def test_the_yaw_row_turns_the_first_vertical_revolute_joint_and_only_that():
     """theta_b_dot + theta_1_dot = 0 is the arm's world yaw only where theta_1 turns about the
-    vertical: the thesis robot's first joint; after a prismatic lift, the joint after it; with
-    a first revolute joint that is not vertical, no joint, and the row is not used."""
+    vertical about the base's own turning axis: the thesis robot's first joint; after a
+    prismatic lift, the joint after it; with a first revolute joint that is not vertical or
+    stands off that axis, no joint, and the row is not used."""
     from mobman.control.priority import TaskPriorityKinematic, yaw_joint
     from conftest import three_link_robot
 
@@ -192,6 +193,14 @@ def test_the_yaw_row_turns_the_first_vertical_revolute_joint_and_only_that():
         assert row @ eta == pytest.approx(defaults.W_YAW * (qd[2] + qd[col + 1]), rel=1e-12)
     tilted = three_link_robot()                  # mount and shoulder origins rotated: not vertical
     assert yaw_joint(tilted) is None
+    # vertical but off the base's turning axis (TIAGo's arm_1 stands 9.4 cm ahead of the axle):
+    # no yaw row; on the axis to within COAXIAL_TOL: the row
+    import dataclasses
+
+    spec = mobman.robots.thesis_5dof()
+    for dx, want in ((0.094, None), (1e-7, (0, 1.0))):
+        shifted = dataclasses.replace(spec, mount_xyz=(dx, 0.0, 0.0))
+        assert yaw_joint(shifted) == want
     kin = TaskPriorityKinematic(mobman.Model(tilted), ref)
     assert kin.w[2] == 0.0 and not np.any(kin.secondary_jacobian[2]) and kin.describe()["yaw_joint"] is None
 

@@ -34,7 +34,7 @@ def test_the_tiago_preset_names_what_it_needs_when_it_is_missing(monkeypatch):
 @needs_erd
 def test_tiago_reach_builds_with_the_urdfs_limits():
     """The controller gets the URDF's ranges and rates (joint-limit barrier), its effort
-    limits (anti-windup), the yaw row on arm_1, and the scenario's two rates."""
+    limits (anti-windup), no yaw row (arm_1 is off the turning axis), and the scenario's two rates."""
     plant, ctrl, ref, kw = load_scenario("tiago-reach").build("improved")
     spec = robots.get("tiago")
     assert plant.robot == spec and plant.nq == 11
@@ -42,7 +42,7 @@ def test_tiago_reach_builds_with_the_urdfs_limits():
     kin = ctrl.kinematic
     np.testing.assert_array_equal(kin.position_limits, spec.position_limits())
     np.testing.assert_array_equal(kin.rate_limits, spec.velocity_limits()[2:])
-    assert kin.yaw_joint == (1, 1.0) and kin.k_limit > 0
+    assert kin.yaw_joint is None and kin.k_limit > 0     # arm_1 stands 9.4 cm off the base's turning axis
     lo, hi = spec.position_limits().T
     q_arm = kw["q0"][3:]
     assert np.all(q_arm > lo) and np.all(q_arm < hi)                   # it starts inside every range

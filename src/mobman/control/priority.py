@@ -19,8 +19,8 @@ turn rate omega commanded as theta_d_dot + K_theta f(wrap(theta_d - theta_b)) (`
 identity up to 2 rad, fading to 0 at +-pi),
 and the arm's world yaw rate theta_b_dot + theta_1_dot commanded to zero (``w_yaw``) so that
 turning the base does not swing the end effector (theta_1: the first revolute arm joint, when
-its axis is vertical whatever q, as on the thesis robot; TIAGo's arm_1 after its prismatic
-torso; without such a joint the row is not used: :func:`yaw_joint`). An optional tertiary objective
+its axis is vertical whatever q and is the base's turning axis, as on the thesis robot;
+without such a joint the row is not used: :func:`yaw_joint`). An optional tertiary objective
 (manipulability or joint-limit distance, gradient projection) uses what freedom is left.
 
 eta_c_dot: eta_c is a smooth function f(q, t) of the configuration and time, so
@@ -119,11 +119,24 @@ def joint_limit_gradient(q: np.ndarray, limits: np.ndarray, grad: np.ndarray) ->
         grad[2 + i] = -2.0 * (q[3 + i] - (lo + hi) / 2) / (hi - lo) ** 2
 
 
+COAXIAL_TOL = 1e-6
+"""How far (m) the yaw joint's axis may stand off the base's turning axis."""
+
+
 def yaw_joint(robot) -> tuple[int, float] | None:
-    """The arm joint that turns the arm about the base's vertical axis, for the yaw row.
+    """The arm joint that turns the arm about the base's own vertical axis, for the yaw row.
 
     The first revolute arm joint, if only prismatic joints come before it (so that its axis
-    keeps its direction in the base frame for every q) and that axis is vertical.
+    keeps its direction in the base frame for every q), that axis is vertical and it is the
+    base's turning axis: the vertical through the axle midpoint, within :data:`COAXIAL_TOL`
+    (prismatic joints before it must move along the vertical, so that it stays there). That
+    is the thesis robot's case, where the arm's yaw and the base's heading turn about one axis
+    and the end-effector task loses rank whenever the arm points across the heading. An arm
+    whose first joint stands off that axis (TIAGo's arm_1, 9.4 cm ahead of the axle) gets no
+    yaw row: holding its world yaw against a base that keeps turning (a circle with the end
+    effector fixed in the base's frame) drove TIAGo's joints to their ranges' margins, where
+    the row and the joint-limit barrier fought until the integrator stalled (2 of 30 random
+    references; without the row they track to 6.7e-4 m, docs/reproduction.md).
 
     Parameters
     ----------
@@ -133,16 +146,22 @@ def yaw_joint(robot) -> tuple[int, float] | None:
     -------
     (int, float) or None
         Its index among the arm joints and the sign of its axis' z component; None if the
-        first revolute joint is not vertical (or there is none).
+        first revolute joint is not vertical, not on the base's turning axis, or there is none.
     """
     from mobman.model.derive import rpy_matrix
 
     r = rpy_matrix(*robot.mount_rpy)
+    p = np.asarray(robot.mount_xyz, dtype=float)
     for i, link in enumerate(robot.links):
+        p = p + r @ np.asarray(link.origin_xyz, dtype=float)
         r = r @ rpy_matrix(*link.origin_rpy)
+        a = r @ np.asarray(link.axis, dtype=float)
         if link.joint == "revolute":
-            a = r @ np.asarray(link.axis, dtype=float)
-            return (i, float(np.sign(a[2]))) if abs(abs(a[2]) - 1.0) < 1e-9 else None
+            if abs(abs(a[2]) - 1.0) >= 1e-9 or math.hypot(p[0], p[1]) > COAXIAL_TOL:
+                return None
+            return i, float(np.sign(a[2]))
+        if abs(abs(a[2]) - 1.0) >= 1e-9:     # a prismatic joint off the vertical moves the axis
+            return None
     return None
 
 
