@@ -60,7 +60,10 @@ stays bounded; where it can, at least 99 % of the shortfall is made up."""
 
 
 LIMIT_MARGIN = 0.05
-"""The joint-limit barrier keeps each arm joint this share of its range inside the range."""
+"""The joint-limit barrier keeps each arm joint this share of its range inside the range, and
+steers its rate to this share below its rate limit (the barrier makes up a shortfall only
+partly, and the velocity loop lags its command: TIAGo's torso reached 105 % of its 0.07 m/s
+on tiago-reach when the barrier steered to the limit itself)."""
 LIMIT_SWEEPS = 3
 """Passes of the joint-limit barrier over the joints (each joint's correction moves the others
 along N1; three passes make up what one pass leaves)."""
@@ -192,7 +195,7 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
     barrier holds by itself) the law is the strict priority above, exactly.
     The joint-limit barrier does the same for each arm joint i with a finite range [lo, hi]:
     q_i_dot = eta_(2+i) >= -k_limit (q_i - lo - d) and <= k_limit (hi - d - q_i), d =
-    LIMIT_MARGIN (hi - lo), each bound capped by the rate limit v_max, made up where short by lam N1 e_(2+i) (lam = smax(s) / (N1_ii +
+    LIMIT_MARGIN (hi - lo), each bound capped by (1 - LIMIT_MARGIN) v_max (v_max the rate limit), made up where short by lam N1 e_(2+i) (lam = smax(s) / (N1_ii +
     BARRIER_FLOOR)), joint after joint, LIMIT_SWEEPS times: the end-effector task is never given up for it.
 
     Parameters
@@ -388,7 +391,7 @@ def priority_velocity(t: float, q: np.ndarray, J1: np.ndarray, pe: np.ndarray, R
         for j in range(limits.shape[0]):
             lo = limits[j, 0]
             hi = limits[j, 1]
-            vmax = limits[j, 2]
+            vmax = (1.0 - LIMIT_MARGIN) * limits[j, 2]     # the rate limit with the ranges' margin
             ranged = math.isfinite(lo) and math.isfinite(hi)
             if not (ranged or math.isfinite(vmax)):
                 continue
