@@ -28,6 +28,13 @@ measured from the recorded (saturated) torques of each limited run, re-run outsi
 
 ``--part K/M`` runs every M-th reference from the K-th (two processes on two cores);
 ``--report`` only reads the sweeps' tables and prints the summary (markdown).
+
+``--robot tiago`` (item 6) runs the same study on TIAGo with the references of
+:mod:`robot_references` (seed 16), unlimited (1e6) and limited to the URDF's effort limits
+(the scenario's own [actuators] table: wheels 6 N m, torso 2000 N, arm 39 to 3 N m), with
+the variants ``defaults``, ``defaults-no-antiwindup``, ``tiago-reach`` (the two rates of the
+tiago-reach scenario's [improved] table: velocity_bandwidth 10,000/s, adaptation_bandwidth
+20/s) and ``seed`` (the thesis's law on the five task rows, K1 = 10, Gamma = 10).
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import references as refgen
+import robot_references as robot_refgen
 
 from mobman.scenarios import load_scenario
 from mobman.sweep import Axis, SweepSpec, load_table, run_sweep
@@ -55,45 +63,80 @@ VARIANTS = {"defaults": ("improved", {}), "defaults-no-antiwindup": ("improved",
             "defaults-band-0.2": ("improved", {"improved.windup_band": 0.2}),
             "tuned": ("improved", TUNED),
             "tuned-nobarrier": ("improved", {**TUNED, "improved.k_sing": 0.0}), "seed": ("seed", {})}
+TIAGO_VARIANTS = {"defaults": ("improved", {}), "defaults-no-antiwindup": ("improved", {"improved.anti_windup": False}),
+                  "tiago-reach": ("improved", {"improved.velocity_bandwidth": 10000.0,
+                                               "improved.adaptation_bandwidth": 20.0}),
+                  "seed": ("seed", {})}
+#: Per robot: the reference generator's seed, the limits of the sweep (None: the scenario's own
+#: [actuators] table, the URDF's effort limits) and the variants.
+ROBOTS = {"thesis": {"seed": 15, "limits": LIMITS, "variants": VARIANTS},
+          "tiago": {"seed": 16, "limits": (1e6, None), "variants": TIAGO_VARIANTS}}
 
 
-def write_scenarios(out: Path, n: int, seed: int) -> list[Path]:
+def _limit_label(v) -> str:
+    """A limit as the report names it: 'none' (1e6), a number, or 'URDF' (a vector)."""
+    if isinstance(v, str):
+        v = json.loads(v) if v.startswith("[") else float(v)
+    if np.ndim(v):
+        return "URDF"
+    return "none" if float(v) > 1e5 else f"{float(v):g}"
+
+
+def write_scenarios(out: Path, n: int, seed: int, robot: str = "thesis") -> list[Path]:
     """The reference set as scenario files (with an [actuators] table) in ``out / "refs"``."""
     (out / "refs").mkdir(parents=True, exist_ok=True)
+    listing = out / "refs" / "references.json"
+    if listing.is_file() and [r["name"] for r in json.loads(listing.read_text())] == [f"ref{i:02d}" for i in range(n)]:
+        refs = json.loads(listing.read_text())         # generated already (TIAGo's take a minute)
+    else:
+        refs = refgen.generate(n, seed) if robot == "thesis" else robot_refgen.generate(robot, n, seed)
+        listing.write_text(json.dumps(refs, indent=1))
     paths = []
-    for ref in refgen.generate(n, seed):
-        text = refgen.scenario_toml(ref) + "\n[actuators]\nsaturation = 1000000.0\n"
+    for ref in refs:
+        if robot == "thesis":
+            text = refgen.scenario_toml(ref) + "\n[actuators]\nsaturation = 1000000.0\n"
+        else:
+            text = robot_refgen.scenario_toml(ref, robot)
         p = out / "refs" / f"{ref['name']}.toml"
         p.write_text(text)
         paths.append(p)
-    (out / "refs" / "references.json").write_text(json.dumps(refgen.generate(n, seed), indent=1))
     return paths
 
 
-def time_at_limit(path: Path, controller: str, overrides: dict, limit: float) -> tuple[float, float]:
-    """(seconds with some |tau_i| at the limit, peak |tau|) of one limited run."""
+def time_at_limit(path: Path, controller: str, overrides: dict, limit) -> tuple[float, float]:
+    """(seconds with some |tau_i| at the limit, peak |tau|) of one limited run; ``limit`` None:
+    the scenario's own."""
     from mobman.runner import run_scenario
 
-    result, m = run_scenario(load_scenario(path, {**overrides, "actuators.saturation": limit}), None,
-                             controller=controller, figures=False)
-    at = np.any(np.abs(result.tau) >= limit * (1 - 1e-9), axis=1)
+    ov = overrides if limit is None else {**overrides, "actuators.saturation": limit}
+    scenario = load_scenario(path, ov)
+    result, m = run_scenario(scenario, None, controller=controller, figures=False)
+    lim = np.asarray(scenario.config.actuators.saturation if limit is None else limit, float)
+    at = np.any(np.abs(result.tau) >= lim * (1 - 1e-9), axis=1)
     dt = np.diff(result.t, append=result.t[-1])
     return float(np.sum(dt[at])), float(m["torque"]["peak"])
 
 
-def run(out: Path, paths: list[Path], part: tuple[int, int], variants: list[str]) -> None:
+def run(out: Path, paths: list[Path], part: tuple[int, int], variants: list[str], robot: str = "thesis") -> None:
     k, mm = part
+    table = ROBOTS[robot]
     for name in variants:                                 # variant by variant: the defaults first
-        controller, ov = VARIANTS[name]
+        controller, ov = table["variants"][name]
         for i, p in enumerate(paths):
             if i % mm != k:
                 continue
             folder = out / "sweeps" / p.stem / name
+            if (folder / "saturation.json").is_file():
+                continue                                  # done by an earlier call
             t0 = time.perf_counter()
-            spec = SweepSpec(str(p), controller=controller, grid=[Axis("actuators.saturation", LIMITS)],
+            limits = table["limits"]
+            if None in limits:   # the scenario's own limits as the grid's other value
+                own = list(load_scenario(p).config.actuators.saturation)
+                limits = tuple(own if v is None else v for v in limits)
+            spec = SweepSpec(str(p), controller=controller, grid=[Axis("actuators.saturation", limits)],
                              overrides=ov)
             run_sweep(spec, folder, executor="serial", quiet=True, figures=False, table_format="csv")
-            sat = {f"{lim:g}": time_at_limit(p, controller, ov, lim) for lim in LIMITS[1:]}
+            sat = {_limit_label(lim): time_at_limit(p, controller, ov, lim) for lim in limits[1:]}
             (folder / "saturation.json").write_text(json.dumps(
                 {lim: {"time_at_limit": v[0], "peak": v[1]} for lim, v in sat.items()}))
             print(f"{p.stem} {name} {time.perf_counter() - t0:.1f} s", flush=True)
@@ -104,7 +147,7 @@ def _stat(f, x: np.ndarray) -> float:
     return float(f(x)) if x.size else float("nan")
 
 
-def report(out: Path) -> str:
+def report(out: Path, robot: str = "thesis") -> str:
     """The summary tables (markdown) of every finished sweep under ``out``."""
     refs = {r["name"]: r for r in json.loads((out / "refs" / "references.json").read_text())}
     rows = []
@@ -114,17 +157,19 @@ def report(out: Path) -> str:
         tab = load_table(folder)
         sat = json.loads((folder / "saturation.json").read_text()) if (folder / "saturation.json").is_file() else {}
         for _, r in tab.iterrows():
-            lim = float(r["actuators.saturation"])
+            lim = _limit_label(r["actuators.saturation"])
             rows.append({"ref": folder.parent.name, "variant": folder.name, "limit": lim, "status": r["status"],
                          "ee5": r.get("ee_error.max_after.5", np.nan), "ee2": r.get("ee_error.max_after.2", np.nan),
                          "bv5": r.get("base_velocity_error.max_after.5", np.nan),
                          "peak": r.get("torque.peak", np.nan),
-                         "t_sat": sat.get(f"{lim:g}", {}).get("time_at_limit", np.nan) if lim < 1e5 else 0.0})
-    lines = [("| variant | limit [N m] | runs | failed | EE err max after 5 s: median | worst | worst ref | "
+                         "t_sat": sat.get(lim, {}).get("time_at_limit", np.nan) if lim != "none" else 0.0})
+    unit = "" if robot == "thesis" else " (URDF: the effort limits of each joint)"
+    lines = [(f"| variant | limit [N m]{unit} | runs | failed | EE err max after 5 s: median | worst | worst ref | "
              "<= 2e-3 m | torque peak median / max [N m] | time at limit median / max [s] |"),
              "|---|---|---|---|---|---|---|---|---|---|"]
-    for variant in VARIANTS:
-        for lim in LIMITS:
+    labels = [_limit_label(v if v is not None else [0.0]) for v in ROBOTS[robot]["limits"]]
+    for variant in ROBOTS[robot]["variants"]:
+        for lim in labels:
             sel = [r for r in rows if r["variant"] == variant and r["limit"] == lim]
             if not sel:
                 continue
@@ -134,12 +179,13 @@ def report(out: Path) -> str:
             w = sel[int(np.argmax(ee))]
             pk = np.array([r["peak"] for r in ok], float)
             ts = np.array([r["t_sat"] for r in ok], float)
-            lines.append(f"| {variant} | {'none' if lim > 1e5 else f'{lim:g}'} | {len(sel)} | {len(sel) - len(ok)} | "
+            limited = lim != "none"
+            lines.append(f"| {variant} | {lim} | {len(sel)} | {len(sel) - len(ok)} | "
                          f"{np.median(ee):.2e} | {ee.max():.2e} | {w['ref']} ({refs[w['ref']]['kind']}, "
                          f"{refs[w['ref']]['arm']}) | {int(np.sum(ee <= 2e-3))}/{len(sel)} | "
                          f"{_stat(np.median, pk):.0f} / {_stat(np.max, pk):.0f} | "
-                         f"{(_stat(np.median, ts) if lim < 1e5 else 0):.2f} / {(_stat(np.max, ts) if lim < 1e5 else 0):.2f} |")
-    for lim in LIMITS[1:]:
+                         f"{(_stat(np.median, ts) if limited else 0):.2f} / {(_stat(np.max, ts) if limited else 0):.2f} |")
+    for lim in labels[1:]:
         worst = {}
         for r in rows:
             if r["variant"] == "defaults" and r["limit"] == lim:
@@ -149,9 +195,11 @@ def report(out: Path) -> str:
         if not worst:
             continue
         ref = refs[worst["ref"]]
-        lines += ["", (f"Worst reference with the defaults at {lim:g} N m: {worst['ref']} ({ref['kind']}, arm fixed in the "
+        shape = (f"theta_1 of the exact solution in [{ref['theta1_range'][0]:.2f}, {ref['theta1_range'][1]:.2f}]"
+                 if "theta1_range" in ref else f"joint margin {ref['joint_margin']:.3f} of a range")
+        lines += ["", (f"Worst reference with the defaults at limit {lim}: {worst['ref']} ({ref['kind']}, arm fixed in the "
                   f"{ref['arm']} frame, speeds base/EE {ref['max_speed'][0]:.3f}/{ref['max_speed'][1]:.3f} m/s, "
-                  f"theta_1 of the exact solution in [{ref['theta1_range'][0]:.2f}, {ref['theta1_range'][1]:.2f}]): "
+                  f"{shape}): "
                   f"EE error max after 2 s {worst['ee2']:.2e} m, after 5 s {worst['ee5']:.2e} m, base velocity "
                   f"error max after 5 s {worst['bv5']:.2e} m/s, torque peak {worst['peak']:.0f} N m, "
                   f"{worst['t_sat']:.2f} s at the limit; status {worst['status']}.")]
@@ -160,25 +208,27 @@ def report(out: Path) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="/tmp/issue15")
+    ap.add_argument("--robot", default="thesis", choices=sorted(ROBOTS))
+    ap.add_argument("--out", default=None, help="default /tmp/issue15 (thesis), /tmp/issue15_ROBOT otherwise")
     ap.add_argument("--n", type=int, default=30)
-    ap.add_argument("--seed", type=int, default=15)
+    ap.add_argument("--seed", type=int, default=None, help="default 15 (thesis), 16 (tiago)")
     ap.add_argument("--part", default="0/1")
-    ap.add_argument("--variants", default=",".join(VARIANTS),
-                    help=f"comma-separated, of {', '.join(VARIANTS)}")
+    ap.add_argument("--variants", default=None, help="comma-separated names of the robot's variants (default all)")
     ap.add_argument("--report", action="store_true")
     a = ap.parse_args(argv)
-    out = Path(a.out)
+    table = ROBOTS[a.robot]
+    out = Path(a.out or ("/tmp/issue15" if a.robot == "thesis" else f"/tmp/issue15_{a.robot}"))
+    seed = table["seed"] if a.seed is None else a.seed
     logging.disable(logging.WARNING)
     if not a.report:
-        paths = write_scenarios(out, a.n, a.seed)
+        paths = write_scenarios(out, a.n, seed, a.robot)
         k, mm = (int(v) for v in a.part.split("/"))
-        names = [v for v in a.variants.split(",") if v]
-        unknown = [v for v in names if v not in VARIANTS]
+        names = [v for v in (a.variants or ",".join(table["variants"])).split(",") if v]
+        unknown = [v for v in names if v not in table["variants"]]
         if unknown:
-            ap.error(f"--variants: expected names of {', '.join(VARIANTS)}, got {unknown[0]!r}")
-        run(out, paths, (k, mm), names)
-    print(report(out))
+            ap.error(f"--variants: expected names of {', '.join(table['variants'])}, got {unknown[0]!r}")
+        run(out, paths, (k, mm), names, a.robot)
+    print(report(out, a.robot))
 
 
 if __name__ == "__main__":

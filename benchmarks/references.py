@@ -44,8 +44,10 @@ def _num(x: float) -> sp.Float:
     return sp.Float(float(f"{x:.6g}"), 8)
 
 
-def _base_path(kind: str, rng: np.random.Generator) -> tuple[sp.Expr, sp.Expr]:
-    """b(t) = (bx, by) of one family, starting near the origin."""
+def _base_path(kind: str, rng: np.random.Generator, figure8_turns: tuple[float, float] = (0.5, 1.0)
+               ) -> tuple[sp.Expr, sp.Expr]:
+    """b(t) = (bx, by) of one family, starting near the origin; a figure-eight makes between
+    ``figure8_turns`` of its loops in the 30 s."""
     t = _t
     psi = rng.uniform(-math.pi, math.pi)
     c, s = math.cos(psi), math.sin(psi)
@@ -65,7 +67,7 @@ def _base_path(kind: str, rng: np.random.Generator) -> tuple[sp.Expr, sp.Expr]:
     if kind == "figure8":   # Gerono's lemniscate: (A sin wt, B sin 2wt), rotated by psi
         A = rng.uniform(0.5, 1.5)
         B = rng.uniform(0.3, 0.8)
-        w = 2 * math.pi * rng.uniform(0.5, 1.0) / T_FINAL
+        w = 2 * math.pi * rng.uniform(*figure8_turns) / T_FINAL
         u = _num(A) * sp.sin(_num(w) * t)
         vv = _num(B) * sp.sin(_num(2 * w) * t)
         return _num(c) * u - _num(s) * vv, _num(s) * u + _num(c) * vv
@@ -147,25 +149,29 @@ def random_reference(kind: str, rng: np.random.Generator) -> dict:
     raise RuntimeError(f"no {kind} reference within {V_MAX} m/s in 200 draws")
 
 
-def generate(n: int = 30, seed: int = 15) -> list[dict]:
+def generate(n: int = 30, seed: int = 15, draw=None) -> list[dict]:
     """``n`` references, the families in turn, from one seeded generator.
 
     Parameters
     ----------
     n : int
     seed : int
+    draw : callable, optional
+        ``draw(kind, rng) -> dict``, one reference of a family (default
+        :func:`random_reference`, the thesis robot's).
 
     Returns
     -------
     list of dict
-        :func:`random_reference`'s, each with its ``name`` (``ref00`` ...).
+        ``draw``'s, each with its ``name`` (``ref00`` ...).
     """
     if n < 1:
         raise ValueError(f"n: expected a whole number >= 1, got {n}")
+    draw = random_reference if draw is None else draw
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
-        r = random_reference(KINDS[i % len(KINDS)], rng)
+        r = draw(KINDS[i % len(KINDS)], rng)
         r["name"] = f"ref{i:02d}"
         out.append(r)
     return out
