@@ -118,7 +118,8 @@ def test_improved_gains_follow_the_rule(model):
     Mb = model.reduced_dynamics(Q0, np.zeros(model.n_eta))[0]
     np.testing.assert_allclose(g["K1"], defaults.VELOCITY_BANDWIDTH * Mb, rtol=1e-12)
     lam = np.linalg.eigvalsh(g["Gamma"])
-    assert lam.min() > 0 and lam.max() / lam.min() <= 1.01e3        # SPD, with the floor
+    f = defaults.GAMMA_FLOOR                                          # SPD, the floor bounds its condition
+    assert lam.min() > 0 and lam.max() / lam.min() <= (1 + f) / f * (1 + 1e-9)
     assert g["ramp"] == defaults.SOFT_START                          # no limits
     # limits the controller knows bound the torque: the shorter soft start, whatever their size
     for limit in (1e-3, 200.0, [50.0, 50.0, 100.0, 100.0]):

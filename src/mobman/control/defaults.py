@@ -14,7 +14,7 @@ import numpy as np
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
-           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "SOFT_START",
+           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START",
            "SOFT_START_LIMITED", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -102,6 +102,13 @@ VELOCITY_BANDWIDTH = 300.0
 """Bandwidth of the velocity loop, 1/s: K1 = VELOCITY_BANDWIDTH Mbar(q0)."""
 ADAPTATION_BANDWIDTH = 5.0
 """Rate of the parameter error's decay along the reference, 1/s (sets Gamma)."""
+GAMMA_FLOOR = 1e-6
+"""Gamma's floor, a share of its largest eigenvalue: it keeps Gamma positive definite in the
+directions the reference does not excite. A parameter error there decays at about
+ADAPTATION_BANDWIDTH lam / (lam + floor), so the floor must sit below the weak directions the
+run needs: on TIAGo (8 joints, the torso's 180 N of gravity beside wrist inertias of 1e-4 kg m^2)
+a floor of 1e-3 left an error of 7.6 / VELOCITY_BANDWIDTH m on tiago-reach that adaptation never
+removed (2.5e-2 m after 5 s at 300/s); 1e-6: 1.1e-3 m after 5 s, 3.3e-5 m after 10 s."""
 SOFT_START = 0.5
 """Soft start of the improved controller without known actuator limits, s: it bounds the torque
 peak (case1-z1: 601 N m against 2586 without it) and still meets the 2 s target."""
@@ -138,7 +145,7 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
 
     - K1 = VELOCITY_BANDWIDTH Mbar(q0): every mode of the velocity loop gets the same
       bandwidth, whatever its inertia (a turning wheel pair and an arm joint differ by 50x).
-    - Gamma = ADAPTATION_BANDWIDTH^-1 mean_k Y_k^T K1^-1 Y_k (+ a floor of 1e-3 of its
+    - Gamma = ADAPTATION_BANDWIDTH^-1 mean_k Y_k^T K1^-1 Y_k (+ a floor of GAMMA_FLOOR of its
       largest eigenvalue): with eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e
       decays at about ADAPTATION_BANDWIDTH along the reference. Y_k is the regressor at
       the states of the kinematic level run on the reference (q_dot = H eta_c, fixed-step
@@ -206,5 +213,5 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
         info = info + Y.T @ K1_inv @ Y
     info = 0.5 * (info + np.transpose(info)) / len(qs)
     lam = np.linalg.eigvalsh(info)
-    Gamma = (info + max(1e-3 * lam[-1], 1e-9) * np.eye(info.shape[0])) / adaptation_bandwidth
+    Gamma = (info + max(GAMMA_FLOOR * lam[-1], 1e-9) * np.eye(info.shape[0])) / adaptation_bandwidth
     return {"K1": K1, "Gamma": Gamma, "ramp": soft_start(saturation)}
