@@ -102,13 +102,15 @@ VELOCITY_BANDWIDTH = 300.0
 """Bandwidth of the velocity loop, 1/s: K1 = VELOCITY_BANDWIDTH Mbar(q0)."""
 ADAPTATION_BANDWIDTH = 5.0
 """Rate of the parameter error's decay along the reference, 1/s (sets Gamma)."""
-GAMMA_FLOOR = 1e-6
+GAMMA_FLOOR = 1e-3
 """Gamma's floor, a share of its largest eigenvalue: it keeps Gamma positive definite in the
 directions the reference does not excite. A parameter error there decays at about
-ADAPTATION_BANDWIDTH lam / (lam + floor), so the floor must sit below the weak directions the
-run needs: on TIAGo (8 joints, the torso's 180 N of gravity beside wrist inertias of 1e-4 kg m^2)
-a floor of 1e-3 left an error of 7.6 / VELOCITY_BANDWIDTH m on tiago-reach that adaptation never
-removed (2.5e-2 m after 5 s at 300/s); 1e-6: 1.1e-3 m after 5 s, 3.3e-5 m after 10 s."""
+ADAPTATION_BANDWIDTH lam / (lam + floor): on TIAGo (the torso's 180 N of gravity beside wrist
+inertias of 1e-4 kg m^2) the directions under this floor keep an error of about
+7.6 / VELOCITY_BANDWIDTH m on tiago-reach (2.5e-2 m after 5 s at 300/s; 1e-4: 2.1e-2, 1e-5:
+8.7e-3, 1e-6: 1.1e-3 m). A lower floor is not the default because of what it does at the
+limits: with 1e-6 the thesis robot's random reference ref00 at 28 N m (its elbow holds up to
+96 % of that) locks at the limit for 28.5 s (5.7 m; 2.5e-4 m with 1e-3, 3.8e-4 m with 1e-5)."""
 SOFT_START = 0.5
 """Soft start of the improved controller without known actuator limits, s: it bounds the torque
 peak (case1-z1: 601 N m against 2586 without it) and still meets the 2 s target."""
