@@ -31,7 +31,7 @@ from typing import Any, Callable
 from numba import njit
 from numba.core import caching
 
-__all__ = ["FLAGS", "LIBRARY", "jit", "library_digest"]
+__all__ = ["FLAGS", "LIBRARY", "jit", "library_digest", "cache_dir_of"]
 
 LIBRARY: tuple[str, ...] = ("jit.py", "linalg.py", "status.py", "control/kinematic.py", "control/priority.py",
                             "control/damping.py", "control/adaptive.py", "control/computed_torque.py",
@@ -102,9 +102,34 @@ def _library_locator(base: type) -> type:
     return Locator
 
 
-def _install_locators() -> None:
+def _locator_classes() -> list | None:
+    """numba's list of cache locators, tried in order (None if this numba has none we know)."""
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)   # numba >= 0.59, older
-    classes = getattr(impl, "_locator_classes", None)
+    return getattr(impl, "_locator_classes", None)
+
+
+def cache_dir_of(py_file: Path) -> Path:
+    """Where numba caches the functions of ``py_file``: the first of its locators that applies
+    (``NUMBA_CACHE_DIR`` when set, else ``__pycache__`` beside the file when writable, else the
+    user-wide cache).
+
+    Parameters
+    ----------
+    py_file : Path
+
+    Returns
+    -------
+    Path
+    """
+    for cls in _locator_classes() or ():
+        loc = cls.from_function(cache_dir_of, str(py_file))
+        if loc is not None:
+            return Path(loc.get_cache_path())
+    return Path(py_file).parent / "__pycache__"
+
+
+def _install_locators() -> None:
+    classes = _locator_classes()
     if classes is None or any(c.__name__.startswith("MobmanLibrary") for c in classes):
         return
     bases = [c for c in (getattr(caching, n, None) or getattr(caching, "_" + n, None)

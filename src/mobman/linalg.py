@@ -11,9 +11,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from mobman.jit import jit
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+from mobman.jit import jit
 
 __all__ = ["unmanaged", "matrix_view", "lu_factor", "lu_solve", "ldl_factor", "ldl_solve", "spd_solve", "solve", "jacobi_svd", "matvec", "rmatvec",
            "matmul"]

@@ -17,11 +17,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from mobman.jit import jit
 
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.control.kinematic import BacksteppingKinematic
+from mobman.jit import jit
 from mobman.linalg import matrix_view, solve, spd_solve
 from mobman.model import Model
 from mobman.reference import RefSample

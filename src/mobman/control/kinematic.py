@@ -12,9 +12,9 @@ the thesis's MATLAB code, ERRATA C5).
 from __future__ import annotations
 
 import numpy as np
-from mobman.jit import jit
 
 from mobman import status as st
+from mobman.jit import jit
 from mobman.linalg import ldl_factor, ldl_solve, matrix_view, rmatvec, solve
 from mobman.control import defaults
 from mobman.model import Model

@@ -35,9 +35,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from mobman.jit import jit
 
 from mobman import status as st
+from mobman.jit import jit
 from mobman.linalg import jacobi_svd, matmul, matrix_view, matvec
 from mobman.control import defaults
 from mobman.control.damping import pinv_work_size, smallest_singular_value_gradient, variable_damping_pinv

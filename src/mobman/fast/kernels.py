@@ -38,9 +38,8 @@ import math
 import numpy as np
 from numba import types
 
-from mobman.jit import jit
-
 from mobman import status as _st
+from mobman.jit import jit
 
 __all__ = ["RHS_SIG", "lu_factor", "lu_solve", "jacobi_svd", "check_state", "rk4_run", "rk45_run", "assemble",
            "bench_rhs", "ST_OK", "ST_DIVERGED", "ST_ZETA_SINGULAR", "ST_SINGULAR", "ST_STEP_TOO_SMALL",

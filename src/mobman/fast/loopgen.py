@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from mobman._io import atomic_write_text
+from mobman.jit import cache_dir_of, library_digest
 from mobman.model import codegen
 
 __all__ = ["Plan", "Layout", "make_plan", "load_loop", "fast_cache_dir", "FAST_VERSION", "sources_digest",
@@ -49,12 +50,10 @@ FAST_VERSION = "3"
 _LOCK = threading.Lock()
 _LOADED: dict[str, Any] = {}
 
-#: The modules whose source the compiled loops contain (the laws, the model pieces, the glue).
+#: The modules whose source the compiled loops contain besides the library's compiled
+#: functions (:data:`mobman.jit.LIBRARY`, in the digest too): the model pieces and the glue.
 _SOURCES = ("mobman.fast.glue", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.loopgen",
-            "mobman.fast.kernels", "mobman.model.derive", "mobman.model.dynamics", "mobman.model.codegen", "mobman.linalg", "mobman.status",
-            "mobman.control.kinematic", "mobman.control.priority", "mobman.control.adaptive",
-            "mobman.control.computed_torque", "mobman.control.damping", "mobman.sim.effects", "mobman.plants.ode",
-            "mobman.jit")
+            "mobman.model.derive", "mobman.model.dynamics", "mobman.model.codegen")
 
 
 def fast_cache_dir() -> Path:
@@ -67,7 +66,7 @@ def sources_digest() -> str:
     """Hash of every source the generated code depends on: numba's cache does not see a
     change in a called module, so a changed law must change the loop's file name."""
     parts = [Path(importlib.import_module(name).__file__).read_text() for name in _SOURCES]
-    return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:16]
+    return hashlib.sha256("\x00".join([*parts, library_digest()]).encode()).hexdigest()[:16]
 
 
 @functools.lru_cache(maxsize=None)
@@ -401,23 +400,9 @@ def _child_can_compile(plan: Plan) -> bool:
     return importable(plan.user)
 
 
-def _numba_cache_dir(py_file: Path) -> Path:
-    """Where numba caches the functions of ``py_file``: the first of its locators that applies
-    (``NUMBA_CACHE_DIR`` when set, else ``__pycache__`` beside the file when writable, else the
-    user-wide cache)."""
-    from numba.core import caching
-
-    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)   # numba >= 0.59, older
-    for cls in getattr(impl, "_locator_classes", ()):
-        loc = cls.from_function(_numba_cache_dir, str(py_file))
-        if loc is not None:
-            return Path(loc.get_cache_path())
-    return py_file.parent / "__pycache__"
-
-
 def _cfuncs_cached(path: Path, part: str = "continuous") -> bool:
     """True if numba's cache of the loop module ``path`` holds the functions of ``part``."""
-    cache = _numba_cache_dir(path)
+    cache = cache_dir_of(path)
     return all(any(cache.glob(f"{path.stem}.{name}-*.nbi")) for name in PART_FUNCTIONS[part])
 
 

@@ -32,7 +32,6 @@ import math
 from typing import Any
 
 import numpy as np
-from mobman.jit import jit
 
 from mobman.fast.kernels import (
     ST_DIVERGED,
@@ -43,6 +42,7 @@ from mobman.fast.kernels import (
     lu_factor,
     lu_solve,
 )
+from mobman.jit import jit
 
 __all__ = ["METHOD", "ros34pw2_run", "compile_for", "tableau", "N_S", "N_LIM", "JAC_MAX_AGE", "JAC_REJECT_AGE"]
 

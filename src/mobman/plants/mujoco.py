@@ -40,8 +40,8 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
-from mobman.jit import jit
 
+from mobman.jit import jit
 from mobman.plants.mjcf import MjcfOptions, equivalent_robot, robot_to_mjcf
 from mobman.status import Diverged
 

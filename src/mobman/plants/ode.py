@@ -7,9 +7,9 @@ the controller's internal state z carried along with its derivative.
 from __future__ import annotations
 
 import numpy as np
-from mobman.jit import jit
 
 from mobman import status as st
+from mobman.jit import jit
 from mobman.linalg import matvec, spd_solve
 
 __all__ = ["ode_rhs", "check_state"]

@@ -13,10 +13,10 @@ from typing import Any, Mapping
 import math
 
 import numpy as np
-from mobman.jit import jit
 
 from mobman import expr as _expr
 from mobman import status as st
+from mobman.jit import jit
 from mobman.linalg import matvec, solve
 
 __all__ = ["Disturbance", "SensorNoise", "Effects", "sensor_noise", "actuate", "actuator_command",
