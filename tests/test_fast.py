@@ -411,7 +411,8 @@ def test_improved_rk4_matches_reference(variant):
 
 @pytest.mark.slow
 def test_improved_rk45_tight_all_rows_ramp_fd4_matches_reference():
-    plant, ctrl, ref, kw = _build("case1-z1-all-rows-ramp-fd4", t_final=0.5, rtol=1e-10, atol=1e-12)
+    # at rtol 1e-10 the run takes 64,464 evaluations, more than the default budget for 0.5 s (50,000)
+    plant, ctrl, ref, kw = _build("case1-z1-all-rows-ramp-fd4", t_final=0.5, rtol=1e-10, atol=1e-12, max_nfev=200_000)
     a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
     assert b.status == "success"
     _assert_same_run(a, b, 1e-7)
@@ -419,7 +420,8 @@ def test_improved_rk45_tight_all_rows_ramp_fd4_matches_reference():
 
 @pytest.mark.slow
 def test_improved_rk45_tight_matches_reference():
-    plant, ctrl, ref, kw = _build("case1-z1", t_final=0.2, rtol=1e-10, atol=1e-12)
+    # 27,820 evaluations at rtol 1e-10, more than the default budget for 0.2 s (20,000)
+    plant, ctrl, ref, kw = _build("case1-z1", t_final=0.2, rtol=1e-10, atol=1e-12, max_nfev=200_000)
     a, b = fast.try_simulate(plant, ctrl, ref, **kw), simulate(plant, ctrl, ref, backend="reference", **kw)
     assert b.status == "success"
     _assert_same_run(a, b, 1e-7)      # the step sequences differ slightly: tolerance-level differences
