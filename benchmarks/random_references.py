@@ -32,9 +32,10 @@ measured from the recorded (saturated) torques of each limited run, re-run outsi
 ``--robot tiago`` (item 6) runs the same study on TIAGo with the references of
 :mod:`robot_references` (seed 16), unlimited (1e6) and limited to the URDF's effort limits
 (the scenario's own [actuators] table: wheels 6 N m, torso 2000 N, arm 39 to 3 N m), with
-the variants ``defaults``, ``defaults-no-antiwindup``, ``tiago-reach`` (the two rates of the
-tiago-reach scenario's [improved] table: velocity_bandwidth 10,000/s, adaptation_bandwidth
-20/s) and ``seed`` (the thesis's law on the five task rows, K1 = 10, Gamma = 10).
+the variants ``defaults``, ``defaults-no-antiwindup``, ``rates-10000-20`` (the rule's two rates
+that TIAGo needed before Gamma's floor was set in relative parameters: velocity_bandwidth
+10,000/s, adaptation_bandwidth 20/s) and ``seed`` (the thesis's law on the five task rows,
+K1 = 10, Gamma = 10).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ VARIANTS = {"defaults": ("improved", {}), "defaults-no-antiwindup": ("improved",
             "tuned": ("improved", TUNED),
             "tuned-nobarrier": ("improved", {**TUNED, "improved.k_sing": 0.0}), "seed": ("seed", {})}
 TIAGO_VARIANTS = {"defaults": ("improved", {}), "defaults-no-antiwindup": ("improved", {"improved.anti_windup": False}),
-                  "tiago-reach": ("improved", {"improved.velocity_bandwidth": 10000.0,
+                  "rates-10000-20": ("improved", {"improved.velocity_bandwidth": 10000.0,
                                                "improved.adaptation_bandwidth": 20.0}),
                   "seed": ("seed", {})}
 #: Per robot: the reference generator's seed, the limits of the sweep (None: the scenario's own

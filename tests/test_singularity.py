@@ -111,15 +111,28 @@ def test_the_kinematic_level_crosses_no_singularity_where_the_heading_would_drag
     assert smin1 >= defaults.EPSILON and err1 < 1e-6
 
 
-def test_improved_gains_follow_the_rule(model):
+def test_improved_gains_follow_the_rule(model, monkeypatch):
     ref = Reference(**CROSSING)
     kin = TaskPriorityKinematic(model, ref)
+    seen = {}
+    floors_of = defaults.gamma_floors
+
+    def capture(info, p, share):                 # the information the rule computed, and its floors
+        seen["info"], seen["f"] = np.array(info), floors_of(info, p, share)
+        return seen["f"]
+
+    monkeypatch.setattr(defaults, "gamma_floors", capture)
     g = defaults.improved_gains(model, kin, Q0, 30.0, parameter_set="thesis6")
     Mb = model.reduced_dynamics(Q0, np.zeros(model.n_eta))[0]
     np.testing.assert_allclose(g["K1"], defaults.VELOCITY_BANDWIDTH * Mb, rtol=1e-12)
-    lam = np.linalg.eigvalsh(g["Gamma"])
-    f = defaults.GAMMA_FLOOR                                          # SPD, the floor bounds its condition
-    assert lam.min() > 0 and lam.max() / lam.min() <= (1 + f) / f * (1 + 1e-9)
+    # Gamma = (the information along the reference + a diagonal floor) / omega_a: SPD, the
+    # information positive semi-definite, each floor at most GAMMA_FLOOR of its largest eigenvalue
+    info, floors = seen["info"], seen["f"]
+    lam_info = np.linalg.eigvalsh(info)
+    assert lam_info.min() >= -1e-12 * lam_info.max() and lam_info.max() > 0
+    assert np.linalg.eigvalsh(g["Gamma"]).min() > 0
+    np.testing.assert_allclose(g["Gamma"] * defaults.ADAPTATION_BANDWIDTH, info + np.diag(floors), rtol=1e-12)
+    assert np.all(floors > 0) and np.all(floors <= defaults.GAMMA_FLOOR * lam_info.max() * (1 + 1e-12))
     assert g["ramp"] == defaults.SOFT_START                          # no limits
     # limits the controller knows bound the torque: the shorter soft start, whatever their size
     for limit in (1e-3, 200.0, [50.0, 50.0, 100.0, 100.0]):
@@ -129,6 +142,47 @@ def test_improved_gains_follow_the_rule(model):
         np.testing.assert_array_equal(lim["Gamma"], g["Gamma"])
     with pytest.raises(ValueError, match="q0: expected 5 numbers, got 4"):
         defaults.improved_gains(model, kin, Q0[:4], 30.0)
+
+
+def _information(rng, scales, rank):
+    """A positive semi-definite information of the given rank for parameters of these sizes
+    (the regressor's column j scales as 1 / scales[j], so that Y p is of order one)."""
+    Y = rng.standard_normal((rank, len(scales))) / np.asarray(scales)
+    return Y.T @ Y / rank
+
+
+def test_gamma_floors_are_one_share_of_the_information_in_relative_parameters():
+    """Each floor times p_i^2 is the same share of lam_max(P info P); none above the absolute
+    floor; a parameter with a nominal 0 gets the absolute floor."""
+    rng = np.random.default_rng(15)
+    p = np.array([25.0, -1.2, 0.3, 4e-2, -6e-4, 1e-4])            # a mass beside wrist inertias (TIAGo)
+    info = _information(rng, p, 4)                                  # rank 4 of 6: two directions unexcited
+    f = defaults.gamma_floors(info, p, 1e-3)
+    P = np.abs(p)
+    lam_rel = np.linalg.eigvalsh(P[:, None] * info * P[None, :]).max()
+    ceiling = 1e-3 * np.linalg.eigvalsh(info).max()
+    np.testing.assert_allclose(f, np.minimum(1e-3 * lam_rel / p**2, ceiling), rtol=1e-12)
+    assert f[0] < ceiling / 100                                      # the mass: far under the absolute floor
+    # the same robot in other units (the last two parameters in kg cm^2): the floors of the
+    # relative errors do not change, the absolute rule's would
+    # (the absolute ceiling is not unit-free: compare where neither is at it)
+    s = np.array([1.0, 1.0, 1.0, 1.0, 1e4, 1e4])
+    info_u = info / np.outer(s, s)
+    f_units = defaults.gamma_floors(info_u, p * s, 1e-3)
+    free = (f < ceiling * (1 - 1e-9)) & (f_units < 1e-3 * np.linalg.eigvalsh(info_u).max() * (1 - 1e-9))
+    assert free.sum() >= 3
+    np.testing.assert_allclose((f_units * (p * s) ** 2)[free], (f * p**2)[free], rtol=1e-9)
+    # a nominal 0: its relative error is undefined, it gets the absolute floor
+    p0 = p.copy()
+    p0[2] = 0.0
+    f0 = defaults.gamma_floors(info, p0, 1e-3)
+    assert f0[2] == ceiling
+    # nothing excited: the 1e-9 that keeps Gamma positive definite
+    np.testing.assert_array_equal(defaults.gamma_floors(np.zeros((6, 6)), p, 1e-3), 1e-9)
+    with pytest.raises(ValueError, match=r"info: expected a \(6, 6\) matrix, got shape \(5, 5\)"):
+        defaults.gamma_floors(info[:5, :5], p, 1e-3)
+    with pytest.raises(ValueError, match="share: expected a positive number, got 0"):
+        defaults.gamma_floors(info, p, 0.0)
 
 
 def test_a_scenario_without_an_improved_table_gets_the_derived_gains_and_a_table_overrides():
@@ -298,9 +352,11 @@ def test_the_rules_bandwidths_are_options_of_the_table():
     base = load_scenario("case1-z1", {"improved": None}).build("improved")[1]
     fast = load_scenario("case1-z1", {"improved": {"velocity_bandwidth": 3000.0, "adaptation_bandwidth": 20.0}})
     ctrl = fast.build("improved")[1]
-    np.testing.assert_allclose(ctrl.K1, 10 * base.K1, rtol=1e-12)
-    # info = mean Y^T K1^-1 Y is 10 x smaller, Gamma = info / omega_a another 4 x: 40 x in all
-    np.testing.assert_allclose(ctrl.Gamma, base.Gamma / 40, rtol=1e-9, atol=1e-12 * np.abs(base.Gamma).max())
+    kv, ka = 3000.0 / defaults.VELOCITY_BANDWIDTH, 20.0 / defaults.ADAPTATION_BANDWIDTH
+    np.testing.assert_allclose(ctrl.K1, kv * base.K1, rtol=1e-12)
+    # info = mean Y^T K1^-1 Y is kv x smaller, and so are its floors; Gamma = (info + floors) / omega_a
+    # another ka x
+    np.testing.assert_allclose(ctrl.Gamma, base.Gamma / (kv * ka), rtol=1e-9, atol=1e-12 * np.abs(base.Gamma).max())
     with pytest.raises(ValueError, match=r"improved\.velocity_bandwidth: expected a number > 0"):
         load_scenario("case1-z1", {"improved.velocity_bandwidth": 0.0})
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mobman import robots
+from mobman.control import defaults
 from mobman.scenarios import load_scenario
 
 
@@ -34,7 +35,8 @@ def test_the_tiago_preset_names_what_it_needs_when_it_is_missing(monkeypatch):
 @needs_erd
 def test_tiago_reach_builds_with_the_urdfs_limits():
     """The controller gets the URDF's ranges and rates (joint-limit barrier), its effort
-    limits (anti-windup), no yaw row (arm_1 is off the turning axis), and the scenario's two rates."""
+    limits (anti-windup), no yaw row (arm_1 is off the turning axis), and the default gains (the
+    scenario has no [improved] table)."""
     plant, ctrl, ref, kw = load_scenario("tiago-reach").build("improved")
     spec = robots.get("tiago")
     assert plant.robot == spec and plant.nq == 11
@@ -48,7 +50,7 @@ def test_tiago_reach_builds_with_the_urdfs_limits():
     assert np.all(q_arm > lo) and np.all(q_arm < hi)                   # it starts inside every range
     np.testing.assert_allclose(plant.ee_position(kw["q0"]), ref(0.0).ee, atol=1e-12)   # on its reference
     Mb = plant.reduced_dynamics(kw["q0"], np.zeros(plant.n_eta))[0]
-    np.testing.assert_allclose(ctrl.K1, 1e4 * 0.5 * (Mb + Mb.T), rtol=1e-12)
+    np.testing.assert_allclose(ctrl.K1, defaults.VELOCITY_BANDWIDTH * 0.5 * (Mb + Mb.T), rtol=1e-12)
 
 
 @needs_erd
@@ -68,6 +70,7 @@ def test_tiago_reach_meets_its_target_inside_every_limit():
     lo, hi = spec.position_limits().T
     assert np.all(q >= lo) and np.all(q <= hi)
     # the barrier steers each rate to 95 % of its limit but never gives up the end-effector task
-    # for it: where the task needs the torso, it reaches 100.3 % of its 0.07 m/s (t = 4.55 s)
+    # for it: where the task needs the torso, it reaches 99.0 % of its 0.07 m/s (with the
+    # rates 10,000/s and 20/s, 100.3 %)
     assert np.all(np.abs(result.eta[:, 2:]) <= 1.01 * spec.velocity_limits()[2:])
     assert np.all(np.abs(result.tau) <= spec.effort_limits() * (1 + 1e-12))

@@ -15,7 +15,7 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START",
-           "SOFT_START_LIMITED", "improved_gains", "soft_start"]
+           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -50,7 +50,7 @@ WINDUP_BAND = 0.01
 """Anti-windup: the update fades out over the last WINDUP_BAND share of an actuator's limit (a
 wider band also slows the adaptation of a robot that works near its limits without reaching
 them: 30 random references at 28 N m, the elbow holding up to 96 % of it, meet 2e-3 m on 30
-with 0.01, on 25 with 0.2; benchmarks/random_references.py)."""
+with 0.01, on 27 with 0.2; benchmarks/random_references.py)."""
 ANTI_WINDUP = True
 """The improved controller knows the scenario's actuator limits and pauses its adaptation at them."""
 
@@ -100,17 +100,23 @@ RobotSpec gives a range."""
 # -- the improved controller's gains from the robot (improved_gains; an [improved] table overrides)
 VELOCITY_BANDWIDTH = 300.0
 """Bandwidth of the velocity loop, 1/s: K1 = VELOCITY_BANDWIDTH Mbar(q0)."""
-ADAPTATION_BANDWIDTH = 5.0
-"""Rate of the parameter error's decay along the reference, 1/s (sets Gamma)."""
+ADAPTATION_BANDWIDTH = 10.0
+"""Rate of the parameter error's decay along the reference, 1/s (sets Gamma); 30 times slower than
+the velocity loop. 5/s before TIAGo: on its random circle ref22, where the run excites
+directions the reference's average hardly does, 2.3e-3 m after 5 s at 5/s, 1.1e-3 m at 10/s
+(7.0e-4 at 20/s); on the thesis robot 10/s is as good or better (ref00 at 28 N m 1.3e-4 m
+against 2.5e-4, case2 after 40 s 6.0e-8 m against 7.6e-7)."""
 GAMMA_FLOOR = 1e-3
-"""Gamma's floor, a share of its largest eigenvalue: it keeps Gamma positive definite in the
-directions the reference does not excite. A parameter error there decays at about
-ADAPTATION_BANDWIDTH lam / (lam + floor): on TIAGo (the torso's 180 N of gravity beside wrist
-inertias of 1e-4 kg m^2) the directions under this floor keep an error of about
-7.6 / VELOCITY_BANDWIDTH m on tiago-reach (2.5e-2 m after 5 s at 300/s; 1e-4: 2.1e-2, 1e-5:
-8.7e-3, 1e-6: 1.1e-3 m). A lower floor is not the default because of what it does at the
-limits: with 1e-6 the thesis robot's random reference ref00 at 28 N m (its elbow holds up to
-96 % of that) locks at the limit for 28.5 s (5.7 m; 2.5e-4 m with 1e-3, 3.8e-4 m with 1e-5)."""
+"""Gamma's floor: it keeps Gamma positive definite in the directions the reference does not
+excite, and bounds how fast the update may move where the run excites more than the reference
+did. It is a share of the largest eigenvalue of the information in relative parameters
+p_i / |p_nom,i| (:func:`gamma_floors`): a parameter's floor is GAMMA_FLOOR lam_rel / p_nom,i^2,
+and never above GAMMA_FLOOR lam_max, the floor of the absolute information (that alone, the
+rule before, floored every direction TIAGo's wrist inertias span, 47 of its 50: 2.5e-2 m left
+after 5 s on tiago-reach at 300/s and 5/s; relative, 8.8e-4 m). A parameter error under
+the floor decays at about ADAPTATION_BANDWIDTH lam / (lam + floor). A lower share is not the
+default because of what it does at the limits: an absolute floor of 1e-6 locks the thesis
+robot's random reference ref00 at 28 N m at the limit for 28.5 s (5.7 m; 2.5e-4 m with 1e-3)."""
 SOFT_START = 0.5
 """Soft start of the improved controller without known actuator limits, s: it bounds the torque
 peak (case1-z1: 601 N m against 2586 without it) and still meets the 2 s target."""
@@ -147,9 +153,10 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
 
     - K1 = VELOCITY_BANDWIDTH Mbar(q0): every mode of the velocity loop gets the same
       bandwidth, whatever its inertia (a turning wheel pair and an arm joint differ by 50x).
-    - Gamma = ADAPTATION_BANDWIDTH^-1 mean_k Y_k^T K1^-1 Y_k (+ a floor of GAMMA_FLOOR of its
-      largest eigenvalue): with eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e
-      decays at about ADAPTATION_BANDWIDTH along the reference. Y_k is the regressor at
+    - Gamma = ADAPTATION_BANDWIDTH^-1 (mean_k Y_k^T K1^-1 Y_k + diag(floors)): with
+      eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e decays at about
+      ADAPTATION_BANDWIDTH along the reference; the floors (:func:`gamma_floors`) are
+      GAMMA_FLOOR of the largest eigenvalue in parameters relative to the model's own. Y_k is the regressor at
       the states of the kinematic level run on the reference (q_dot = H eta_c, fixed-step
       RK4 over the span), with eta_r = eta_c and eta_r_dot its difference quotient.
     - ramp = SOFT_START without actuator limits, SOFT_START_LIMITED with them (the controller
@@ -214,6 +221,51 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
         Y = model.regressor(q, e, e, d, parameter_set)
         info = info + Y.T @ K1_inv @ Y
     info = 0.5 * (info + np.transpose(info)) / len(qs)
-    lam = np.linalg.eigvalsh(info)
-    Gamma = (info + max(GAMMA_FLOOR * lam[-1], 1e-9) * np.eye(info.shape[0])) / adaptation_bandwidth
+    floors = gamma_floors(info, model.parameter_vector(parameter_set), GAMMA_FLOOR)
+    Gamma = (info + np.diag(floors)) / adaptation_bandwidth
     return {"K1": K1, "Gamma": Gamma, "ramp": soft_start(saturation)}
+
+
+def gamma_floors(info, p_nominal, share: float = GAMMA_FLOOR) -> np.ndarray:
+    """The floor Gamma adds to each parameter's diagonal, in relative parameters.
+
+    With r_i = p_i / |p_nominal,i| the information is P info P (P = diag |p_nominal|), and an
+    error of every parameter by its own size weighs as much as any other. The floor is ``share``
+    of that matrix's largest eigenvalue lam_rel, in r: ``share lam_rel / p_nominal,i^2`` in p.
+    It is never more than the floor of the absolute information, ``share lam_max(info)``, which
+    is also the floor of a parameter whose nominal value is 0 (its relative error is undefined),
+    and never less than 1e-12 of that (Gamma stays invertible in double precision; 1e-9 when
+    nothing is excited).
+
+    Parameters
+    ----------
+    info : (n_p, n_p) array_like
+        The symmetric positive semi-definite information, mean_k Y_k^T K1^-1 Y_k.
+    p_nominal : (n_p,) array_like
+        The model's parameters in the same set (the scale of each parameter's error).
+    share : float
+        The floor's share of the largest eigenvalue (default GAMMA_FLOOR).
+
+    Returns
+    -------
+    (n_p,) ndarray
+        The floors, positive.
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not match, or a share that is not positive.
+    """
+    info = np.asarray(info, dtype=float)
+    p = np.abs(np.asarray(p_nominal, dtype=float)).ravel()
+    if info.ndim != 2 or info.shape != (p.size, p.size):
+        raise ValueError(f"info: expected a ({p.size}, {p.size}) matrix, got shape {info.shape}")
+    if not (np.isfinite(share) and share > 0):
+        raise ValueError(f"share: expected a positive number, got {share}")
+    ceiling = max(share * float(np.linalg.eigvalsh(info)[-1]), 1e-9)
+    floors = np.full(p.size, ceiling)
+    nz = p > 0
+    lam_rel = float(np.linalg.eigvalsh(info[np.ix_(nz, nz)] * np.outer(p[nz], p[nz]))[-1]) if nz.any() else 0.0
+    if lam_rel > 0:
+        floors[nz] = np.clip(share * lam_rel / p[nz] ** 2, 1e-12 * ceiling, ceiling)
+    return floors
