@@ -34,8 +34,8 @@ measured from the recorded (saturated) torques of each limited run, re-run outsi
 (the scenario's own [actuators] table: wheels 6 N m, torso 2000 N, arm 39 to 3 N m), with
 the variants ``defaults``, ``defaults-no-antiwindup``, ``rates-10000-20`` (the rule's two rates
 that TIAGo needed before Gamma's floor was set in relative parameters: velocity_bandwidth
-10,000/s, adaptation_bandwidth 20/s) and ``seed`` (the thesis's law on the five task rows,
-K1 = 10, Gamma = 10).
+10,000/s, adaptation_bandwidth 20/s) and ``seed`` (the thesis's law on the five task rows
+with the thesis set's gains: DLS k = 1.01, K = 2.6, K1 = 80, Gamma = 10).
 """
 
 from __future__ import annotations

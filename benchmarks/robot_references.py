@@ -230,9 +230,10 @@ def generate(robot: str = "tiago", n: int = 30, seed: int = 16) -> list[dict]:
 
 
 def scenario_toml(ref: dict, robot: str = "tiago", *, t_final: float = T_FINAL) -> str:
-    """A scenario file of the preset ``robot`` on ``ref``: the thesis's law on the end-effector
-    rows in [controller] (for comparison), the URDF's effort limits in [actuators], no
-    [improved] table.
+    """A scenario file of the preset ``robot`` on ``ref``: the thesis's law with the thesis set's
+    gains (case1-z1's: DLS k = 1.01, K = 2.6, K1 = 80, Gamma = 10; the robot's minimal
+    parameters) on its five rows in [controller] (for comparison), the URDF's effort limits in
+    [actuators], no [improved] table.
 
     Parameters
     ----------
@@ -255,7 +256,7 @@ def scenario_toml(ref: dict, robot: str = "tiago", *, t_final: float = T_FINAL) 
     lines += [f'{k} = "{r[k]}"' for k in ("x_dot", "y_dot", "ee_x", "ee_y", "ee_z")]
     lines += ["", "[initial]", f"q = [{', '.join(repr(float(v)) for v in ref['q0'])}]", "",
               "[controller]", 'kind = "backstepping_adaptive"', 'rows = ["x_dot", "y_dot", "x", "y", "z"]',
-              "K1 = 10.0", "Gamma = 10.0", "", "[sim]", f"t_final = {float(t_final)}", 'method = "ROS34PW2"',
+              'inverse = "dls"', "damping = 1.01", "K = 2.6", "K1 = 80.0", "Gamma = 10.0", "", "[sim]", f"t_final = {float(t_final)}", 'method = "ROS34PW2"',
               "rtol = 1e-6", "atol = 1e-9", "", "[actuators]",
               f"saturation = [{', '.join(repr(float(v)) for v in sat)}]", ""]
     return "\n".join(lines)
