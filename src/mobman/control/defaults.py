@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
@@ -156,9 +157,10 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     - Gamma = ADAPTATION_BANDWIDTH^-1 (mean_k Y_k^T K1^-1 Y_k + diag(floors)): with
       eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e decays at about
       ADAPTATION_BANDWIDTH along the reference; the floors (:func:`gamma_floors`) are
-      GAMMA_FLOOR of the largest eigenvalue in parameters relative to the model's own. Y_k is the regressor at
-      the states of the kinematic level run on the reference (q_dot = H eta_c, fixed-step
-      RK4 over the span), with eta_r = eta_c and eta_r_dot its difference quotient.
+      GAMMA_FLOOR of the largest eigenvalue in parameters relative to the model's own. Y_k is
+      the regressor at the states of the kinematic level run on the reference (q_dot = H
+      eta_c, fixed-step RK4 over the span), with eta_r = eta_c and eta_r_dot its difference
+      quotient.
     - ramp = SOFT_START without actuator limits, SOFT_START_LIMITED with them (the controller
       knows them and pauses its adaptation at them, :func:`mobman.control.adaptive.saturation_share`;
       the limits, not the ramp, then bound the torque).
@@ -226,7 +228,7 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     return {"K1": K1, "Gamma": Gamma, "ramp": soft_start(saturation)}
 
 
-def gamma_floors(info, p_nominal, share: float = GAMMA_FLOOR) -> np.ndarray:
+def gamma_floors(info: ArrayLike, p_nominal: ArrayLike, share: float = GAMMA_FLOOR) -> np.ndarray:
     """The floor Gamma adds to each parameter's diagonal, in relative parameters.
 
     With r_i = p_i / |p_nominal,i| the information is P info P (P = diag |p_nominal|), and an
