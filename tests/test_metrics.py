@@ -197,6 +197,29 @@ def test_plot_case_writes_all_figures(tmp_path):
     assert not list(tmp_path.glob(".*"))  # no temporary files left
 
 
+def test_plot_case_numbers_long_parameter_names_and_keeps_its_layout(tmp_path):
+    """A minimal set's names are combinations (TIAGo's: up to 80 characters, 50 of them): the
+    legend then says p1 .. p50, and matplotlib keeps its layout (no 'axes sizes collapsed'
+    warning, which 50 long names gave)."""
+    import warnings
+
+    r = case_result(t_final=3.0, dt=1.0 / 32, n_p=50)
+    r.metadata["parameter_names"] = [f"m_b - 24.4589437063*Izz_b + 0.1225467*m_{j} + 3.0329090*mx_{j}"
+                                     for j in range(50)]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        paths = plot_case(r, tmp_path)
+    assert not [w for w in caught if "collapsed" in str(w.message)]
+    _check_pngs(paths, tmp_path, CASE_FIGURES)
+    legend = plots._fig_p_hat(r).axes[0].get_legend()
+    assert [t.get_text() for t in legend.get_texts()] == [f"p{j + 1}" for j in range(50)]
+    # short names are kept
+    r8 = case_result(t_final=3.0, dt=1.0 / 32, n_p=8)
+    r8.metadata["parameter_names"] = [f"m_{j}" for j in range(8)]
+    short = plots._fig_p_hat(r8).axes[0].get_legend()
+    assert [t.get_text() for t in short.get_texts()] == [f"m_{j}" for j in range(8)]
+
+
 def test_plot_case_without_adaptation_or_references(tmp_path):
     r = case_result(t_final=3.0, dt=1.0 / 32, n_p=0)
     r.base_vel_d[:] = np.nan

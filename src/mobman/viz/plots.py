@@ -35,6 +35,8 @@ DPI = 120
 _SUPPORTED = ("png", "pdf", "svg")
 _ACTUAL = dict(color="C0", lw=1.6)
 _DESIRED = dict(color="C3", lw=1.4, ls="--")
+#: Longest parameter name drawn in a legend; longer ones make the legend p1, p2, ...
+_LABEL_MAX = 24
 
 
 # --------------------------------------------------------------------------------------
@@ -319,11 +321,16 @@ def _fig_p_hat(result: SimResult) -> Figure:
     n = p.shape[1]
     names = _names(result.metadata or {}, "parameter_names", [f"p{j + 1}" for j in range(n)])
     # plain text: parameter names such as "m_b" or "Ixx1" are not mathtext
-    fig = _fig_lines(result, p, [str(s).replace("$", "") for s in names], "Estimated parameters",
+    labels = [str(s).replace("$", "") for s in names]
+    numbered = any(len(s) > _LABEL_MAX for s in labels)
+    if numbered:   # a minimal set's combinations (TIAGo's run to 80 characters) would crowd out the axes
+        labels = [f"p{j + 1}" for j in range(n)]
+    fig = _fig_lines(result, p, labels, "Estimated parameters",
                      r"$\hat p$ [SI units]", empty="no parameter adaptation", zero_line=False)
     legend = fig.axes[0].get_legend()
     if legend is not None:
-        legend.set_title(r"$\hat p$")
+        legend.set_title(r"$\hat p$ (names: metadata.json parameter_names)" if numbered else r"$\hat p$",
+                         prop={"size": "small"} if numbered else None)
     return fig
 
 
