@@ -53,6 +53,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import references as refgen
 import robot_references as robot_refgen
 
+from mobman._io import atomic_write_text
 from mobman.scenarios import load_scenario
 from mobman.sweep import Axis, SweepSpec, load_table, run_sweep
 
@@ -87,11 +88,13 @@ def write_scenarios(out: Path, n: int, seed: int, robot: str = "thesis") -> list
     """The reference set as scenario files (with an [actuators] table) in ``out / "refs"``."""
     (out / "refs").mkdir(parents=True, exist_ok=True)
     listing = out / "refs" / "references.json"
-    if listing.is_file() and [r["name"] for r in json.loads(listing.read_text())] == [f"ref{i:02d}" for i in range(n)]:
-        refs = json.loads(listing.read_text())         # generated already (TIAGo's take a minute)
+    made = {"robot": robot, "seed": seed, "n": n}
+    old = json.loads(listing.read_text()) if listing.is_file() else None
+    if isinstance(old, dict) and {k: old.get(k) for k in made} == made:
+        refs = old["refs"]                             # generated already (TIAGo's take minutes)
     else:
         refs = refgen.generate(n, seed) if robot == "thesis" else robot_refgen.generate(robot, n, seed)
-        listing.write_text(json.dumps(refs, indent=1))
+        atomic_write_text(listing, json.dumps({**made, "refs": refs}, indent=1))
     paths = []
     for ref in refs:
         if robot == "thesis":
@@ -99,7 +102,7 @@ def write_scenarios(out: Path, n: int, seed: int, robot: str = "thesis") -> list
         else:
             text = robot_refgen.scenario_toml(ref, robot)
         p = out / "refs" / f"{ref['name']}.toml"
-        p.write_text(text)
+        atomic_write_text(p, text)          # both parts of a study write them (the same text)
         paths.append(p)
     return paths
 
@@ -138,7 +141,7 @@ def run(out: Path, paths: list[Path], part: tuple[int, int], variants: list[str]
                              overrides=ov)
             run_sweep(spec, folder, executor="serial", quiet=True, figures=False, table_format="csv")
             sat = {_limit_label(lim): time_at_limit(p, controller, ov, lim) for lim in limits[1:]}
-            (folder / "saturation.json").write_text(json.dumps(
+            atomic_write_text(folder / "saturation.json", json.dumps(   # its presence marks the run done
                 {lim: {"time_at_limit": v[0], "peak": v[1]} for lim, v in sat.items()}))
             print(f"{p.stem} {name} {time.perf_counter() - t0:.1f} s", flush=True)
 
@@ -150,7 +153,7 @@ def _stat(f, x: np.ndarray) -> float:
 
 def report(out: Path, robot: str = "thesis") -> str:
     """The summary tables (markdown) of every finished sweep under ``out``."""
-    refs = {r["name"]: r for r in json.loads((out / "refs" / "references.json").read_text())}
+    refs = {r["name"]: r for r in json.loads((out / "refs" / "references.json").read_text())["refs"]}
     rows = []
     for folder in sorted((out / "sweeps").glob("*/*")):
         if not (folder / "table.csv").is_file():

@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
+from mobman._io import atomic_write_text
+
 __all__ = ["KINDS", "generate", "random_reference", "scenario_toml"]
 
 KINDS = ("line", "arc", "circle", "figure8", "spline")
@@ -213,7 +215,7 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     for ref in generate(a.n, a.seed):
-        (out / f"{ref['name']}.toml").write_text(scenario_toml(ref))
+        atomic_write_text(out / f"{ref['name']}.toml", scenario_toml(ref))
         print(ref["name"], ref["kind"], ref["arm"], "speeds {:.3f} {:.3f}".format(*tuple(ref["max_speed"])),
               "theta1 [{:.2f}, {:.2f}]".format(*tuple(ref["theta1_range"])), "min|cos th1| {:.3f}".format(ref["min_abs_cos_theta1"]))
 

@@ -39,6 +39,8 @@ import sympy as sp
 
 import references as thesis_refs
 
+from mobman._io import atomic_write_text
+
 __all__ = ["BOX", "MARGIN", "RATE_SHARE", "generate", "random_reference", "scenario_toml", "solve_ik"]
 
 T_FINAL = thesis_refs.T_FINAL
@@ -272,7 +274,7 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     for ref in generate(a.robot, a.n, a.seed):
-        (out / f"{ref['name']}.toml").write_text(scenario_toml(ref, a.robot))
+        atomic_write_text(out / f"{ref['name']}.toml", scenario_toml(ref, a.robot))
         print(ref["name"], ref["kind"], "speeds {:.3f} {:.3f}".format(*ref["max_speed"]),
               f"joint margin {ref['joint_margin']:.3f} rate share {ref['rate_share']:.2f} draws {ref['draws']}")
 
