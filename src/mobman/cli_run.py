@@ -61,8 +61,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     t_final = float(scn.data.get("sim", {}).get("t_final", 1.0))
     with progress_bar(t_final, f"run {scn.name}", unit="s", quiet=args.quiet) as bar:
         result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats, progress=bar.to)
+    from mobman.verdict import describe_reason
+
     ee = metrics.get("ee_error") or {}
-    summary = {"status": result.status, "message": result.message, "ee_error_final": ee.get("final"),
+    verdict = metrics.get("verdict") or {}
+    summary = {"status": result.status, "verdict": verdict.get("result"),
+               "reasons": [describe_reason(r) for r in verdict.get("reasons", [])],
+               "message": result.message, "ee_error_final": ee.get("final"),
                "wall_time_s": round(result.wall_time, 3), "nfev": result.nfev, "out": out}
     if args.report:
         from mobman.viz.report import write_report
@@ -70,7 +75,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         summary["report"] = str(write_report(out, quiet=args.quiet))
     if not args.quiet:
         print(json.dumps(summary))
-    return 0 if result.success else 3
+    if not result.success:
+        return 3
+    return 3 if args.strict and verdict.get("result") != "tracking" else 0
 
 
 def add_run_commands(sub) -> None:
@@ -91,6 +98,9 @@ def add_run_commands(sub) -> None:
     run.add_argument("--pdf", action="store_true", help="also write PDF figures")
     run.add_argument("--report", action="store_true", help="also write the HTML report (report.html)")
     run.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")
+    run.add_argument("--strict", action="store_true",
+                     help="exit 3 unless the verdict is 'tracking' (the [verdict] table's ee_tol and after; "
+                          "e.g. --set verdict.ee_tol=0.002)")
     run.add_argument("--max-wall-time", type=float, metavar="SECONDS",
                      help="stop the integration after this wall time (status failed, exit 3; "
                           "the scenario's sim.max_wall_time otherwise, default no limit)")

@@ -72,8 +72,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         return 130
     wall = time.perf_counter() - t0
     status = table["status"].value_counts().to_dict()
+    from mobman.sweep.table import verdict_counts
+
     summary = {"runs": int(len(table)), "status": {str(k): int(v) for k, v in status.items()},
-               "wall_time_s": round(wall, 2), "table": f"{out}/table.{args.format}"}
+               "verdict": verdict_counts(table), "wall_time_s": round(wall, 2), "table": f"{out}/table.{args.format}"}
     from pathlib import Path
 
     metric = json.loads((Path(out) / "summary.json").read_text()).get("metric", args.metric)
@@ -96,7 +98,7 @@ def add_sweep_command(sub) -> None:
                     "for N random draws (--sample) at each point (the same draws at every point). Fields are "
                     "dotted scenario keys: controller.K1, sim.t_final, initial.q[2], disturbance.torque[0]; "
                     "robot.m2 is robot.overrides.m2 for a preset robot; FIELD*=DIST scales the scenario's value. "
-                    "Writes table.parquet (or .csv: a row per run with its inputs, status and metrics), "
+                    "Writes table.parquet (or .csv: a row per run with its inputs, status, verdict and metrics), "
                     "summary.json, timings.csv and figures into --out; run the same command again to resume an "
                     "interrupted sweep. Exit code 3 if any run did not succeed.")
     sw.add_argument("scenario", help="scenario name (see `mobman list`) or path to a scenario TOML file")

@@ -124,6 +124,10 @@ def resolve(spec: ItemSpec, runs_dir: Path | None, *, common: dict[str, Any] | N
         result = SimResult.load(path)
         mfile = path / "metrics.json"
         metrics = json.loads(mfile.read_text()) if mfile.is_file() else compute_metrics(result)
+        if not isinstance(metrics.get("verdict"), dict):   # a run folder written before verdicts
+            from mobman.verdict import verdict_of
+
+            metrics["verdict"] = verdict_of(result).to_dict()
         return Item(label, result, metrics, f"run folder {path}", path, spec.note)
     from mobman.runner import run_scenario
     from mobman.scenarios import load_scenario
@@ -156,10 +160,21 @@ def _get(d: dict | None, *keys: str) -> Any:
     return d
 
 
+def _reason_kinds(reasons: Any) -> str:
+    """``"lost; chattering (right wheel)"``: a verdict's reasons by kind (and what they concern)."""
+    out = []
+    for r in reasons or []:
+        if isinstance(r, dict):
+            out.append(str(r.get("kind")) + (f" ({r['name']})" if r.get("name") else ""))
+    return "; ".join(dict.fromkeys(out))
+
+
 COLUMNS: list[tuple[str, Callable[[Item], Any]]] = [
     ("run", lambda it: it.label),
     ("controller", lambda it: _get(it.result.metadata, "controller", "kind")),
     ("status", lambda it: it.result.status),
+    ("verdict", lambda it: _get(it.metrics, "verdict", "result")),
+    ("verdict reasons", lambda it: _reason_kinds(_get(it.metrics, "verdict", "reasons"))),
     ("EE err max after 2 s [m]", lambda it: _get(it.metrics, "ee_error", "max_after", "2")),
     ("EE err max after 5 s [m]", lambda it: _get(it.metrics, "ee_error", "max_after", "5")),
     ("EE err final [m]", lambda it: _get(it.metrics, "ee_error", "final")),
@@ -343,7 +358,10 @@ def compare(items: Sequence[Item], out_dir: str | Path, *, formats: Sequence[str
     md.append(rows_to_markdown([header[j] for j in keep], [[r[j] for j in keep] for r in rows]))
     md.append("\nSources:\n")
     md += [f"- {it.label}: {it.source}" + (f" ({it.note})" if it.note else "") for it in items]
-    md.append("\nErrors are Euclidean norms; `max after T` is the largest error over t >= T; eta errors are in "
+    md.append("\nThe verdict is mobman.verdict's (tracking: completed, EE error after `after` within `ee_tol`, "
+              "inside the joint ranges, no chattering at a limit, within the velocity and effort limits; "
+              "see the user guide, 'Verdicts'); its figures are in comparison.json.\n")
+    md.append("Errors are Euclidean norms; `max after T` is the largest error over t >= T; eta errors are in "
               "rad/s (wheel and joint rates); TV is the total variation of the torques; wall times are in "
               "comparison.csv.\n")
     paths = {"markdown": out / "comparison.md", "csv": out / "comparison.csv", "json": out / "comparison.json"}

@@ -195,6 +195,8 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
           time reached), ``"n_samples"``.
         - ``"slip"`` (a plant that records wheel slip, :mod:`mobman.plants.mujoco`; absent
           otherwise): see :func:`slip_metrics`.
+        - ``"verdict"``: ``{"result", "ee_tol", "after", "reasons", "checked"}``, the run's
+          verdict with the scenario's [verdict] settings (:func:`mobman.verdict.verdict_of`).
 
         Non-finite numbers are reported as ``None``.
     """
@@ -217,6 +219,9 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     }
     if "slip" in result.extras:
         metrics["slip"] = slip_metrics(result)
+    from mobman.verdict import verdict_of
+
+    metrics["verdict"] = verdict_of(result).to_dict()
     return metrics
 
 

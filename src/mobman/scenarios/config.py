@@ -31,12 +31,13 @@ from mobman.scenarios import schema as S
 from mobman.scenarios.schema import Table, option as _opt, required as _required
 from mobman.scenarios.values import (_ADAPTATION, _EXPR, _GAIN, _KGAIN, _NONNEG, _POS, _PSET, _REAL, Expression,
                                      Gain)
+from mobman.scenarios.verdict_table import VerdictConfig
 from mobman.scenarios.world import ActuatorsConfig, DisturbanceConfig, NoiseConfig, PlantConfig
 
 __all__ = ["ScenarioConfig", "RobotConfig", "ModelConfig", "ReferenceConfig", "InitialConfig",
            "SimOptions", "SimConfig", "BacksteppingAdaptiveConfig", "BacksteppingKnownConfig",
            "ComputedTorqueConfig", "ZetaAdaptiveConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
-           "ActuatorsConfig", "PlantConfig", "CONTROLLER_KINDS"]
+           "ActuatorsConfig", "PlantConfig", "VerdictConfig", "CONTROLLER_KINDS"]
 
 
 # ------------------------------------------------------------------------ robot, model, reference, initial
@@ -455,6 +456,8 @@ class ScenarioConfig(Table):
         ``--controller improved``.
     plant : PlantConfig, optional
         The plant (default: the ideal plant).
+    verdict : VerdictConfig, optional
+        The verdict's thresholds (default :mod:`mobman.verdict`'s).
 
     Raises
     ------
@@ -476,6 +479,7 @@ class ScenarioConfig(Table):
     actuators: ActuatorsConfig | None = _opt(ActuatorsConfig.as_field())
     improved: ImprovedConfig | None = _opt(ImprovedConfig.as_field())
     plant: PlantConfig | None = _opt(PlantConfig.as_field())
+    verdict: VerdictConfig | None = _opt(VerdictConfig.as_field())
 
     @property
     def has_improved(self) -> bool:

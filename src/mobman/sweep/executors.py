@@ -71,6 +71,8 @@ def run_task(task: Mapping[str, Any]) -> dict:
         timing = {k: metrics.pop(k, None) for k in TIMING_KEYS}
         status, message = metrics.pop("status", result.status), metrics.pop("message", result.message)
         _flatten("", metrics, flat)
+        if "verdict" in metrics:   # the reasons as one JSON column, "[]" for none
+            flat["verdict.reasons"] = json.dumps(metrics["verdict"].get("reasons", []), default=str)
         flat["backend"] = result.metadata.get("backend", "")
         row.update(status=status, message=message, metrics=flat, timing=timing)
     except Exception as exc:  # a failing run is a row, never a crash of the sweep

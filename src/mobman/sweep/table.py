@@ -13,7 +13,7 @@ from mobman._io import atomic_write_bytes, atomic_write_text
 from mobman.sweep.executors import TIMING_KEYS
 from mobman.sweep.spec import SweepSpec, iter_fields
 
-__all__ = ["DEFAULT_METRIC", "SUMMARY_METRICS", "build_table", "build_timings", "write_table", "load_table",
+__all__ = ["DEFAULT_METRIC", "SUMMARY_METRICS", "VERDICT_COLUMN", "verdict_counts", "build_table", "build_timings", "write_table", "load_table",
            "summarize", "pick_metric"]
 
 #: Metric shown in the summary, the heat map and the command's printout by default.
@@ -21,6 +21,8 @@ DEFAULT_METRIC = "ee_error.max_after.5"
 #: Metrics whose distributions are drawn (those present in the table).
 SUMMARY_METRICS = ("ee_error.max_after.2", "ee_error.max_after.5", "ee_error.final", "ee_error.rms",
                    "base_velocity_error.max_after.5", "eta_error.final", "zeta_error.final", "torque.peak")
+#: The column of each run's verdict (:func:`mobman.verdict.verdict_of`'s result).
+VERDICT_COLUMN = "verdict.result"
 log = logging.getLogger("mobman.sweep")
 
 _FALLBACK_METRICS = ("ee_error.final", "zeta_error.final", "eta_error.final")
@@ -28,7 +30,8 @@ _FALLBACK_METRICS = ("ee_error.final", "zeta_error.final", "eta_error.final")
 
 def build_table(spec: SweepSpec, tasks: list[dict], rows: Mapping[int, dict]):
     """The table: a row per task with run, grid_index, sample, the inputs, status, message and
-    the flattened metrics (numeric metric columns as floats, NaN where a run has none).
+    the flattened metrics (numeric metric columns as floats, NaN where a run has none), the
+    verdict's result (``verdict.result``) first; ``verdict.reasons`` is the reasons' JSON.
 
     Parameters
     ----------
@@ -54,6 +57,8 @@ def build_table(spec: SweepSpec, tasks: list[dict], rows: Mapping[int, dict]):
             if k not in seen:
                 seen.add(k)
                 metric_cols.append(k)
+    if VERDICT_COLUMN in metric_cols:   # the verdict first, beside the status
+        metric_cols.insert(0, metric_cols.pop(metric_cols.index(VERDICT_COLUMN)))
     for t in tasks:
         row = rows[t["run"]]
         rec = {"run": t["run"], "grid_index": t["grid_index"], "sample": t["sample"]}
@@ -146,9 +151,27 @@ def _quantiles(x: np.ndarray) -> dict:
             "p95": float(q[5]), "max": float(q[6])}
 
 
+def verdict_counts(df) -> dict[str, int]:
+    """How many runs earned each verdict (the ``verdict.result`` column; "none" where a run has none).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A sweep's table.
+
+    Returns
+    -------
+    dict of str to int
+    """
+    if VERDICT_COLUMN not in df.columns:
+        return {"none": int(len(df))} if len(df) else {}
+    col = df[VERDICT_COLUMN].map(lambda v: v if isinstance(v, str) and v else "none")
+    return {str(k): int(v) for k, v in col.value_counts().items()}
+
+
 def summarize(df, spec: SweepSpec, metric: str) -> dict:
-    """``summary.json``: status counts and quantiles of ``metric`` and :data:`SUMMARY_METRICS`
-    over the successful runs.
+    """``summary.json``: status and verdict counts (``verdict.result``, "none" for a run
+    without one) and quantiles of ``metric`` and :data:`SUMMARY_METRICS` over the successful runs.
 
     Returns
     -------
@@ -156,8 +179,8 @@ def summarize(df, spec: SweepSpec, metric: str) -> dict:
     """
     status = df["status"].value_counts().to_dict()
     out: dict[str, Any] = {"scenario": spec.scenario, "controller": spec.controller, "n_runs": int(len(df)),
-                           "status": {str(k): int(v) for k, v in status.items()}, "metric": metric,
-                           "metrics": {}}
+                           "status": {str(k): int(v) for k, v in status.items()},
+                           "verdict": verdict_counts(df), "metric": metric, "metrics": {}}
     ok = df[df["status"] == "success"]
     for col in dict.fromkeys([metric, *SUMMARY_METRICS]):
         if col in df.columns and df[col].dtype.kind == "f":

@@ -280,6 +280,20 @@ def _summary_rows(label: str, s: dict | None, unit: str, times: list[str]) -> li
     return [[label, unit, _num(s.get("final")), _num(s.get("rms"))] + [_num(ma.get(t)) for t in times]]
 
 
+def _verdict_line(verdict: Any) -> str:
+    """The verdict in one paragraph: the result in bold, its tolerance and window, its reasons."""
+    if not isinstance(verdict, dict):
+        return ""
+    from mobman.verdict import describe_reason
+
+    cls = "" if verdict.get("result") == "tracking" else ' class="note"'
+    reasons = "".join(f"<li>{_e(describe_reason(r))}</li>" for r in verdict.get("reasons") or []
+                      if isinstance(r, dict))
+    return (f"<p{cls}>Verdict: <b>{_e(verdict.get('result'))}</b> (EE error within {_num(verdict.get('ee_tol'))} m "
+            f"after {_num(verdict.get('after'))} s, inside the robot's limits)"
+            + (f"</p><ul>{reasons}</ul>" if reasons else "</p>"))
+
+
 def _metrics_section(metrics: dict) -> str:
     keys = [("ee_error", "end-effector error |p_EE - p_EE,d|", "m"),
             ("base_velocity_error", "base velocity error", "m/s"),
@@ -296,7 +310,7 @@ def _metrics_section(metrics: dict) -> str:
         if metrics.get(k) is not None:
             rows += _summary_rows(label, metrics.get(k), unit, times)
     header = ["error", "unit", "final", "RMS"] + [f"max after {t} s" for t in times]
-    parts = ["<h2 id=\"metrics\">Metrics</h2>", '<div class="cols"><div>',
+    parts = ["<h2 id=\"metrics\">Metrics</h2>", _verdict_line(metrics.get("verdict")), '<div class="cols"><div>',
              _table(header, rows, numeric=range(2, len(header))), "</div><div>"]
     tq = metrics.get("torque") or {}
     other = [("torque peak [N m]", _num(tq.get("peak"))),
@@ -414,6 +428,10 @@ def write_report(folder: str | Path, *, output: str | Path | None = None, animat
     result = SimResult.load(folder)
     mfile = folder / "metrics.json"
     metrics = json.loads(mfile.read_text()) if mfile.is_file() else compute_metrics(result)
+    if not isinstance(metrics.get("verdict"), dict):   # a run folder written before verdicts
+        from mobman.verdict import verdict_of
+
+        metrics["verdict"] = verdict_of(result).to_dict()
     files = _figure_files(folder)
     if not files:
         from mobman.viz.plots import plot_result
