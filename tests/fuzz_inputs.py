@@ -256,6 +256,11 @@ class _Gen:
         mj["plant"] = {"engine": "mujoco", "friction": 0.8, "timestep": 0.001, "noslip_iterations": 2,
                        "caster_clearance": 1e-4, "wheel_inertia": 0.4}
         self.bases["case1+mj"] = mj
+        # a [verdict] table with every field (issue 23)
+        vd = copy.deepcopy(self.bases["case1"])
+        vd["verdict"] = {"ee_tol": 0.002, "after": 0.02, "zeta_tol": 0.01, "chatter_rate": 5.0,
+                         "saturation_band": 0.01, "range_tol": 1e-3, "limit_tol": 0.02}
+        self.bases["case1+verdict"] = vd
 
     # -- helpers
     def scn(self, base: str, *, improved: bool = False) -> dict:
@@ -326,6 +331,8 @@ _KINDS = {
     "disturbance.torque": "expr_list", "disturbance.torque[]": "expr",
     "noise.q_std": "nonneg", "noise.eta_std": "nonneg", "noise.bandwidth": "pos", "noise.seed": "seed",
     "actuators.saturation": "pos",
+    "verdict.ee_tol": "pos", "verdict.zeta_tol": "pos", "verdict.chatter_rate": "pos", "verdict.after": "nonneg",
+    "verdict.saturation_band": "nonneg", "verdict.range_tol": "nonneg", "verdict.limit_tol": "nonneg",
     "sim.control_rate": "pos", "sim.delay": "nonneg",
     "plant.engine": "enum", "plant.friction": "nonneg", "plant.timestep": "pos", "plant.noslip_iterations": "seed",
     "plant.caster_clearance": "nonneg", "plant.wheel_inertia": "pos",
@@ -391,7 +398,7 @@ def _kind(path: str) -> str | None:
 def _types(g: _Gen) -> None:
     tables = {"robot": ["case1", "mbc"], "model": ["case3"], "reference": ["case1", "mbc"], "initial": ["case2"],
               "controller": ["case1", "mbc"], "sim": ["case1-z1", "case3"], "improved": ["case1", "robust"],
-              "noise": ["robust"], "disturbance": ["robust"], "actuators": ["case1+act"]}
+              "noise": ["robust"], "disturbance": ["robust"], "actuators": ["case1+act"], "verdict": ["case1+verdict"]}
     repl = [("int", 5), ("str", "x"), ("array", [1]), ("bool", True), ("float", 1.5), ("datetime", _DT),
             ("empty string", ""), ("text", "text")]
     for table, bases in tables.items():
@@ -402,7 +409,7 @@ def _types(g: _Gen) -> None:
         base = bases[0]
         # an empty [improved] table is a valid one: every gain from the robot (issue 15)
         empty_expect = {"model": "run", "noise": "either", "disturbance": "either", "actuators": "either",
-                        "improved": "run"}
+                        "improved": "run", "verdict": "run"}
         g.mutate("types", base, table, {}, empty_expect.get(table, "error"), desc=f"{base}: {table} = {{}}",
                  controller="improved" if table == "improved" else "seed",
                  names=("kind", "controller") if table == "controller" else ("q", "initial") if table == "initial"
@@ -415,7 +422,7 @@ def _types(g: _Gen) -> None:
              ("list", [float(i) for i in range(1, 14)]), ("nested list", [[1.0], [2.0, 3.0]]),
              ("datetime", _DT), ("empty string", "")]
     cands = []
-    for base in ("case1", "case1-z1", "case2", "case3", "mbc", "robust", "case1+act"):
+    for base in ("case1", "case1-z1", "case2", "case3", "mbc", "robust", "case1+act", "case1+verdict"):
         for path in _leaves(g.bases[base]):
             kind = _kind(path)
             if kind is None or path.startswith("robot.overrides.") and base != "robust":
@@ -463,6 +470,7 @@ def _keys(g: _Gen) -> None:
         "reference": ("case1", ["ee_w", "z", "x_ddot"]), "robot.overrides": ("robust", ["mass", "M1"]),
         "robot.spec": ("case1+spec", ["weight"]), "robot.spec.base": ("case1+spec", ["radius"]),
         "robot.spec.links[0]": ("case1+spec", ["length"]), "improved.nominal": ("robust", ["mass"]),
+        "verdict": ("case1+verdict", ["tol", "EE_tol"]),
     }
     for table, (base, keys) in per_table.items():
         for key in keys + odd[: 3 if table.count(".") else 6]:
@@ -621,7 +629,8 @@ def _shapes(g: _Gen) -> None:
 # ------------------------------------------------------------------ family: values
 def _values(g: _Gen) -> None:
     cands = []
-    for base in ("case1", "case1-z1", "case2", "case3", "mbc", "robust", "case1+act", "case1+sampled", "case1+mj"):
+    for base in ("case1", "case1-z1", "case2", "case3", "mbc", "robust", "case1+act", "case1+sampled", "case1+mj",
+                 "case1+verdict"):
         if base == "case1+mj" and importlib.util.find_spec("mujoco") is None:
             continue
         for path in _leaves(g.bases[base]):
