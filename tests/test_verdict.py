@@ -386,3 +386,10 @@ def test_sweep_table_verdict_column():
 
     df = pd.DataFrame({"status": ["success", "success", "error"], VERDICT_COLUMN: ["tracking", "lost", None]})
     assert verdict_counts(df) == {"tracking": 1, "lost": 1, "none": 1}
+
+
+def test_run_without_samples_failed():
+    r = run(status="failed", message="singular matrix at t = 0 s")
+    empty = dataclasses.replace(r, **{k: getattr(r, k)[:0] for k in ("t", "q", "eta", "tau", "ee", "ee_d")})
+    v = verdict_of(empty)
+    assert v.result == "failed" and kinds(v) == ["failed"]

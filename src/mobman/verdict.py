@@ -391,7 +391,8 @@ def verdict_of(result: SimResult, *, ee_tol: float | None = None, after: float |
     if lost is not None:
         reasons.append(lost)
     robot = _robot(result)
-    tau = np.asarray(result.tau, dtype=float).reshape(t.size, -1)
+    tau = np.asarray(result.tau, dtype=float)
+    tau = tau[:, None] if tau.ndim == 1 else tau
     n = tau.shape[1]
     names = _actuator_names(robot, n)
     effort = robot.effort_limits() if robot is not None else np.full(n, np.inf)
