@@ -6,6 +6,12 @@ V3 = 1/2 eta_e^T Mbar eta_e + 1/2 e_p^T Gamma e_p (e_p = p_hat - p) this gives
 V3_dot = -eta_e^T K1 eta_e (the thesis's tables print Gamma = -10 I and Eq. 3.37 an
 inequality; ERRATA C1, C2).
 
+Normalised adaptation (an option, off by default; the improved controller's defaults set it):
+the update is scaled by :func:`normalised_share`, which bounds the estimates' fastest rate by
+1 / horizon, so that a sampled loop's update moves no direction by more than T / horizon of
+its error per sample, and a continuous loop is not stiff where the state excites the
+estimates far more than Gamma was designed for.
+
 Anti-windup (an option, off by default): a controller that knows its actuators' limits scales
 the update by the share :func:`saturation_share` the actuators leave: the law above while every
 commanded actuator torque stays below (1 - band) of its limit, no adaptation at the limit,
@@ -28,7 +34,7 @@ from mobman.reference import RefSample
 from mobman.status import SINGULAR, error_of
 
 __all__ = ["ADAPTATIONS", "AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
-           "composite_rate", "composite_sizes", "known_torque", "saturation_share"]
+           "composite_rate", "composite_sizes", "known_torque", "normalised_share", "saturation_share"]
 
 ADAPTATIONS = ("gradient", "composite")
 """Update laws of :class:`AdaptiveController`: the tracking-error gradient (Eq. 3.34) or composite."""
@@ -123,6 +129,61 @@ def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: 
         for j in range(n_p):
             if (p_hat[j] >= hi[j] and p_hat_dot[j] > 0.0) or (p_hat[j] <= lo[j] and p_hat_dot[j] < 0.0):
                 p_hat_dot[j] = 0.0
+
+
+@jit
+def normalised_share(Y: np.ndarray, Gamma_inv: np.ndarray, diagonal: bool, K1_inv: np.ndarray, horizon: float,
+                     work: np.ndarray) -> float:
+    """The share s = 1 / (1 + horizon rho) of the update that keeps the adaptation slower than
+    1 / horizon (normalised adaptation, for a sampled or non-stiff loop).
+
+    With eta_e ~ K1^-1 Y p_tilde (the velocity loop settled), the parameter error moves as
+    p_tilde_dot = -Gamma^-1 Y^T K1^-1 Y p_tilde: its fastest local rate is the largest
+    eigenvalue of K1^-1 Y Gamma^-1 Y^T, at most rho = trace(K1^-1 Y Gamma^-1 Y^T). Scaling
+    p_hat_dot by s bounds that rate by 1 / horizon wherever the state excites the estimates
+    more than Gamma was designed for, and leaves the law as it is (s -> 1) where it does not.
+    Sampled every T, the update p_hat += T p_hat_dot then moves no direction by more than
+    T / horizon of its error per sample (docs/theory.md, "Sampled-data design").
+
+    Parameters
+    ----------
+    Y : (n_eta, n_p) ndarray
+    Gamma_inv : (n_p, n_p) ndarray
+    diagonal : bool
+        Gamma_inv is diagonal.
+    K1_inv : (n_eta, n_eta) ndarray
+        The inverse of the velocity gain, symmetric positive definite.
+    horizon : float
+        s; 0 turns the normalisation off (s = 1).
+    work : (>= n_p,) ndarray
+        Scratch space.
+
+    Returns
+    -------
+    float
+        s in (0, 1].
+    """
+    if horizon <= 0.0:
+        return 1.0
+    ne, n_p = Y.shape
+    w = work[0:n_p]
+    rho = 0.0
+    for a in range(ne):
+        if diagonal:
+            for k in range(n_p):
+                w[k] = Y[a, k] * Gamma_inv[k, k]
+        else:
+            for k in range(n_p):
+                acc = 0.0
+                for j in range(n_p):
+                    acc += Y[a, j] * Gamma_inv[j, k]
+                w[k] = acc
+        for b in range(ne):
+            acc = 0.0
+            for k in range(n_p):
+                acc += w[k] * Y[b, k]
+            rho += K1_inv[b, a] * acc
+    return 1.0 / (1.0 + horizon * max(rho, 0.0))
 
 
 @jit
@@ -330,6 +391,9 @@ class AdaptiveController:
         rate of p_hat only). None (default): no limits known, Eq. 3.34 as it is.
     windup_band : float
         The share of a limit over which the update fades out, in (0, 1].
+    adaptation_horizon : float
+        s >= 0: the update is scaled by :func:`normalised_share`, which keeps the estimates'
+        fastest rate under 1 / adaptation_horizon (gradient adaptation only); 0 (default): off.
 
     Notes
     -----
@@ -341,7 +405,7 @@ class AdaptiveController:
                  e_modification: bool = defaults.E_MODIFICATION, dead_zone: float = defaults.DEAD_ZONE, bounds=None,
                  adaptation: str = defaults.ADAPTATION, composite_gain: float = defaults.COMPOSITE_GAIN,
                  filter_bandwidth: float = defaults.FILTER_BANDWIDTH, torque_limits=None,
-                 windup_band: float = defaults.WINDUP_BAND) -> None:
+                 windup_band: float = defaults.WINDUP_BAND, adaptation_horizon: float = 0.0) -> None:
         self.model = model
         self.kinematic = kinematic
         self.parameter_set = parameter_set
@@ -388,6 +452,13 @@ class AdaptiveController:
         if not (isinstance(windup_band, (int, float)) and 0 < windup_band <= 1):
             raise ValueError(f"controller.windup_band: expected a number in (0, 1], got {windup_band!r}")
         self.windup_band = float(windup_band)
+        if not (isinstance(adaptation_horizon, (int, float)) and np.isfinite(adaptation_horizon)
+                and adaptation_horizon >= 0):
+            raise ValueError(f"controller.adaptation_horizon: expected a non-negative number, got {adaptation_horizon!r}")
+        if adaptation_horizon > 0 and adaptation == "composite":
+            raise ValueError("controller.adaptation_horizon: normalises the gradient update only, not 'composite'")
+        self.adaptation_horizon = float(adaptation_horizon)
+        self._K1_inv = np.linalg.inv(self.K1)
         self.torque_limits = None
         if torque_limits is not None:
             lim = np.asarray(torque_limits, dtype=float)
@@ -421,6 +492,7 @@ class AdaptiveController:
                 "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD",
                 **({"torque_limits": self.torque_limits.tolist(), "windup_band": self.windup_band}
                    if self.torque_limits is not None else {}),
+                **({"adaptation_horizon": self.adaptation_horizon} if self.adaptation_horizon > 0 else {}),
                 **({"adaptation": "composite", "composite_gain": self.composite_gain,
                     "filter_bandwidth": self.filter_bandwidth, "state": "[p_hat, tau_f, W_z, Q]"}
                    if self.adaptation == "composite" else {})}
@@ -446,6 +518,7 @@ class AdaptiveController:
                 "bounded": np.array([float(self.bounds is not None)]), "lo": lo, "hi": hi,
                 "tmax": np.full(self.model.n_eta, np.inf) if self.torque_limits is None else self.torque_limits,
                 "wband": np.array([0.0 if self.torque_limits is None else self.windup_band]),
+                "K1i": self._K1_inv, "nh": np.array([self.adaptation_horizon]),
                 **({"kappa": np.array([self.composite_gain]), "lam": np.array([self.filter_bandwidth])}
                    if self.adaptation == "composite" else {})}
 
@@ -470,6 +543,9 @@ class AdaptiveController:
             adaptation_rate(Y, e, z, self._Gamma_inv, self._diagonal, self.dead_zone, self.sigma, self.e_modification,
                             self._p0,
                             self.bounds is not None, lo, hi, np.zeros_like(z), z_dot)
+            if self.adaptation_horizon > 0:
+                z_dot *= normalised_share(Y, self._Gamma_inv, self._diagonal, self._K1_inv, self.adaptation_horizon,
+                                          np.zeros(z.size))
         if self.adapt and self.torque_limits is not None:
             n = e.size
             f = saturation_share(np.ascontiguousarray(self.model.reduced_input_map(q), dtype=float), tau_bar,

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
-           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START",
+           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
            "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -118,6 +118,20 @@ after 5 s on tiago-reach at 300/s and 5/s; relative, 8.8e-4 m). A parameter erro
 the floor decays at about ADAPTATION_BANDWIDTH lam / (lam + floor). A lower share is not the
 default because of what it does at the limits: an absolute floor of 1e-6 locks the thesis
 robot's random reference ref00 at 28 N m at the limit for 28.5 s (5.7 m; 2.5e-4 m with 1e-3)."""
+SAMPLED_SHARE = 0.5
+"""Sampled-data design: the velocity loop's bandwidth is at most SAMPLED_SHARE / T (T the control
+period). Held over a period, tau = -K1 e moves the velocity error by e_k+1 = (I - T Mbar^-1 K1) e_k:
+0.5 leaves a margin of 4x to the loop's limit of 2 (and 2x to deadbeat) for a Mbar that is off by
+its unknown parameters or changes along the run (docs/theory.md, "Sampled-data design")."""
+HORIZON_SAMPLES = 4.0
+"""Sampled-data design: the adaptation's horizon in control periods (adaptation_horizon =
+HORIZON_SAMPLES T): the normalised update (:func:`mobman.control.adaptive.normalised_share`)
+moves no direction of the estimates by more than 1 / HORIZON_SAMPLES of its error per sample."""
+HORIZON_CONTINUOUS = 1.0
+"""Continuous time: the adaptation's horizon in units of the velocity loop's time constant
+(adaptation_horizon = HORIZON_CONTINUOUS / velocity bandwidth): the estimates never move faster
+than the velocity loop settles, so the closed loop is not stiff where a run excites them far
+more than the reference did (docs/theory.md)."""
 SOFT_START = 0.5
 """Soft start of the improved controller without known actuator limits, s: it bounds the torque
 peak (case1-z1: 601 N m against 2586 without it) and still meets the 2 s target."""
@@ -147,12 +161,16 @@ def soft_start(saturation=None) -> float:
 
 def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
                    saturation=None, n_samples: int = 121, velocity_bandwidth: float = VELOCITY_BANDWIDTH,
-                   adaptation_bandwidth: float = ADAPTATION_BANDWIDTH) -> dict:
-    """K1, Gamma and the soft start of the improved controller, from the robot and the reference.
+                   adaptation_bandwidth: float = ADAPTATION_BANDWIDTH, control_rate: float | None = None) -> dict:
+    """K1, Gamma, the adaptation's horizon and the soft start of the improved controller, from the
+    robot, the reference and the control period.
 
     The rule (docs/theory.md, "Default gains"):
 
-    - K1 = VELOCITY_BANDWIDTH Mbar(q0): every mode of the velocity loop gets the same
+    - The velocity bandwidth w_v = VELOCITY_BANDWIDTH, and sampled every T = 1 / control_rate at
+      most SAMPLED_SHARE / T; the adaptation's w_a = ADAPTATION_BANDWIDTH scaled with it (the
+      adaptation stays 30 times slower than the velocity loop).
+    - K1 = w_v Mbar(q0): every mode of the velocity loop gets the same
       bandwidth, whatever its inertia (a turning wheel pair and an arm joint differ by 50x).
     - Gamma = ADAPTATION_BANDWIDTH^-1 (mean_k Y_k^T K1^-1 Y_k + diag(floors)): with
       eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e decays at about
@@ -161,6 +179,9 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
       the regressor at the states of the kinematic level run on the reference (q_dot = H
       eta_c, fixed-step RK4 over the span), with eta_r = eta_c and eta_r_dot its difference
       quotient.
+    - adaptation_horizon = HORIZON_SAMPLES T sampled, HORIZON_CONTINUOUS / w_v in continuous
+      time: the normalised update (:func:`mobman.control.adaptive.normalised_share`) keeps the
+      estimates' fastest rate under 1 / horizon.
     - ramp = SOFT_START without actuator limits, SOFT_START_LIMITED with them (the controller
       knows them and pauses its adaptation at them, :func:`mobman.control.adaptive.saturation_share`;
       the limits, not the ramp, then bound the torque).
@@ -179,21 +200,36 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     n_samples : int
         Regressor samples along the reference.
     velocity_bandwidth, adaptation_bandwidth : float
-        The rule's two rates, 1/s (positive; defaults VELOCITY_BANDWIDTH, ADAPTATION_BANDWIDTH).
+        The rule's two rates in continuous time, 1/s (positive; defaults VELOCITY_BANDWIDTH,
+        ADAPTATION_BANDWIDTH).
+    control_rate : float, optional
+        Hz: the controller runs sampled every 1 / control_rate s (None: continuous time).
 
     Returns
     -------
     dict
-        ``K1`` ((n_eta, n_eta) ndarray), ``Gamma`` ((n_p, n_p) ndarray), ``ramp`` (float).
+        ``K1`` ((n_eta, n_eta) ndarray), ``Gamma`` ((n_p, n_p) ndarray), ``adaptation_horizon``
+        (float, s), ``ramp`` (float), ``velocity_bandwidth`` and ``adaptation_bandwidth`` (the
+        rates used, 1/s).
     """
     q0 = np.asarray(q0, dtype=float)
     if q0.shape != (model.nq,):
         raise ValueError(f"q0: expected {model.nq} numbers, got {q0.size}")
     if not (np.isfinite(t_final) and t_final >= 0):
         raise ValueError(f"t_final: expected a non-negative number, got {t_final}")
-    for name, val in (("velocity_bandwidth", velocity_bandwidth), ("adaptation_bandwidth", adaptation_bandwidth)):
+    for name, val in (("velocity_bandwidth", velocity_bandwidth), ("adaptation_bandwidth", adaptation_bandwidth),
+                      ("control_rate", 1.0 if control_rate is None else control_rate)):
         if not (np.isfinite(val) and val > 0):
             raise ValueError(f"{name}: expected a positive number, got {val}")
+    if control_rate is not None:
+        period = 1.0 / float(control_rate)
+        w_v = min(float(velocity_bandwidth), SAMPLED_SHARE / period)
+        horizon = HORIZON_SAMPLES * period
+    else:
+        w_v = float(velocity_bandwidth)
+        horizon = HORIZON_CONTINUOUS / w_v
+    adaptation_bandwidth = float(adaptation_bandwidth) * w_v / float(velocity_bandwidth)
+    velocity_bandwidth = w_v
     n = model.n_eta
     Mb0 = model.reduced_dynamics(q0, np.zeros(n))[0]
     K1 = velocity_bandwidth * 0.5 * (Mb0 + Mb0.T)
@@ -225,7 +261,8 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     info = 0.5 * (info + np.transpose(info)) / len(qs)
     floors = gamma_floors(info, model.parameter_vector(parameter_set), GAMMA_FLOOR)
     Gamma = (info + np.diag(floors)) / adaptation_bandwidth
-    return {"K1": K1, "Gamma": Gamma, "ramp": soft_start(saturation)}
+    return {"K1": K1, "Gamma": Gamma, "adaptation_horizon": horizon, "ramp": soft_start(saturation),
+            "velocity_bandwidth": velocity_bandwidth, "adaptation_bandwidth": adaptation_bandwidth}
 
 
 def gamma_floors(info: ArrayLike, p_nominal: ArrayLike, share: float = GAMMA_FLOOR) -> np.ndarray:

@@ -317,7 +317,8 @@ from mobman import status as st
 from mobman.linalg import matrix_view, matvec, unmanaged
 from mobman.control.kinematic import task_velocity, dls_command, exact_command, pinv_command
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
-from mobman.control.adaptive import adaptive_torque, adaptation_rate, composite_rate, known_torque, saturation_share
+from mobman.control.adaptive import (adaptive_torque, adaptation_rate, composite_rate, known_torque, normalised_share,
+                                     saturation_share)
 from mobman.control.computed_torque import computed_torque_reference, computed_torque_output
 from mobman.sim.effects import sensor_noise, actuate, actuator_command, actuator_output
 from mobman.plants.ode import check_state, ode_rhs
@@ -392,6 +393,10 @@ def _control_source(plan, S: _Slots) -> str:
                   f"        adaptation_rate(Y, err, z, {S.p('Gi')}, {S.p0('gdiag')} != 0.0, {S.p0('dz')}, {S.p0('sigma')}, "
                   f"{S.p0('emod')} != 0.0, {S.p('p0')}, {S.p0('bounded')} != 0.0, {S.p('lo')}, {S.p('hi')}, "
                   f"{S.w('upd')}, zd)",
+                  f"        if {S.p0('nh')} > 0.0:",
+                  f"            f = normalised_share(Y, {S.p('Gi')}, {S.p0('gdiag')} != 0.0, {S.p('K1i')}, {S.p0('nh')}, "
+                  f"{S.w('upd')})",
+                  f"            for j in range({nz}):", "                zd[j] *= f",
                   "    else:", "        zd[:] = 0.0"]
         else:
             b += [f"    taum = {S.w('taum')}", f"    ctrl_invdyn(x, eta, T, ec, ecd, {S.p('pc')}, taum)",

@@ -220,15 +220,19 @@ def build_improved(cfg: ScenarioConfig, source: str):
         from mobman.control.defaults import soft_start
 
         kin = kinematic(imp.ramp if imp.ramp is not None else soft_start(known_limits))
-        K1, Gamma = imp.K1, imp.Gamma
-        if K1 is None or (Gamma is None and imp.torque != "known"):
+        K1, Gamma, horizon = imp.K1, imp.Gamma, imp.adaptation_horizon
+        rate = control_rate(cfg, kwargs)
+        if K1 is None or (Gamma is None and imp.torque != "known") or horizon is None:
             # what the table leaves out comes from the robot and the reference (a run along it:
             # only when needed; a Monte Carlo sweep over masses would otherwise redo it every run)
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
                                      imp.parameter_set, known_limits, imp.velocity_bandwidth,
-                                     imp.adaptation_bandwidth)
+                                     imp.adaptation_bandwidth, rate)
             K1 = derived["K1"] if K1 is None else K1
             Gamma = derived["Gamma"] if Gamma is None else Gamma
+            # the horizon belongs to the rule's K1 and Gamma: with a table's own, 0 (Eq. 3.34 as it is)
+            if horizon is None:
+                horizon = derived["adaptation_horizon"] if imp.K1 is None and imp.Gamma is None else 0.0
         if imp.torque == "known":
             ctrl = KnownParameterController(ctrl_model, kin, K1=K1)
         else:
@@ -239,15 +243,40 @@ def build_improved(cfg: ScenarioConfig, source: str):
                                       dead_zone=imp.dead_zone, bounds=imp.bounds, adaptation=imp.adaptation,
                                       composite_gain=imp.composite_gain, filter_bandwidth=imp.filter_bandwidth,
                                       torque_limits=limits if imp.anti_windup else None,
-                                      windup_band=imp.windup_band)
+                                      windup_band=imp.windup_band,
+                                      adaptation_horizon=0.0 if imp.adaptation == "composite" else horizon)
     return plant, ctrl, reference, kwargs
 
 
 _GAINS: dict = {}
 
 
+def control_rate(cfg: ScenarioConfig, kwargs: Mapping[str, Any]) -> float | None:
+    """The rate (Hz) the controller of a scenario runs at: [sim] control_rate, or on an engine
+    plant without it every engine step (1 / [plant] timestep); None: continuous time.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+    kwargs : mapping
+        simulate()'s keyword arguments (:func:`_common`'s, with [improved.sim] applied).
+
+    Returns
+    -------
+    float or None
+    """
+    if kwargs.get("control_rate") is not None:
+        return float(kwargs["control_rate"])
+    if cfg.plant is not None and cfg.plant.engine == "mujoco":
+        from mobman.plants.mjcf import MjcfOptions
+
+        step = cfg.plant.timestep if getattr(cfg.plant, "timestep", None) is not None else MjcfOptions.timestep
+        return 1.0 / float(step)
+    return None
+
+
 def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str, saturation,
-                   velocity_bandwidth: float, adaptation_bandwidth: float) -> dict:
+                   velocity_bandwidth: float, adaptation_bandwidth: float, rate: float | None = None) -> dict:
     """:func:`mobman.control.defaults.improved_gains`, computed once per process for each set of
     what it depends on (a sweep builds the same run again and again)."""
     import json
@@ -258,12 +287,13 @@ def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str
     key = (model.key, np.asarray(model.parameter_vector(), float).tobytes(),
            json.dumps(reference.to_dict(), sort_keys=True, default=str), np.asarray(q0, float).tobytes(),
            float(t_final), json.dumps(kin.describe(), sort_keys=True, default=str), parameter_set, sat,
-           float(velocity_bandwidth), float(adaptation_bandwidth))
+           float(velocity_bandwidth), float(adaptation_bandwidth), rate)
     if key not in _GAINS:
         if len(_GAINS) > 256:
             _GAINS.clear()
         _GAINS[key] = improved_gains(model, kin, q0, t_final, parameter_set=parameter_set, saturation=saturation,
-                                     velocity_bandwidth=velocity_bandwidth, adaptation_bandwidth=adaptation_bandwidth)
+                                     velocity_bandwidth=velocity_bandwidth, adaptation_bandwidth=adaptation_bandwidth,
+                                     control_rate=rate)
     return {k: np.array(v, copy=True) if isinstance(v, np.ndarray) else v for k, v in _GAINS[key].items()}
 
 

@@ -384,7 +384,12 @@ class ImprovedConfig(Table):
         The adaptive torque level knows [actuators].saturation and pauses its adaptation at
         the limits (``windup_band``: over which share of a limit the update fades out).
     velocity_bandwidth, adaptation_bandwidth : float
-        The rates (1/s) of the rule that derives K1 and Gamma when the table leaves them out.
+        The rates (1/s) of the rule that derives K1 and Gamma when the table leaves them out
+        (in continuous time; sampled, the rule caps them by the control period).
+    adaptation_horizon : float, optional
+        s: the normalised update keeps the estimates' fastest rate under 1 / horizon (0: off);
+        None: the rule's (a few control periods sampled, the velocity loop's time constant in
+        continuous time) with the rule's K1 and Gamma, off with a table's own.
     p_hat0 : "zero", "nominal" or tuple of float
         Initial estimates ("nominal": the controller's model's parameters).
     nominal : mapping of str to float, optional
@@ -428,6 +433,7 @@ class ImprovedConfig(Table):
     windup_band: float = _opt(S.number(gt=0, hi=1), D.WINDUP_BAND)
     velocity_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.VELOCITY_BANDWIDTH)
     adaptation_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.ADAPTATION_BANDWIDTH)
+    adaptation_horizon: float | None = _opt(_NONNEG)
     nominal: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (the preset's overrides)"))
     sim: SimOptions | None = _opt(SimOptions.as_field())
 
