@@ -20,333 +20,26 @@ where the tracking error is the saturation's and not the parameters'.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.control.kinematic import BacksteppingKinematic
-from mobman.jit import jit
-from mobman.linalg import matrix_view, solve, spd_solve
+from mobman.control.laws import (adaptation_rate, adaptive_torque, composite_rate, composite_sizes, configuration_gain,
+                                known_torque, normalised_share, saturation_share)
 from mobman.model import Model
 from mobman.reference import RefSample
-from mobman.status import SINGULAR, error_of
+from mobman.status import error_of
 
 __all__ = ["ADAPTATIONS", "AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
-           "composite_rate", "composite_sizes", "known_torque", "normalised_share", "saturation_share"]
+           "composite_rate", "composite_sizes", "configuration_gain", "known_torque", "normalised_share",
+           "saturation_share"]
 
 ADAPTATIONS = ("gradient", "composite")
 """Update laws of :class:`AdaptiveController`: the tracking-error gradient (Eq. 3.34) or composite."""
 
 _EMPTY = np.zeros(0)
-
-
-# ---------------------------------------------------------------- the laws (compiled, called from both paths)
-@jit(inline="always")
-def adaptive_torque(Y: np.ndarray, p_hat: np.ndarray, K1: np.ndarray, e: np.ndarray, tau_bar: np.ndarray) -> None:
-    """tau_bar = Y p_hat - K1 e (Eq. 3.34), e = eta - eta_c.
-
-    Parameters
-    ----------
-    Y : (n_eta, n_p) ndarray
-        The regressor at (q, eta, eta_c, eta_c_dot).
-    p_hat : (n_p,) ndarray
-    K1 : (n_eta, n_eta) ndarray
-    e : (n_eta,) ndarray
-    tau_bar : (n_eta,) ndarray
-        Output.
-    """
-    ne, n_p = Y.shape
-    for i in range(ne):
-        acc = 0.0
-        for j in range(n_p):
-            acc += Y[i, j] * p_hat[j]
-        for j in range(ne):
-            acc -= K1[i, j] * e[j]
-        tau_bar[i] = acc
-
-
-@jit
-def adaptation_rate(Y: np.ndarray, e: np.ndarray, p_hat: np.ndarray, Gamma_inv: np.ndarray, diagonal: bool,
-                    dead_zone: float, sigma: float, e_modification: bool, p_hat0: np.ndarray, bounded: bool,
-                    lo: np.ndarray, hi: np.ndarray, update: np.ndarray, p_hat_dot: np.ndarray) -> None:
-    """p_hat_dot = Gamma^-1 u, u = -Y^T e with the robust options.
-
-    Dead zone: u is scaled by min(1, max(0, |e| / dz - 1)) (no adaptation while |e| <= dz, a
-    ramp over [dz, 2 dz]); sigma-modification: u -= sigma (p_hat - p_hat0), scaled by |e|
-    with the e-modification; projection: an entry at a bound of the box [lo, hi] does not
-    move outward (Gamma diagonal).
-
-    Parameters
-    ----------
-    Y : (n_eta, n_p) ndarray
-    e : (n_eta,) ndarray
-    p_hat, p_hat0 : (n_p,) ndarray
-    Gamma_inv : (n_p, n_p) ndarray
-    diagonal : bool
-        Gamma_inv is diagonal: its product with the update is taken entry by entry (n_p
-        operations instead of n_p^2; TIAGo's minimal set has 50 parameters).
-    dead_zone, sigma : float
-        0: off.
-    e_modification, bounded : bool
-    lo, hi : (n_p,) ndarray
-        The box (read only when ``bounded``).
-    update : (n_p,) ndarray
-        Scratch space.
-    p_hat_dot : (n_p,) ndarray
-        Output.
-    """
-    ne, n_p = Y.shape
-    for j in range(n_p):
-        acc = 0.0
-        for i in range(ne):
-            acc += Y[i, j] * e[i]
-        update[j] = -acc
-    norm = 0.0
-    if dead_zone > 0.0 or (sigma > 0.0 and e_modification):
-        for i in range(ne):
-            norm += e[i] * e[i]
-        norm = math.sqrt(norm)
-    if dead_zone > 0.0:
-        f = min(1.0, max(0.0, norm / dead_zone - 1.0))
-        for j in range(n_p):
-            update[j] *= f
-    if sigma > 0.0:
-        for j in range(n_p):
-            leak = sigma * (p_hat[j] - p_hat0[j])
-            update[j] -= leak * norm if e_modification else leak
-    if diagonal:
-        for j in range(n_p):
-            p_hat_dot[j] = Gamma_inv[j, j] * update[j]
-    else:
-        for j in range(n_p):
-            acc = 0.0
-            for k in range(n_p):
-                acc += Gamma_inv[j, k] * update[k]
-            p_hat_dot[j] = acc
-    if bounded:
-        for j in range(n_p):
-            if (p_hat[j] >= hi[j] and p_hat_dot[j] > 0.0) or (p_hat[j] <= lo[j] and p_hat_dot[j] < 0.0):
-                p_hat_dot[j] = 0.0
-
-
-@jit
-def normalised_share(Y: np.ndarray, Gamma_inv: np.ndarray, diagonal: bool, K1_inv: np.ndarray, horizon: float,
-                     work: np.ndarray) -> float:
-    """The share s = 1 / (1 + horizon rho) of the update that keeps the adaptation slower than
-    1 / horizon (normalised adaptation, for a sampled or non-stiff loop).
-
-    With eta_e ~ K1^-1 Y p_tilde (the velocity loop settled), the parameter error moves as
-    p_tilde_dot = -Gamma^-1 Y^T K1^-1 Y p_tilde: its fastest local rate is the largest
-    eigenvalue of K1^-1 Y Gamma^-1 Y^T, at most rho = trace(K1^-1 Y Gamma^-1 Y^T). Scaling
-    p_hat_dot by s bounds that rate by 1 / horizon wherever the state excites the estimates
-    more than Gamma was designed for, and leaves the law as it is (s -> 1) where it does not.
-    Sampled every T, the update p_hat += T p_hat_dot then moves no direction by more than
-    T / horizon of its error per sample (docs/theory.md, "Sampled-data design").
-
-    Parameters
-    ----------
-    Y : (n_eta, n_p) ndarray
-    Gamma_inv : (n_p, n_p) ndarray
-    diagonal : bool
-        Gamma_inv is diagonal.
-    K1_inv : (n_eta, n_eta) ndarray
-        The inverse of the velocity gain, symmetric positive definite.
-    horizon : float
-        s; 0 turns the normalisation off (s = 1).
-    work : (>= n_p,) ndarray
-        Scratch space.
-
-    Returns
-    -------
-    float
-        s in (0, 1].
-    """
-    if horizon <= 0.0:
-        return 1.0
-    ne, n_p = Y.shape
-    w = work[0:n_p]
-    rho = 0.0
-    for a in range(ne):
-        if diagonal:
-            for k in range(n_p):
-                w[k] = Y[a, k] * Gamma_inv[k, k]
-        else:
-            for k in range(n_p):
-                acc = 0.0
-                for j in range(n_p):
-                    acc += Y[a, j] * Gamma_inv[j, k]
-                w[k] = acc
-        for b in range(ne):
-            acc = 0.0
-            for k in range(n_p):
-                acc += w[k] * Y[b, k]
-            rho += K1_inv[b, a] * acc
-    return 1.0 / (1.0 + horizon * max(rho, 0.0))
-
-
-@jit
-def saturation_share(HB: np.ndarray, tau_bar: np.ndarray, tau_max: np.ndarray, band: float,
-                     work: np.ndarray) -> float:
-    """The share f in [0, 1] of the update that the actuator limits leave (anti-windup).
-
-    With tau = solve(H^T B, tau_bar) the commanded actuator torques and
-    rho = max_i |tau_i| / tau_max_i, f = smoothstep((1 - rho) / band): 1 while every torque is
-    below (1 - band) of its limit, 0 at the limit, C1 in between. Scaling p_hat_dot by f keeps
-    Eq. 3.34 (and its V3_dot = -eta_e^T K1 eta_e) wherever the actuators do what the law asks,
-    and keeps the estimates from integrating the error that saturation causes.
-
-    Parameters
-    ----------
-    HB : (n, n) ndarray
-        H^T B of the controller's model.
-    tau_bar : (n,) ndarray
-        The law's reduced input.
-    tau_max : (n,) ndarray
-        Actuator limits, positive (inf: none).
-    band : float
-        Width of the transition, a share of the limit in (0, 1].
-    work : (>= n * n + 2 n,) ndarray
-        Scratch space.
-
-    Returns
-    -------
-    float
-        f; 1 where H^T B is singular (the actuators report that themselves).
-    """
-    n = tau_bar.shape[0]
-    tau = work[0:n]
-    if solve(HB, tau_bar, tau, work[n:], 0.0) != 0:
-        return 1.0
-    rho = 0.0
-    for i in range(n):
-        rho = max(rho, abs(tau[i]) / tau_max[i])
-    s = min(1.0, max(0.0, (1.0 - rho) / band))
-    return s * s * (3.0 - 2.0 * s)
-
-
-def composite_sizes(n_eta: int, n_p: int) -> tuple[int, int, int, int]:
-    """Sizes of the composite law's state blocks: p_hat, tau_f, W_z (n_eta x n_p), Q (n_p x n_p).
-
-    Parameters
-    ----------
-    n_eta, n_p : int
-        Reduced velocities and estimated parameters.
-
-    Returns
-    -------
-    tuple of int
-        (n_p, n_eta, n_eta * n_p, n_p * n_p); z = [p_hat, tau_f, W_z, Q] flattened row-major.
-    """
-    return n_p, n_eta, n_eta * n_p, n_p * n_p
-
-
-@jit
-def composite_rate(Y: np.ndarray, e: np.ndarray, tau_bar: np.ndarray, Ym: np.ndarray, Yr: np.ndarray,
-                   z: np.ndarray, lam: float, kappa: float, work: np.ndarray, z_dot: np.ndarray) -> int:
-    """Composite adaptation (Slotine-Li) in the momentum form, with the least-squares gain.
-
-    With the momentum form of the reduced dynamics, tau_bar = d/dt (Y_m p) + Y_r p
-    (:meth:`mobman.model.Model.momentum_regressor`), the first-order filter
-    f = lam / (s + lam) gives, with no acceleration, the filtered regressor and torque
-
-        W = lam Y_m + W_z,   W_z_dot = lam (Y_r - lam Y_m - W_z),   tau_f_dot = lam (tau_bar - tau_f),
-
-    so that W p = tau_f (exactly from rest, W_z(0) = 0, tau_f(0) = 0; else up to
-    lam Mbar(q0) eta0 exp(-lam t)). The update uses the tracking error e = eta - eta_c and
-    the prediction error eps = W p_hat - tau_f:
-
-        p_hat_dot = -Q^-1 (Y^T e + kappa W^T eps),   Q_dot = kappa W^T W,   Q(0) = Gamma.
-
-    V = 1/2 e^T Mbar e + 1/2 e_p^T Q e_p (e_p = p_hat - p) then has
-    V_dot = -e^T K1 e - kappa/2 |W e_p|^2 <= 0 (d/dt Q = kappa W^T W), and the estimates
-    converge to the truth when W is persistently exciting (Q grows in every direction).
-
-    Parameters
-    ----------
-    Y : (n_eta, n_p) ndarray
-        The regressor at (q, eta, eta_c, eta_c_dot) (the tracking term).
-    e : (n_eta,) ndarray
-        eta - eta_c.
-    tau_bar : (n_eta,) ndarray
-        The law's reduced torque (what the plant is asked for).
-    Ym, Yr : (n_eta, n_p) ndarray
-        The momentum-form regressors at the measured (q, eta).
-    z : ndarray
-        The law's state [p_hat, tau_f, W_z, Q] (:func:`composite_sizes`).
-    lam, kappa : float
-        Filter bandwidth (1/s) and the weight of the prediction error.
-    work : (>= n_eta * n_p + n_eta + 3 n_p + n_p * n_p,) ndarray
-        Scratch space.
-    z_dot : ndarray
-        Output, the derivative of z.
-
-    Returns
-    -------
-    int
-        0, or :data:`mobman.status.SINGULAR` if Q is singular (numerically).
-    """
-    ne, n_p = Y.shape
-    o_tf, o_wz = n_p, n_p + ne
-    o_q = o_wz + ne * n_p
-    p_hat = z[0:n_p]
-    tau_f = z[o_tf:o_wz]
-    Wz = matrix_view(z[o_wz:], ne, n_p)
-    Q = matrix_view(z[o_q:], n_p, n_p)
-    W = matrix_view(work, ne, n_p)
-    eps = work[ne * n_p:ne * n_p + ne]
-    u = work[ne * n_p + ne:ne * n_p + ne + n_p]
-    sol = work[ne * n_p + ne + n_p:ne * n_p + ne + 2 * n_p]
-    scratch = work[ne * n_p + ne + 2 * n_p:]
-    for i in range(ne):
-        acc = 0.0
-        for j in range(n_p):
-            w = lam * Ym[i, j] + Wz[i, j]
-            W[i, j] = w
-            acc += w * p_hat[j]
-        eps[i] = acc - tau_f[i]
-        z_dot[o_tf + i] = lam * (tau_bar[i] - tau_f[i])
-        for j in range(n_p):
-            z_dot[o_wz + i * n_p + j] = lam * (Yr[i, j] - lam * Ym[i, j] - Wz[i, j])
-    for j in range(n_p):
-        acc = 0.0
-        for i in range(ne):
-            acc += Y[i, j] * e[i] + kappa * W[i, j] * eps[i]
-        u[j] = -acc
-    for j in range(n_p):
-        for k in range(n_p):
-            acc = 0.0
-            for i in range(ne):
-                acc += W[i, j] * W[i, k]
-            z_dot[o_q + j * n_p + k] = kappa * acc
-    if spd_solve(Q, u, sol, scratch) != 0:
-        return SINGULAR
-    for j in range(n_p):
-        z_dot[j] = sol[j]
-    return 0
-
-
-@jit(inline="always")
-def known_torque(tau_model: np.ndarray, K1: np.ndarray, e: np.ndarray, tau_bar: np.ndarray) -> None:
-    """tau_bar = (Mbar eta_c_dot + Cbar eta_c + Gbar) - K1 e (Eq. 3.31), the first term given.
-
-    Parameters
-    ----------
-    tau_model : (n_eta,) ndarray
-        The controller model's inverse dynamics at (eta_c, eta_c_dot).
-    K1 : (n_eta, n_eta) ndarray
-    e : (n_eta,) ndarray
-        eta - eta_c.
-    tau_bar : (n_eta,) ndarray
-        Output.
-    """
-    ne = e.shape[0]
-    for i in range(ne):
-        acc = tau_model[i]
-        for j in range(ne):
-            acc -= K1[i, j] * e[j]
-        tau_bar[i] = acc
 
 
 class AdaptiveController:
@@ -394,6 +87,10 @@ class AdaptiveController:
     adaptation_horizon : float
         s >= 0: the update is scaled by :func:`normalised_share`, which keeps the estimates'
         fastest rate under 1 / adaptation_horizon (gradient adaptation only); 0 (default): off.
+    gain_bandwidth : float
+        1/s >= 0: the velocity gain is K1(q) = gain_bandwidth Mbar(q), scheduled on the
+        controller model's inertia at its nominal parameters (:func:`configuration_gain`), in
+        place of the constant K1; 0 (default): the constant K1.
 
     Notes
     -----
@@ -405,7 +102,8 @@ class AdaptiveController:
                  e_modification: bool = defaults.E_MODIFICATION, dead_zone: float = defaults.DEAD_ZONE, bounds=None,
                  adaptation: str = defaults.ADAPTATION, composite_gain: float = defaults.COMPOSITE_GAIN,
                  filter_bandwidth: float = defaults.FILTER_BANDWIDTH, torque_limits=None,
-                 windup_band: float = defaults.WINDUP_BAND, adaptation_horizon: float = 0.0) -> None:
+                 windup_band: float = defaults.WINDUP_BAND, adaptation_horizon: float = 0.0,
+                 gain_bandwidth: float = 0.0) -> None:
         self.model = model
         self.kinematic = kinematic
         self.parameter_set = parameter_set
@@ -459,6 +157,9 @@ class AdaptiveController:
             raise ValueError("controller.adaptation_horizon: normalises the gradient update only, not 'composite'")
         self.adaptation_horizon = float(adaptation_horizon)
         self._K1_inv = np.linalg.inv(self.K1)
+        if not (isinstance(gain_bandwidth, (int, float)) and np.isfinite(gain_bandwidth) and gain_bandwidth >= 0):
+            raise ValueError(f"controller.gain_bandwidth: expected a non-negative number, got {gain_bandwidth!r}")
+        self.gain_bandwidth = float(gain_bandwidth)
         self.torque_limits = None
         if torque_limits is not None:
             lim = np.asarray(torque_limits, dtype=float)
@@ -493,6 +194,8 @@ class AdaptiveController:
                 **({"torque_limits": self.torque_limits.tolist(), "windup_band": self.windup_band}
                    if self.torque_limits is not None else {}),
                 **({"adaptation_horizon": self.adaptation_horizon} if self.adaptation_horizon > 0 else {}),
+                **({"gain_bandwidth": self.gain_bandwidth, "K1_rule": "K1(q) = gain_bandwidth Mbar(q; p nominal)"}
+                   if self.gain_bandwidth > 0 else {}),
                 **({"adaptation": "composite", "composite_gain": self.composite_gain,
                     "filter_bandwidth": self.filter_bandwidth, "state": "[p_hat, tau_f, W_z, Q]"}
                    if self.adaptation == "composite" else {})}
@@ -519,8 +222,29 @@ class AdaptiveController:
                 "tmax": np.full(self.model.n_eta, np.inf) if self.torque_limits is None else self.torque_limits,
                 "wband": np.array([0.0 if self.torque_limits is None else self.windup_band]),
                 "K1i": self._K1_inv, "nh": np.array([self.adaptation_horizon]),
+                "gbw": np.array([self.gain_bandwidth]), "pn": np.asarray(self.model.parameter_vector(), dtype=float),
                 **({"kappa": np.array([self.composite_gain]), "lam": np.array([self.filter_bandwidth])}
                    if self.adaptation == "composite" else {})}
+
+    def gains_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The velocity gain K1 and its inverse at q (constant, or scheduled on Mbar(q)).
+
+        Parameters
+        ----------
+        q : (nq,) ndarray
+
+        Returns
+        -------
+        K1, K1_inv : (n_eta, n_eta) ndarray
+        """
+        if self.gain_bandwidth <= 0:
+            return self.K1, self._K1_inv
+        n = self.model.n_eta
+        Mb = np.ascontiguousarray(self.model.reduced_dynamics(np.asarray(q, dtype=float), np.zeros(n))[0], dtype=float)
+        K1, K1_inv = np.zeros((n, n)), np.zeros((n, n))
+        if configuration_gain(Mb, self.gain_bandwidth, K1, K1_inv, np.zeros(n * n + 2 * n)) != 0:
+            raise ValueError(f"controller.gain_bandwidth: Mbar(q) is not positive definite at q = {np.asarray(q).tolist()}")
+        return K1, K1_inv
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
         eta_c, eta_c_dot = self.kinematic.command(q, eta, ref, t)
@@ -528,7 +252,8 @@ class AdaptiveController:
         e = np.ascontiguousarray(eta - eta_c, dtype=float)
         z = np.ascontiguousarray(z, dtype=float)
         tau_bar = np.zeros(e.size)
-        adaptive_torque(Y, z, self.K1, e, tau_bar)
+        K1, K1_inv = self.gains_at(q)
+        adaptive_torque(Y, z, K1, e, tau_bar)
         z_dot = np.zeros_like(z)
         if self.adapt and self.adaptation == "composite":
             ne, n_p = Y.shape
@@ -544,7 +269,7 @@ class AdaptiveController:
                             self._p0,
                             self.bounds is not None, lo, hi, np.zeros_like(z), z_dot)
             if self.adaptation_horizon > 0:
-                z_dot *= normalised_share(Y, self._Gamma_inv, self._diagonal, self._K1_inv, self.adaptation_horizon,
+                z_dot *= normalised_share(Y, self._Gamma_inv, self._diagonal, K1_inv, self.adaptation_horizon,
                                           np.zeros(z.size))
         if self.adapt and self.torque_limits is not None:
             n = e.size

@@ -118,11 +118,14 @@ after 5 s on tiago-reach at 300/s and 5/s; relative, 8.8e-4 m). A parameter erro
 the floor decays at about ADAPTATION_BANDWIDTH lam / (lam + floor). A lower share is not the
 default because of what it does at the limits: an absolute floor of 1e-6 locks the thesis
 robot's random reference ref00 at 28 N m at the limit for 28.5 s (5.7 m; 2.5e-4 m with 1e-3)."""
-SAMPLED_SHARE = 0.5
+SAMPLED_SHARE = 0.75
 """Sampled-data design: the velocity loop's bandwidth is at most SAMPLED_SHARE / T (T the control
-period). Held over a period, tau = -K1 e moves the velocity error by e_k+1 = (I - T Mbar^-1 K1) e_k:
-0.5 leaves a margin of 4x to the loop's limit of 2 (and 2x to deadbeat) for a Mbar that is off by
-its unknown parameters or changes along the run (docs/theory.md, "Sampled-data design")."""
+period). Held over a period, tau = -K1(q) e with K1(q) = w_v Mbar(q) moves the velocity error by
+e_k+1 = (1 - a) e_k, a = T w_v: stable for a < 2, deadbeat at 1, and with one period of delay
+(z^2 - z + a = 0) stable for a < 1. 0.75 keeps a margin of 2.7x to the first for a Mbar that is off
+by its unknown parameters and of 1.33x to the second; measured (docs/theory.md, "Sampled-data
+design"): tiago-reach at 200 Hz 8.5e-4 m at 0.5 (the torso's first 10 ms sag g / w_v leaves its
+0.07 m/s range), 4.1e-4 m at 0.75, 2.5e-4 m at 1."""
 HORIZON_SAMPLES = 4.0
 """Sampled-data design: the adaptation's horizon in control periods (adaptation_horizon =
 HORIZON_SAMPLES T): the normalised update (:func:`mobman.control.adaptive.normalised_share`)
@@ -161,7 +164,8 @@ def soft_start(saturation=None) -> float:
 
 def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
                    saturation=None, n_samples: int = 121, velocity_bandwidth: float = VELOCITY_BANDWIDTH,
-                   adaptation_bandwidth: float = ADAPTATION_BANDWIDTH, control_rate: float | None = None) -> dict:
+                   adaptation_bandwidth: float = ADAPTATION_BANDWIDTH, control_rate: float | None = None,
+                   schedule: bool = True) -> dict:
     """K1, Gamma, the adaptation's horizon and the soft start of the improved controller, from the
     robot, the reference and the control period.
 
@@ -170,8 +174,10 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     - The velocity bandwidth w_v = VELOCITY_BANDWIDTH, and sampled every T = 1 / control_rate at
       most SAMPLED_SHARE / T; the adaptation's w_a = ADAPTATION_BANDWIDTH scaled with it (the
       adaptation stays 30 times slower than the velocity loop).
-    - K1 = w_v Mbar(q0): every mode of the velocity loop gets the same
-      bandwidth, whatever its inertia (a turning wheel pair and an arm joint differ by 50x).
+    - K1(q) = w_v Mbar(q) (``schedule``; else the constant w_v Mbar(q0)): every mode of the
+      velocity loop gets the same bandwidth, whatever its inertia (a turning wheel pair and an
+      arm joint differ by 50x) and wherever the robot is (TIAGo's wrist inertia drops 31x along
+      tiago-reach: with a constant K1 its mode's bandwidth rises 31x, past what a period holds).
     - Gamma = ADAPTATION_BANDWIDTH^-1 (mean_k Y_k^T K1^-1 Y_k + diag(floors)): with
       eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e decays at about
       ADAPTATION_BANDWIDTH along the reference; the floors (:func:`gamma_floors`) are
@@ -204,13 +210,15 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
         ADAPTATION_BANDWIDTH).
     control_rate : float, optional
         Hz: the controller runs sampled every 1 / control_rate s (None: continuous time).
+    schedule : bool
+        K1 scheduled on Mbar(q) (the controller's ``gain_bandwidth``), else constant.
 
     Returns
     -------
     dict
         ``K1`` ((n_eta, n_eta) ndarray), ``Gamma`` ((n_p, n_p) ndarray), ``adaptation_horizon``
         (float, s), ``ramp`` (float), ``velocity_bandwidth`` and ``adaptation_bandwidth`` (the
-        rates used, 1/s).
+        rates used, 1/s), ``gain_bandwidth`` (w_v if scheduled, else 0).
     """
     q0 = np.asarray(q0, dtype=float)
     if q0.shape != (model.nq,):
@@ -257,12 +265,16 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     info = 0.0
     for q, e, d in zip(qs, es, ed):
         Y = model.regressor(q, e, e, d, parameter_set)
+        if schedule:
+            Mb = model.reduced_dynamics(q, np.zeros(n))[0]
+            K1_inv = np.linalg.inv(velocity_bandwidth * 0.5 * (Mb + Mb.T))
         info = info + Y.T @ K1_inv @ Y
     info = 0.5 * (info + np.transpose(info)) / len(qs)
     floors = gamma_floors(info, model.parameter_vector(parameter_set), GAMMA_FLOOR)
     Gamma = (info + np.diag(floors)) / adaptation_bandwidth
     return {"K1": K1, "Gamma": Gamma, "adaptation_horizon": horizon, "ramp": soft_start(saturation),
-            "velocity_bandwidth": velocity_bandwidth, "adaptation_bandwidth": adaptation_bandwidth}
+            "velocity_bandwidth": velocity_bandwidth, "adaptation_bandwidth": adaptation_bandwidth,
+            "gain_bandwidth": velocity_bandwidth if schedule else 0.0}
 
 
 def gamma_floors(info: ArrayLike, p_nominal: ArrayLike, share: float = GAMMA_FLOOR) -> np.ndarray:

@@ -177,8 +177,9 @@ def _model_sources(plan) -> list[str]:
         out.append(_function("ctrl_invdyn(x, eta, T, v, a, p, out)",
                              "The controller model's Mbar(q) a + Cbar(q, eta) v + Gbar(q) for parameters p.",
                              _piece("invdyn", [plan.ctrl_key, plan.ctrl_zero], invdyn)))
-    if plan.kind == "user":
+    if plan.kind == "user" or plan.scheduled:
         out.append(dyn_function("ctrl_dyn", cm, plan.ctrl_zero, "controller model's"))
+    if plan.kind == "user":
 
         def ckin():
             sm = cm.symbolic
@@ -271,6 +272,10 @@ def work_layout(plan):
         W.add("zk", ne)                    # zeta of the zeta kinematic level (not recorded, as on the Python path)
     if plan.kind == "adaptive":
         W.add("Y", ne, plan.n_set)
+        if plan.scheduled:
+            W.add("K1w", ne, ne)
+            W.add("K1iw", ne, ne)
+            W.add("gwork", ne * ne + 2 * ne)
         if _composite(plan):
             n_s = plan.n_set
             W.add("Ym", ne, n_s)
@@ -317,8 +322,8 @@ from mobman import status as st
 from mobman.linalg import matrix_view, matvec, unmanaged
 from mobman.control.kinematic import task_velocity, dls_command, exact_command, pinv_command
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
-from mobman.control.adaptive import (adaptive_torque, adaptation_rate, composite_rate, known_torque, normalised_share,
-                                     saturation_share)
+from mobman.control.laws import (adaptive_torque, adaptation_rate, composite_rate, configuration_gain, known_torque,
+                                 normalised_share, saturation_share)
 from mobman.control.computed_torque import computed_torque_reference, computed_torque_output
 from mobman.sim.effects import sensor_noise, actuate, actuator_command, actuator_output
 from mobman.plants.ode import check_state, ode_rhs
@@ -377,7 +382,12 @@ def _control_source(plan, S: _Slots) -> str:
                   f"    s = computed_torque_reference(q, eta, R, {S.p('Wc')}, {S.p('Kz')}, zk, r, ec, ecd, work)",
                   "    if s != 0:", "        W[0] = x[2]", "        return s"]
         b += [f"    err = {S.w('err')}", f"    for i in range({ne}):", "        err[i] = eta[i] - ec[i]",
-              f"    K1 = {S.p('K1')}"]
+              f"    K1 = {S.p('K1')}", f"    K1i = {S.p('K1i')}"]
+        if plan.scheduled:   # K1(q) = w Mbar(q) of the controller model at its nominal parameters
+            b += [f"    Mb = {S.w('Mb')}", f"    ctrl_dyn(x, eta, T, {S.p('pn')}, Mb, {S.w('bias')})",
+                  f"    K1 = {S.w('K1w')}", f"    K1i = {S.w('K1iw')}",
+                  f"    if configuration_gain(Mb, {S.p0('gbw')}, K1, K1i, {S.w('gwork')}) != 0:",
+                  "        return st.SINGULAR"]
         if plan.kind == "adaptive" and _composite(plan):
             b += [f"    Y = {S.w('Y')}", "    ctrl_regressor(x, eta, T, ec, ecd, Y)",
                   "    adaptive_torque(Y, z, K1, err, tb)",
@@ -394,7 +404,7 @@ def _control_source(plan, S: _Slots) -> str:
                   f"{S.p0('emod')} != 0.0, {S.p('p0')}, {S.p0('bounded')} != 0.0, {S.p('lo')}, {S.p('hi')}, "
                   f"{S.w('upd')}, zd)",
                   f"        if {S.p0('nh')} > 0.0:",
-                  f"            f = normalised_share(Y, {S.p('Gi')}, {S.p0('gdiag')} != 0.0, {S.p('K1i')}, {S.p0('nh')}, "
+                  f"            f = normalised_share(Y, {S.p('Gi')}, {S.p0('gdiag')} != 0.0, K1i, {S.p0('nh')}, "
                   f"{S.w('upd')})",
                   f"            for j in range({nz}):", "                zd[j] *= f",
                   "    else:", "        zd[:] = 0.0"]

@@ -130,6 +130,7 @@ class Plan:
     prio: tuple = ()             # priority: (kept secondary rows (speed, heading, yaw), objective, fd_order)
     effects: tuple = ()          # () or (disturbance expressions, noise components (0: off), saturation)
     user: str = ""               # a user's law: its registry key
+    scheduled: bool = False      # adaptive: K1(q) = w Mbar(q) (the controller's gain_bandwidth)
     sources: str = ""
     versions: str = ""
     extra: dict = field(default_factory=dict, compare=False, hash=False)
@@ -315,7 +316,7 @@ def make_plan(plant, controller, reference, p_plant: np.ndarray, effects=None) -
             pi_digest = hashlib.sha256(np.ascontiguousarray(Pi).tobytes() + str(Pi.shape).encode()).hexdigest()[:16]
             # nz: p_hat, and for composite adaptation its filter and gain states (controller.n_state)
             return Plan(kind=kind, nz=controller.n_state, ctrl_zero=(), pi_digest=pi_digest, n_set=Pi.shape[1],
-                        extra=extra, **kin_plan, **common)
+                        scheduled=controller.gain_bandwidth > 0, extra=extra, **kin_plan, **common)
         return Plan(kind=kind, nz=0, ctrl_zero=_zero_pattern(cm.parameter_vector()), extra=extra,
                     **kin_plan, **common)
     if nzeta == 0:

@@ -220,7 +220,7 @@ def build_improved(cfg: ScenarioConfig, source: str):
         from mobman.control.defaults import soft_start
 
         kin = kinematic(imp.ramp if imp.ramp is not None else soft_start(known_limits))
-        K1, Gamma, horizon = imp.K1, imp.Gamma, imp.adaptation_horizon
+        K1, Gamma, horizon, gain_bw = imp.K1, imp.Gamma, imp.adaptation_horizon, 0.0
         rate = control_rate(cfg, kwargs)
         if K1 is None or (Gamma is None and imp.torque != "known") or horizon is None:
             # what the table leaves out comes from the robot and the reference (a run along it:
@@ -228,7 +228,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
                                      imp.parameter_set, known_limits, imp.velocity_bandwidth,
                                      imp.adaptation_bandwidth, rate)
-            K1 = derived["K1"] if K1 is None else K1
+            if K1 is None:   # the rule's K1: scheduled on Mbar(q)
+                K1, gain_bw = derived["K1"], derived["gain_bandwidth"]
             Gamma = derived["Gamma"] if Gamma is None else Gamma
             # the horizon belongs to the rule's K1 and Gamma: with a table's own, 0 (Eq. 3.34 as it is)
             if horizon is None:
@@ -244,7 +245,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
                                       composite_gain=imp.composite_gain, filter_bandwidth=imp.filter_bandwidth,
                                       torque_limits=limits if imp.anti_windup else None,
                                       windup_band=imp.windup_band,
-                                      adaptation_horizon=0.0 if imp.adaptation == "composite" else horizon)
+                                      adaptation_horizon=0.0 if imp.adaptation == "composite" else horizon,
+                                      gain_bandwidth=gain_bw)
     return plant, ctrl, reference, kwargs
 
 
