@@ -240,7 +240,7 @@ class AdaptiveController:
         if self.gain_bandwidth <= 0:
             return self.K1, self._K1_inv
         n = self.model.n_eta
-        Mb = np.ascontiguousarray(self.model.reduced_dynamics(np.asarray(q, dtype=float), np.zeros(n))[0], dtype=float)
+        Mb = np.ascontiguousarray(self.model.reduced_mass(np.asarray(q, dtype=float)), dtype=float)
         K1, K1_inv = np.zeros((n, n)), np.zeros((n, n))
         if configuration_gain(Mb, self.gain_bandwidth, K1, K1_inv, np.zeros(n * n + 2 * n)) != 0:
             raise ValueError(f"controller.gain_bandwidth: Mbar(q) is not positive definite at q = {np.asarray(q).tolist()}")

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
-           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
+           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
            "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -126,7 +126,10 @@ e_k+1 = (1 - a) e_k, a = T w_v: stable for a < 2, deadbeat at 1, and with one pe
 by its unknown parameters and of 1.33x to the second; measured (docs/theory.md, "Sampled-data
 design"): tiago-reach at 200 Hz 8.5e-4 m at 0.5 (the torso's first 10 ms sag g / w_v leaves its
 0.07 m/s range), 4.1e-4 m at 0.75, 2.5e-4 m at 1."""
-HORIZON_SAMPLES = 4.0
+ADAPTATION_RATIO = 10.0
+"""The adaptation's bandwidth is at most the velocity loop's / ADAPTATION_RATIO (a time-scale
+separation: the velocity loop settles before the estimates move; continuous time has 30)."""
+HORIZON_SAMPLES = 2.0
 """Sampled-data design: the adaptation's horizon in control periods (adaptation_horizon =
 HORIZON_SAMPLES T): the normalised update (:func:`mobman.control.adaptive.normalised_share`)
 moves no direction of the estimates by more than 1 / HORIZON_SAMPLES of its error per sample."""
@@ -172,8 +175,8 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     The rule (docs/theory.md, "Default gains"):
 
     - The velocity bandwidth w_v = VELOCITY_BANDWIDTH, and sampled every T = 1 / control_rate at
-      most SAMPLED_SHARE / T; the adaptation's w_a = ADAPTATION_BANDWIDTH scaled with it (the
-      adaptation stays 30 times slower than the velocity loop).
+      most SAMPLED_SHARE / T; the adaptation's w_a = ADAPTATION_BANDWIDTH, at most
+      w_v / ADAPTATION_RATIO (the adaptation stays slower than the velocity loop).
     - K1(q) = w_v Mbar(q) (``schedule``; else the constant w_v Mbar(q0)): every mode of the
       velocity loop gets the same bandwidth, whatever its inertia (a turning wheel pair and an
       arm joint differ by 50x) and wherever the robot is (TIAGo's wrist inertia drops 31x along
@@ -236,7 +239,7 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     else:
         w_v = float(velocity_bandwidth)
         horizon = HORIZON_CONTINUOUS / w_v
-    adaptation_bandwidth = float(adaptation_bandwidth) * w_v / float(velocity_bandwidth)
+    adaptation_bandwidth = min(float(adaptation_bandwidth), w_v / ADAPTATION_RATIO)
     velocity_bandwidth = w_v
     n = model.n_eta
     Mb0 = model.reduced_dynamics(q0, np.zeros(n))[0]
@@ -260,13 +263,21 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
             q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         qs.append(q)
         es.append(f(q, b))
+    # a kinematic level that leaves the finite numbers along the reference (an extreme gain) is
+    # sampled up to there: the run itself then says what it does
+    n_ok = next((i for i, (q, e) in enumerate(zip(qs, es)) if not (np.all(np.isfinite(q)) and np.all(np.isfinite(e)))),
+                len(qs))
+    qs, es, ts = qs[:max(n_ok, 1)], es[:max(n_ok, 1)], ts[:max(n_ok, 1)]
+    if not (np.all(np.isfinite(qs[0])) and np.all(np.isfinite(es[0]))):
+        raise ValueError("improved: the kinematic level's command at the initial state is not finite "
+                         "(check the [improved] gains)")
     es = np.array(es)
     ed = np.gradient(es, ts, axis=0) if len(ts) > 1 else np.zeros_like(es)
     info = 0.0
     for q, e, d in zip(qs, es, ed):
         Y = model.regressor(q, e, e, d, parameter_set)
         if schedule:
-            Mb = model.reduced_dynamics(q, np.zeros(n))[0]
+            Mb = model.reduced_mass(q)
             K1_inv = np.linalg.inv(velocity_bandwidth * 0.5 * (Mb + Mb.T))
         info = info + Y.T @ K1_inv @ Y
     info = 0.5 * (info + np.transpose(info)) / len(qs)

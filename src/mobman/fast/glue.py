@@ -382,7 +382,9 @@ def _control_source(plan, S: _Slots) -> str:
                   f"    s = computed_torque_reference(q, eta, R, {S.p('Wc')}, {S.p('Kz')}, zk, r, ec, ecd, work)",
                   "    if s != 0:", "        W[0] = x[2]", "        return s"]
         b += [f"    err = {S.w('err')}", f"    for i in range({ne}):", "        err[i] = eta[i] - ec[i]",
-              f"    K1 = {S.p('K1')}", f"    K1i = {S.p('K1i')}"]
+              f"    K1 = {S.p('K1')}"]
+        if plan.kind == "adaptive":
+            b += [f"    K1i = {S.p('K1i')}"]
         if plan.scheduled:   # K1(q) = w Mbar(q) of the controller model at its nominal parameters
             b += [f"    Mb = {S.w('Mb')}", f"    ctrl_dyn(x, eta, T, {S.p('pn')}, Mb, {S.w('bias')})",
                   f"    K1 = {S.w('K1w')}", f"    K1i = {S.w('K1iw')}",

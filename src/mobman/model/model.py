@@ -416,9 +416,23 @@ class Model:
         m = self._fn["mass_matrix"](q, pp)
         c = self._fn["coriolis_matrix"](q, h @ eta, pp)
         g = self._fn["gravity"](q, pp)
-        mbar = h.T @ m @ h + pp[4] * (self.wheel_map.T @ self.wheel_map)
         cbar = h.T @ (m @ hd + c @ h)
-        return mbar, cbar, h.T @ g
+        return self._reduced_mass(h, m, pp), cbar, h.T @ g
+
+    def _reduced_mass(self, h: np.ndarray, m: np.ndarray, pp: np.ndarray) -> np.ndarray:
+        return h.T @ m @ h + pp[4] * (self.wheel_map.T @ self.wheel_map)
+
+    def reduced_mass(self, q: Any, p: Any = None) -> np.ndarray:
+        """Mbar(q) = H^T M H + Iw Hw^T Hw alone (:meth:`reduced_dynamics`'s first output, without
+        the Coriolis and gravity terms).
+
+        Returns
+        -------
+        (n_eta, n_eta) ndarray
+        """
+        q = self._vec(q, "q", self.nq)
+        pp = self._params(p)
+        return self._reduced_mass(self.constraint_basis(q), self._fn["mass_matrix"](q, pp), pp)
 
     def regressor(self, q: Any, eta: Any, eta_r: Any, eta_r_dot: Any,
                   parameter_set: str = "standard") -> np.ndarray:

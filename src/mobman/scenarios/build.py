@@ -86,9 +86,20 @@ def _common(cfg: ScenarioConfig, source: str, sim_extra: Mapping[str, Any] | Non
             effects.disturbance.check_span(t_final)
     except ValueError as exc:
         errors.append(str(exc))
+    interface = None
+    if cfg.interface is not None and cfg.interface.command != "torque":
+        interface = cfg.interface.interface()
+        engine = cfg.plant.engine if cfg.plant is not None else "ode"
+        try:
+            if engine == "ode" or sim.get("control_rate") is not None:
+                interface.check_rate(sim.get("control_rate"))
+        except ValueError as exc:
+            errors.append(str(exc))
     if errors:
         raise ValueError("; ".join(errors))
     kwargs = dict(q0=q0, eta0=eta0, effects=effects if effects.active else None, **sim)
+    if interface is not None:
+        kwargs["interface"] = interface
     return plant, reference, kwargs
 
 
@@ -222,6 +233,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
         kin = kinematic(imp.ramp if imp.ramp is not None else soft_start(known_limits))
         K1, Gamma, horizon, gain_bw = imp.K1, imp.Gamma, imp.adaptation_horizon, 0.0
         rate = control_rate(cfg, kwargs)
+        if horizon is None and imp.K1 is not None and (imp.Gamma is not None or imp.torque == "known"):
+            horizon = 0.0   # a table's own K1 and Gamma: Eq. 3.34 as it is, no derivation needed
         if K1 is None or (Gamma is None and imp.torque != "known") or horizon is None:
             # what the table leaves out comes from the robot and the reference (a run along it:
             # only when needed; a Monte Carlo sweep over masses would otherwise redo it every run)

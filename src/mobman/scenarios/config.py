@@ -31,13 +31,14 @@ from mobman.scenarios import schema as S
 from mobman.scenarios.schema import Table, option as _opt, required as _required
 from mobman.scenarios.values import (_ADAPTATION, _EXPR, _GAIN, _KGAIN, _NONNEG, _POS, _PSET, _REAL, Expression,
                                      Gain)
+from mobman.scenarios.interface_table import InterfaceConfig
 from mobman.scenarios.verdict_table import VerdictConfig
 from mobman.scenarios.world import ActuatorsConfig, DisturbanceConfig, NoiseConfig, PlantConfig
 
 __all__ = ["ScenarioConfig", "RobotConfig", "ModelConfig", "ReferenceConfig", "InitialConfig",
            "SimOptions", "SimConfig", "BacksteppingAdaptiveConfig", "BacksteppingKnownConfig",
            "ComputedTorqueConfig", "ZetaAdaptiveConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
-           "ActuatorsConfig", "PlantConfig", "VerdictConfig", "CONTROLLER_KINDS"]
+           "ActuatorsConfig", "PlantConfig", "VerdictConfig", "InterfaceConfig", "CONTROLLER_KINDS"]
 
 
 # ------------------------------------------------------------------------ robot, model, reference, initial
@@ -464,6 +465,8 @@ class ScenarioConfig(Table):
         The plant (default: the ideal plant).
     verdict : VerdictConfig, optional
         The verdict's thresholds (default :mod:`mobman.verdict`'s).
+    interface : InterfaceConfig, optional
+        The command interface (default: torques).
 
     Raises
     ------
@@ -486,6 +489,7 @@ class ScenarioConfig(Table):
     improved: ImprovedConfig | None = _opt(ImprovedConfig.as_field())
     plant: PlantConfig | None = _opt(PlantConfig.as_field())
     verdict: VerdictConfig | None = _opt(VerdictConfig.as_field())
+    interface: InterfaceConfig | None = _opt(InterfaceConfig.as_field())
 
     @property
     def has_improved(self) -> bool:

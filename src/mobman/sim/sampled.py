@@ -251,7 +251,7 @@ class PythonSampler:
 def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.ndarray], None], *, z0: np.ndarray,
                 grid: np.ndarray, period: float, delay_steps: int, u_len: int, bound: float = 1e6,
                 max_wall_time: float | None = None, progress: Callable[[float], None] | None = None,
-                describe_error: Callable[[BaseException], str] | None = None
+                describe_error: Callable[[BaseException], str] | None = None, timings: list | None = None
                 ) -> tuple[np.ndarray, np.ndarray, int, str, int]:
     """Run a sampled-data closed loop over the output grid (see the module docstring).
 
@@ -279,6 +279,12 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
         Called with the time reached, about every 1 % of the run.
     describe_error : callable, optional
         The words of a failed run for an exception of the sampler (default ``str``).
+    timings : list, optional
+        Appended with the wall time of each controller call, s.
+
+    A plant with a ``command(t, eta_c, eta_c_dot)`` method (the velocity interface,
+    :class:`mobman.sim.interface.ServoPlant`) gets the controller's kinematic level in place of
+    its torques, and the controller's state stays where it is (its torque level does not run).
 
     Returns
     -------
@@ -300,6 +306,7 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
     head = 0
     tol = 1e-9 * period
     clock = time.perf_counter
+    commands = getattr(plant, "command", None)
     t_start = clock()
     every = max(1, N // 100)
     calls = 0
@@ -317,8 +324,15 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
         else:
             xm[:nq + ne] = plant.reading()
         xm[nq + ne:] = z
+        c0 = clock()
         sampler(t_now, xm, u)
-        plant.hold(tau)
+        if timings is not None:
+            timings.append(clock() - c0)
+        if commands is not None:
+            u[ne:ne + nz] = 0.0
+            commands(t_now, u[ne + nz:2 * ne + nz], u[2 * ne + nz:3 * ne + nz])
+        else:
+            plant.hold(tau)
         calls += 1
 
     def record(i: int) -> None:
@@ -443,7 +457,7 @@ def _zeta_size(controller: Any, reference: Any, model: Any, x0: np.ndarray, effe
 
 def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, control_rate: float, delay: float,
                      effects: Any, metadata: dict | None, progress: Callable[[float], None] | None, backend: str,
-                     options: dict) -> Any:
+                     options: dict, interface: Any = None) -> Any:
     """:func:`mobman.sim.simulate` with a sampled controller (``control_rate`` given) or an
     engine plant: the pieces of the run chosen and composed by :func:`run_sampled`.
 
@@ -465,6 +479,8 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
         The controller (and the ODE plant) compiled where possible, required, or Python.
     options : dict
         The caller's integrator options (for the metadata).
+    interface : Interface, optional
+        The command interface (:mod:`mobman.sim.interface`; None: torque).
 
     Returns
     -------
@@ -509,17 +525,31 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
             return numeric_failure(exc)
         return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     target = plant if engine else ode
+    servo = None
+    if interface is not None and interface.command == "velocity":
+        from mobman.sim.interface import ServoPlant
+
+        interface.check_rate(control_rate)
+        if engine:
+            period_steps(1.0 / interface.servo_rate, plant.timestep, "interface.servo_rate (its period)")
+        effort = (np.full(ne, np.inf) if effects is None or effects.saturation is None
+                  else np.asarray(effects.saturation, dtype=float))
+        servo = target = ServoPlant(target, model, interface, effort=effort, n_out=grid.size)
     target.reset(a["q0"], a["eta0"])
     if engine:
         plant.set_disturbance(effects.disturbance if effects is not None else None)
     t0 = time.perf_counter()
+    timings: list[float] = []
     with np.errstate(all="ignore"):
         xs, U, n_ok, msg, calls = run_sampled(target, sampler, z0=z0, grid=grid, period=period,
                                               delay_steps=delay_steps, u_len=u_size(ne, z0.size, nzeta),
                                               bound=a["bound"], max_wall_time=a["max_wall_time"], progress=progress,
-                                              describe_error=describe)
+                                              describe_error=describe, timings=timings)
     wall = time.perf_counter() - t0
     extra = plant.recorded(n_ok) if engine else {}
+    if servo is not None:   # the torques the servo applied, and the base's limited setpoint
+        U[:n_ok, :ne] = servo.taus[:n_ok]
+        extra["base_command"] = servo.base_cmd[:n_ok].copy()
     res = assemble(model, reference, effects, grid[:n_ok], xs, U, nzeta=nzeta, ee=extra.pop("ee", None),
                    base_vel=extra.pop("base_vel", None))
     res.extras = extra
@@ -534,7 +564,13 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
         opts["method"] = "RK4"
     res.metadata = run_metadata(controller, effects, metadata, **opts, budget=budget_of(a))
     res.metadata["sampled"] = {"control_rate": float(control_rate), "delay": float(delay), "samples": int(calls),
-                               "hold": "zero-order"}
+                               "hold": "zero-order" if servo is None else "velocity setpoint, first-order"}
+    res.metadata["interface"] = (interface.describe(getattr(model, "robot", None)) if interface is not None
+                                 else {"command": "torque"})
+    steps = np.asarray(timings, dtype=float)
+    res.metadata["control"] = {"step_mean_s": float(steps.mean()) if steps.size else None,
+                               "step_p95_s": float(np.percentile(steps, 95)) if steps.size else None,
+                               "steps": int(steps.size)}
     if engine:
         res.metadata["plant"] = plant.describe()
         res.metadata["integrator"] = {"method": f"{engine} ({plant.integrator})", "timestep": plant.timestep,

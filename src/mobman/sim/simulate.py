@@ -287,7 +287,8 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
              plant_params: Any = None, bound: float = 1e6, metadata: dict | None = None,
              effects: Effects | None = None, progress: Callable[[float], None] | None = None,
              backend: str = "auto", max_nfev: int | None = None, max_wall_time: float | None = None,
-             min_step: float = MIN_STEP, control_rate: float | None = None, delay: float = 0.0) -> SimResult:
+             min_step: float = MIN_STEP, control_rate: float | None = None, delay: float = 0.0,
+             interface: Any = None) -> SimResult:
     """Simulate the closed loop.
 
     Parameters
@@ -355,6 +356,10 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     delay : float
         Measurement delay of a sampled controller, s: a whole number of control periods
         (default 0).
+    interface : Interface, optional
+        The command interface (:class:`mobman.sim.interface.Interface`): None or "torque"
+        (default), or "velocity" (a sampled controller's kinematic level, carried out by a
+        modelled servo).
 
     Returns
     -------
@@ -375,6 +380,13 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     if backend not in ("auto", "fast", "reference"):
         raise ValueError(f"backend: expected 'auto', 'fast' or 'reference', got {_short(backend)}")
     engine = getattr(plant, "engine", None)
+    if interface is not None:
+        from mobman.sim.interface import Interface
+
+        if not isinstance(interface, Interface):
+            raise ValueError(f"interface: expected a mobman.sim.interface.Interface, got {_short(interface)}")
+        if engine is None:
+            interface.check_rate(control_rate)
     if engine is not None or control_rate is not None or delay != 0.0:
         from mobman.sim import sampled
 
@@ -398,12 +410,14 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
             raise ValueError(f"delay: {delay_ * rate:.3g} control periods, at most {MAX_DELAY_PERIODS:,}")
         if max_nfev is None:   # RK4 on the periods (or engine steps), not on the output grid
             steps = (a["substeps"] if engine is None else 1) * int(math.ceil(a["t_final"] * rate))
+            if interface is not None and interface.command == "velocity":   # an RK4 step per servo tick
+                steps = max(steps, int(math.ceil(a["t_final"] * interface.servo_rate)))
             a["max_nfev"] = (4 * (steps + a["n_samples"]) + 4 if engine is None   # + output samples between
                              else int(math.ceil(a["t_final"] / plant.timestep)) + 1)
         return sampled.simulate_sampled(plant, controller, reference, a, control_rate=rate, delay=delay_,
                                         effects=effects, metadata=metadata, progress=progress, backend=backend,
                                         options=dict(method=method, rtol=rtol, atol=atol, dt=dt, substeps=substeps,
-                                                     max_step=max_step, t_final=t_final))
+                                                     max_step=max_step, t_final=t_final), interface=interface)
     a = check_arguments(plant, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method, rtol=rtol,
                         atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params, bound=bound,
                         max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
