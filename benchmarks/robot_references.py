@@ -41,7 +41,8 @@ import references as thesis_refs
 
 from mobman._io import atomic_write_text
 
-__all__ = ["BOX", "MARGIN", "RATE_SHARE", "generate", "random_reference", "scenario_toml", "solve_ik"]
+__all__ = ["BOX", "MARGIN", "RATE_SHARE", "generate", "generate_for_spec", "random_reference", "scenario_toml",
+           "scenario_toml_for_file", "solve_ik"]
 
 T_FINAL = thesis_refs.T_FINAL
 V_MAX = thesis_refs.V_MAX
@@ -57,6 +58,13 @@ IK_STARTS = 8
 """Random starts of the inverse kinematics at t = 0."""
 _t = sp.Symbol("t")
 _num = thesis_refs._num
+
+
+def _n_check(t_final: float) -> int:
+    """Check samples over ``t_final``: N_CHECK over T_FINAL, the same spacing over another span."""
+    if not (math.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final: expected a positive number of seconds, got {t_final!r}")
+    return max(2, round((N_CHECK - 1) * t_final / T_FINAL) + 1)
 
 
 def solve_ik(model, q_base: np.ndarray, target: np.ndarray, qa0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -115,7 +123,8 @@ def _offset(rng: np.random.Generator, box) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
     return tuple(out)
 
 
-def random_reference(kind: str, rng: np.random.Generator, model, spec, box, *, draws: int = 400) -> dict:
+def random_reference(kind: str, rng: np.random.Generator, model, spec, box, *, draws: int = 400,
+                     t_final: float = T_FINAL) -> dict:
     """One feasible reference of a base-path family for ``model``.
 
     Parameters
@@ -129,6 +138,8 @@ def random_reference(kind: str, rng: np.random.Generator, model, spec, box, *, d
         Where c0 is drawn, base frame, m.
     draws : int
         Draws before giving up.
+    t_final : float
+        The span the draw is checked over, s (samples every 0.1 s as over the default 30 s).
 
     Returns
     -------
@@ -153,7 +164,7 @@ def random_reference(kind: str, rng: np.random.Generator, model, spec, box, *, d
     lo, hi = lo_r + MARGIN * width, hi_r - MARGIN * width
     vlim = spec.velocity_limits()[model.n_eta - L.shape[0]:]
     t = _t
-    ts = np.linspace(0.0, T_FINAL, N_CHECK)
+    ts = np.linspace(0.0, t_final, _n_check(t_final))
     why = {"speed": 0, "reach": 0, "rate": 0}
     for k in range(draws):
         # a figure-eight at half the thesis set's rate: with the end effector some 0.6 m ahead of
@@ -221,14 +232,38 @@ def generate(robot: str = "tiago", n: int = 30, seed: int = 16) -> list[dict]:
     list of dict
         :func:`random_reference`'s, each with its ``name`` (``ref00`` ...).
     """
-    import mobman
     from mobman import robots
 
     if robot not in BOX:
         raise ValueError(f"robot: expected one of {', '.join(BOX)}, got {robot!r}")
-    spec = robots.get(robot)
-    model = mobman.Model(spec)
-    return thesis_refs.generate(n, seed, lambda kind, rng: random_reference(kind, rng, model, spec, BOX[robot]))
+    return generate_for_spec(robots.get(robot), BOX[robot], n, seed)
+
+
+def generate_for_spec(spec, box, n: int = 30, seed: int = 16, *, t_final: float = T_FINAL, model=None) -> list[dict]:
+    """``n`` references for any robot (a RobotSpec, e.g. read from a robot file) with the box ``box``.
+
+    Parameters
+    ----------
+    spec : mobman.RobotSpec
+    box : sequence of 3 (low, high)
+        Where c0 is drawn, base frame, m (as :data:`BOX`'s entries).
+    n : int
+    seed : int
+    t_final : float
+        The span each draw is checked over, s.
+    model : mobman.Model, optional
+        The model of ``spec`` if already built.
+
+    Returns
+    -------
+    list of dict
+        As :func:`generate`.
+    """
+    import mobman
+
+    model = mobman.Model(spec) if model is None else model
+    return thesis_refs.generate(n, seed, lambda kind, rng: random_reference(kind, rng, model, spec, box,
+                                                                            t_final=t_final))
 
 
 def scenario_toml(ref: dict, robot: str = "tiago", *, t_final: float = T_FINAL) -> str:
@@ -250,11 +285,46 @@ def scenario_toml(ref: dict, robot: str = "tiago", *, t_final: float = T_FINAL) 
     """
     from mobman import robots
 
+    summary = (f"issue 15 random reference for {robot}: {ref['kind']}, the end effector drifting in the "
+               "base frame, 30 s")
+    return _scenario_text(ref, f"{robot}-{ref['name']}", summary, f'preset = "{robot}"',
+                          robots.get(robot).effort_limits(), t_final)
+
+
+def scenario_toml_for_file(ref: dict, robot_file: str, spec, *, name: str | None = None,
+                           t_final: float = T_FINAL) -> str:
+    """A scenario file on ``ref`` for a robot read from a robot TOML (``[robot] file``), otherwise as
+    :func:`scenario_toml`: the thesis set's seed law in [controller], the robot's effort limits
+    in [actuators], no [improved] table.
+
+    Parameters
+    ----------
+    ref : dict
+        One of :func:`generate_for_spec`'s.
+    robot_file : str
+        The robot file's path as the scenario names it (relative to the scenario file).
+    spec : mobman.RobotSpec
+        The robot in that file (its effort limits go to [actuators]).
+    name : str, optional
+        The scenario's name (default: the robot's name and the reference's).
+    t_final : float
+
+    Returns
+    -------
+    str
+    """
+    import json
+
+    summary = (f"random reference for {spec.name}: {ref['kind']}, the end effector drifting in the base frame, "
+               f"{float(t_final):g} s")
+    return _scenario_text(ref, name or f"{spec.name}-{ref['name']}", summary, f"file = {json.dumps(robot_file)}",
+                          spec.effort_limits(), t_final)
+
+
+def _scenario_text(ref: dict, name: str, summary: str, robot_line: str, sat, t_final: float) -> str:
+    """The scenario TOML of :func:`scenario_toml` with its name, summary, [robot] line and saturation."""
     r = ref["reference"]
-    sat = robots.get(robot).effort_limits()
-    lines = [f'name = "{robot}-{ref["name"]}"',
-             f'summary = "issue 15 random reference for {robot}: {ref["kind"]}, the end effector drifting in the '
-             f'base frame, 30 s"', "", "[robot]", f'preset = "{robot}"', "", "[reference]"]
+    lines = [f'name = "{name}"', f'summary = "{summary}"', "", "[robot]", robot_line, "", "[reference]"]
     lines += [f'{k} = "{r[k]}"' for k in ("x_dot", "y_dot", "ee_x", "ee_y", "ee_z")]
     lines += ["", "[initial]", f"q = [{', '.join(repr(float(v)) for v in ref['q0'])}]", "",
               "[controller]", 'kind = "backstepping_adaptive"', 'rows = ["x_dot", "y_dot", "x", "y", "z"]',

@@ -34,7 +34,7 @@ from numba.core import caching
 __all__ = ["FLAGS", "LIBRARY", "jit", "library_digest", "cache_dir_of"]
 
 LIBRARY: tuple[str, ...] = ("jit.py", "linalg.py", "status.py", "control/kinematic.py", "control/priority.py",
-                            "control/damping.py", "control/adaptive.py", "control/computed_torque.py",
+                            "control/damping.py", "control/laws.py", "control/computed_torque.py",
                             "fast/kernels.py", "fast/stiff.py", "sim/effects.py", "plants/ode.py", "plants/mujoco.py")
 """The package's files with compiled functions, and what they call (paths inside the package)."""
 

@@ -197,6 +197,9 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
           otherwise): see :func:`slip_metrics`.
         - ``"verdict"``: ``{"result", "ee_tol", "after", "reasons", "checked"}``, the run's
           verdict with the scenario's [verdict] settings (:func:`mobman.verdict.verdict_of`).
+        - ``"control"``: ``{"step_mean_s", "step_p95_s", "steps"}``, the controller's wall time
+          per control step (a sampled run; absent in continuous time, where the controller is
+          called inside the integrator's stages), and ``"interface"``: the command interface.
 
         Non-finite numbers are reported as ``None``.
     """
@@ -219,6 +222,11 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     }
     if "slip" in result.extras:
         metrics["slip"] = slip_metrics(result)
+    meta = result.metadata if isinstance(result.metadata, dict) else {}
+    if "control" in meta:
+        metrics["control"] = dict(meta["control"])
+    if "interface" in meta:
+        metrics["interface"] = meta["interface"].get("command", "torque")
     from mobman.verdict import verdict_of
 
     metrics["verdict"] = verdict_of(result).to_dict()
