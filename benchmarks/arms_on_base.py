@@ -47,8 +47,9 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -56,6 +57,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import robot_references as rr
 
 from mobman._io import atomic_write_text
+
+if TYPE_CHECKING:
+    from mobman.urdf_import import UrdfImport
 
 __all__ = ["ARMS", "ARM_BASE", "BOXES", "CONFIGS", "TARGET", "T_FINAL", "PinocchioEE", "build_robot", "evaluate",
            "main"]
@@ -106,7 +110,7 @@ def wheel_limits() -> tuple[float, float]:
     return float(b.wheel_effort_limit), float(b.wheel_velocity_limit)
 
 
-def build_robot(robot: str):
+def build_robot(robot: str) -> UrdfImport:
     """Import ``robot``'s arm URDF on the base.
 
     Parameters
@@ -140,7 +144,7 @@ class PinocchioEE:
         The URDF joints of q[3:], in order (the import's ``chain``).
     """
 
-    def __init__(self, robot: str, chain) -> None:
+    def __init__(self, robot: str, chain: Sequence[str]) -> None:
         import pinocchio as pin
 
         self._pin = pin
@@ -154,6 +158,8 @@ class PinocchioEE:
             self.idx.append(self.model.joints[jid].idx_q)
         a = ARMS[robot]
         self.f_ee = self.model.getFrameId(a["ee_link"])
+        if self.f_ee >= self.model.nframes:
+            raise ValueError(f"ee_link: no frame {a['ee_link']!r} in the Pinocchio model")
         r, p, y = a["mount_rpy"]
         self.mount = pin.SE3(pin.rpy.rpyToMatrix(r, p, y), np.asarray(a["mount_xyz"], float))
         self.root_link = self._root_link()
@@ -197,7 +203,7 @@ def reference_ee(scenario_file: Path, t: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def evaluate(robot: str, imp, scenario_file: Path, run_dir: Path, ee_fn: PinocchioEE) -> dict:
+def evaluate(robot: str, imp: UrdfImport, scenario_file: Path, run_dir: Path, ee_fn: PinocchioEE) -> dict:
     """The numbers of one run from its saved arrays and metrics.json.
 
     Parameters
@@ -327,6 +333,7 @@ def main(argv: list[str] | None = None) -> None:
     (out / "robots").mkdir(parents=True, exist_ok=True)
     (out / "scenarios").mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
+    wheels = wheel_limits()
     refs_info: dict[str, list] = {}
     for robot in a.robots:
         imp = build_robot(robot)
@@ -375,7 +382,7 @@ def main(argv: list[str] | None = None) -> None:
                 atomic_write_text(out / "results.md", md)
                 atomic_write_text(out / "results.json", json.dumps(
                     {"target_m": TARGET, "after_s": AFTER, "t_final_s": T_FINAL, "seed": a.seed,
-                     "wheel_limits": wheel_limits(), "base": ARM_BASE, "arms": ARMS, "boxes": BOXES,
+                     "wheel_limits": wheels, "base": ARM_BASE, "arms": ARMS, "boxes": BOXES,
                      "references": refs_info, "runs": rows}, indent=2, default=str))
     print()
     print(table(rows))

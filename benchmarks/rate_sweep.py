@@ -1,5 +1,5 @@
 """The EE error of the improved controller against its control rate (issue 23): the thesis robot
-(case1-z1) and TIAGo (tiago-reach), the ideal plant and MuJoCo, the torque and the velocity
+(case1-z1, with the rule's gains in place of its table's) and TIAGo (tiago-reach), the ideal plant and MuJoCo, the torque and the velocity
 interface, each with the defaults the controller derives from the robot and the period.
 
 For each run: the EE error max after 5 s recomputed from the saved arrays (the plant's
@@ -26,10 +26,13 @@ import numpy as np
 
 from mobman._io import atomic_write_text
 
-__all__ = ["RATES", "CASES", "run_one", "sweep", "figure"]
+__all__ = ["RATES", "CASES", "OVERRIDES", "run_one", "sweep", "figure"]
 
 RATES = (50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0)
 CASES = {"case1-z1": ("torque",), "tiago-reach": ("torque", "velocity")}
+OVERRIDES = {"case1-z1": {"improved.K1": "rule", "improved.Gamma": "rule"}}
+"""Per case: case1-z1's [improved] table gains (K1 = 500) are unstable sampled below about 2 kHz;
+the sweep runs the rule's gains, designed for each period."""
 AFTER = 5.0
 
 
@@ -54,7 +57,7 @@ def run_one(case: str, rate: float, plant: str, interface: str) -> dict:
     from mobman.runner import run_scenario
     from mobman.scenarios import load_scenario
 
-    ov: dict = {"sim.control_rate": float(rate)}
+    ov: dict = {"sim.control_rate": float(rate), **OVERRIDES.get(case, {})}
     if plant == "mujoco":
         ov["plant.engine"] = "mujoco"
         if rate > 1000.0:

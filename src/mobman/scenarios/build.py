@@ -231,9 +231,11 @@ def build_improved(cfg: ScenarioConfig, source: str):
         from mobman.control.defaults import soft_start
 
         kin = kinematic(imp.ramp if imp.ramp is not None else soft_start(known_limits))
-        K1, Gamma, horizon, gain_bw = imp.K1, imp.Gamma, imp.adaptation_horizon, 0.0
+        K1 = None if imp.K1 == "rule" else imp.K1          # "rule": the derived value, as if left out
+        Gamma = None if imp.Gamma == "rule" else imp.Gamma
+        horizon, gain_bw = imp.adaptation_horizon, 0.0
         rate = control_rate(cfg, kwargs)
-        if horizon is None and imp.K1 is not None and (imp.Gamma is not None or imp.torque == "known"):
+        if horizon is None and K1 is not None and (Gamma is not None or imp.torque == "known"):
             horizon = 0.0   # a table's own K1 and Gamma: Eq. 3.34 as it is, no derivation needed
         if K1 is None or (Gamma is None and imp.torque != "known") or horizon is None:
             # what the table leaves out comes from the robot and the reference (a run along it:
@@ -241,12 +243,15 @@ def build_improved(cfg: ScenarioConfig, source: str):
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
                                      imp.parameter_set, known_limits, imp.velocity_bandwidth,
                                      imp.adaptation_bandwidth, rate)
-            if K1 is None:   # the rule's K1: scheduled on Mbar(q)
+            table_K1 = K1 is not None
+            if not table_K1:   # the rule's K1: scheduled on Mbar(q)
                 K1, gain_bw = derived["K1"], derived["gain_bandwidth"]
             Gamma = derived["Gamma"] if Gamma is None else Gamma
             # the horizon belongs to the rule's K1 and Gamma: with a table's own, 0 (Eq. 3.34 as it is)
             if horizon is None:
-                horizon = derived["adaptation_horizon"] if imp.K1 is None and imp.Gamma is None else 0.0
+                horizon = derived["adaptation_horizon"] if not table_K1 and imp.Gamma in (None, "rule") else 0.0
+        if rate is not None and gain_bw == 0.0:
+            _warn_sampled_gain(ctrl_model, K1, kwargs["q0"], rate)
         if imp.torque == "known":
             ctrl = KnownParameterController(ctrl_model, kin, K1=K1)
         else:
@@ -264,6 +269,23 @@ def build_improved(cfg: ScenarioConfig, source: str):
 
 
 _GAINS: dict = {}
+
+
+def _warn_sampled_gain(model, K1, q0, rate: float) -> None:
+    """Log a warning when a table's constant K1 puts the sampled velocity loop past its bound at
+    q0: e_k+1 = (I - T Mbar^-1 K1) e_k needs T eig(Mbar^-1 K1) < 2 (docs/theory.md section 14)."""
+    import logging
+
+    from mobman.control.base import as_gain_matrix
+
+    n = model.n_eta
+    K = as_gain_matrix(K1, n, "improved.K1")
+    a = float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(model.reduced_mass(q0), K))))) / float(rate)
+    if a >= 2.0:
+        logging.getLogger("mobman.scenarios").warning(
+            "improved.K1: the table's gain gives the sampled velocity loop T eig(Mbar^-1 K1) = %.3g at q0, past "
+            "the bound 2 at %g Hz (it is unstable there; --set improved.K1=rule --set improved.Gamma=rule uses "
+            "the gains designed for the period)", a, rate)
 
 
 def control_rate(cfg: ScenarioConfig, kwargs: Mapping[str, Any]) -> float | None:

@@ -363,6 +363,16 @@ def _controller(value: Any, path: str, errors: list[str]) -> Any:
 
 
 # ------------------------------------------------------------------------ the improved controller
+def _rule_gain(value: Any, path: str, errors: list[str]) -> Any:
+    """A gain, or the word "rule" (the derived value)."""
+    if isinstance(value, str) and value == "rule":
+        return value
+    return _GAIN.check(value, path, errors)
+
+
+_RULE_GAIN = S.Spec(_rule_gain, "a gain (a number, an array of numbers or a matrix of numbers) or 'rule'")
+
+
 @dataclass(frozen=True, kw_only=True)
 class ImprovedConfig(Table):
     """[improved]: ``--controller improved``, the task-priority kinematic level with the (robust)
@@ -380,7 +390,9 @@ class ImprovedConfig(Table):
     torque : {"adaptive", "known"}
     K1, Gamma, parameter_set, sigma, e_modification, dead_zone, bounds, adaptation, composite_gain, filter_bandwidth
         :class:`~mobman.control.AdaptiveController`'s options (``known`` takes K1 only; ``K1``,
-        ``Gamma`` None: from the robot and the reference, :func:`mobman.control.defaults.improved_gains`).
+        ``Gamma`` None or "rule": from the robot, the reference and the control period,
+        :func:`mobman.control.defaults.improved_gains`; "rule" lets ``--set improved.K1=rule``
+        undo a scenario's own value).
     anti_windup : bool
         The adaptive torque level knows [actuators].saturation and pauses its adaptation at
         the limits (``windup_band``: over which share of a limit the update fades out).
@@ -418,8 +430,8 @@ class ImprovedConfig(Table):
     k_limit: float = _opt(_NONNEG, D.K_LIMIT)
     margin: float = _opt(_NONNEG, D.MARGIN)
     torque: str = _opt(S.string(choices=("adaptive", "known")), "adaptive")
-    K1: Gain | None = _opt(_GAIN)
-    Gamma: Gain | None = _opt(_GAIN)
+    K1: Gain | str | None = _opt(_RULE_GAIN)
+    Gamma: Gain | str | None = _opt(_RULE_GAIN)
     parameter_set: str = _opt(_PSET, D.PARAMETER_SET)
     p_hat0: str | tuple[float, ...] = _opt(S.either(S.string(choices=("zero", "nominal")), S.array(_REAL),
                                                     what="'zero', 'nominal' or an array of numbers"), "zero")
