@@ -229,3 +229,24 @@ def test_velocity_interface_runs_the_kinematic_level_and_records_the_servo_torqu
     assert "base_command" in r.extras
     e = np.linalg.norm(r.ee - r.ee_d, axis=1)
     assert e[r.t >= 3.0].max() < 5e-3, e[r.t >= 3.0].max()
+
+
+def test_sampled_improved_controller_converges_to_its_continuous_loop_at_first_order():
+    """The improved controller (task-priority level, adaptive torque level with its normalised
+    update and anti-windup off, fixed gains) sampled every T: halving T halves the distance to
+    the continuous loop (a tight-tolerance run)."""
+    from mobman.scenarios import load_scenario
+    from mobman.sim import simulate
+
+    ov = {"improved.K1": 20.0, "improved.Gamma": 1.0, "improved.adaptation_horizon": 0.05, "sim.t_final": 0.5}
+    plant, ctrl, ref, kw = load_scenario("case1-z1", ov).build("improved")
+    run = dict(q0=kw["q0"], eta0=kw["eta0"], t_final=0.5, dt=0.01)
+    cont = simulate(plant, ctrl, ref, method="ROS34PW2", rtol=1e-10, atol=1e-12, **run)
+    assert cont.success, cont.message
+    errs = []
+    for rate in (400.0, 800.0, 1600.0):
+        r = simulate(plant, ctrl, ref, control_rate=rate, substeps=2, **run)
+        assert r.success, r.message
+        errs.append(np.abs(r.ee - cont.ee).max())
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((orders > 0.8) & (orders < 1.2)), (errs, orders)
