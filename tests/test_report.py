@@ -47,21 +47,31 @@ def report(run_dir):
 def test_report_is_one_self_contained_file(run_dir, report):
     path, text = report
     assert path == run_dir / REPORT_NAME
-    assert "<script" not in text.lower() and "<link" not in text.lower() and "@import" not in text
-    assert not re.search(r"https?://", text), "no links to anywhere"
-    assert not re.search(r"url\(", text)
-    srcs = re.findall(r'\b(?:src|href)="([^"]*)"', text)
+    # the scripts (the scene's JSON, three.js, the viewer) are inline: no src, nothing fetched
+    tags = re.findall(r"<script[^>]*>", text, flags=re.IGNORECASE)
+    assert tags == ['<script type="application/json" id="mobman-scene">', "<script>", "<script>"], tags
+    outside = re.sub(r"<script[^>]*>.*?</script>", "", text, flags=re.DOTALL | re.IGNORECASE)
+    assert "<link" not in outside.lower() and "@import" not in outside
+    assert not re.search(r"https?://", outside), "no links to anywhere"
+    assert not re.search(r"url\(", outside)
+    assert not re.search(r"\bfetch\(|XMLHttpRequest|importScripts|\bimport\(", text)
+    srcs = re.findall(r'\b(?:src|href)="([^"]*)"', outside)
     assert srcs and all(s.startswith("data:") for s in srcs), [s[:40] for s in srcs if not s.startswith("data:")]
 
 
-def test_report_has_every_figure_and_the_animation(run_dir, report):
+def test_report_has_every_figure_and_the_3d_view(run_dir, report):
     _, text = report
     pngs = sorted(p.stem for p in run_dir.glob("*.png"))
     assert len(pngs) == 11
     for stem in pngs:
         assert f'id="fig-{stem}"' in text
     assert text.count('src="data:image/png;base64,') == len(pngs)
-    assert text.count('src="data:image/gif;base64,') == 1
+    # the 3D view comes first; no GIF unless the folder has one (mobman animate)
+    assert text.index('id="viewer"') < text.index('id="metrics"') < text.index('id="figures"')
+    assert 'src="data:image/gif;base64,' not in text
+    # the time plots carry their axes for the link with the 3D view; the paths do not
+    assert text.count("data-time-axes=") == len(pngs) - 2
+    assert 'id="fig-xy_path"><img' in text
 
 
 def test_report_has_scenario_metrics_and_claims(report):
@@ -102,7 +112,7 @@ def test_report_without_figures_or_metrics_renders_them(run_dir, tmp_path):
     path = write_report(tmp_path, animation=False, output=tmp_path / "r.html")
     text = path.read_text()
     assert text.count('src="data:image/png;base64,') == 11
-    assert "Animation left out" in text
+    assert "3D view and animation left out" in text
 
 
 def _screenshot(html: Path, png: Path, height: int) -> None:
@@ -190,7 +200,7 @@ def test_cli_run_with_report(tmp_path):
     out = tmp_path / "o"
     assert main(["run", str(toml), "--out", str(out), "--report", "--quiet"]) == 0
     text = (out / REPORT_NAME).read_text()
-    assert "data:image/gif" in text and text.count("data:image/png") == 11
+    assert 'id="viewer"' in text and text.count("data:image/png") == 11
 
 
 @pytest.mark.parametrize("argv,needle", [

@@ -476,11 +476,16 @@ def plot_result(result: SimResult, out_dir: str | Path, formats: Sequence[str] =
 
 def _write_all(builders: dict[str, Any], out_dir: Path, formats: tuple[str, ...],
                prefix: str) -> list[Path]:
+    from mobman.viz.figure_axes import time_axes, write_time_axes
+
     paths: list[Path] = []
+    axes: dict[str, list[list[float]]] = {}
     for name, build in builders.items():
         fig = build()
         try:
             paths += _save(fig, out_dir, name, formats, prefix)
+            axes[name] = time_axes(fig, name)   # the layout of the saved files (for the report's links)
         finally:
             fig.clear()
+    write_time_axes(out_dir, axes, prefix)
     return paths

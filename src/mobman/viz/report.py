@@ -2,11 +2,13 @@
 
 :func:`write_report` reads what ``mobman run`` wrote into a folder (``result.npz``,
 ``metadata.json``, ``metrics.json``, the figures) and writes ``report.html`` beside it:
-the scenario (robot, reference, initial state, gains, integrator), the thesis's claims
-beside the values this run measured (for the seed's cases), the metrics, every figure and
-an animation. Images are embedded as ``data:`` URIs and the page has no links, scripts,
-fonts or style sheets from elsewhere, so it opens in any browser with no server and no
-network, and can be mailed as one file.
+first an interactive 3D view of the run (the robot's URDF meshes, or shapes from its
+description; :mod:`mobman.viz.viewer`), then the thesis's claims beside the values this run
+measured (for the seed's cases), the metrics, every figure (the time plots linked with the
+3D view's timeline) and the scenario (robot, reference, initial state, gains, integrator).
+Images are ``data:`` URIs and the scripts (three.js and the viewer) are inline: the page
+loads nothing from elsewhere, so it opens in any browser with no server and no network,
+and can be mailed as one file.
 """
 
 from __future__ import annotations
@@ -24,6 +26,9 @@ import numpy as np
 
 from mobman._io import atomic_write_text
 from mobman.sim.result import SimResult
+from mobman.viz.figure_axes import read_time_axes
+from mobman.viz.scene import DEFAULT_FPS, DEFAULT_MAX_TRIANGLES, build_scene
+from mobman.viz.viewer import VIEWER_CSS, viewer_section
 
 __all__ = ["write_report", "render_report", "FIGURE_ORDER", "REPORT_NAME"]
 
@@ -324,11 +329,13 @@ def _figure_files(folder: Path) -> list[Path]:
     return ordered + [files[k] for k in sorted(files)]
 
 
-def _figures_section(figures: list[tuple[str, bytes]]) -> str:
+def _figures_section(figures: list[tuple[str, bytes]], axes: dict[str, list] | None = None) -> str:
     parts = ["<h2 id=\"figures\">Figures</h2>", '<div class="grid">']
     for name, data in figures:
         cap = _CAPTIONS.get(name, name.replace("_", " "))
-        parts.append(f'<figure id="fig-{_e(name)}"><img alt="{_e(cap)}" src="{_data_uri(data, "image/png")}">'
+        ax = (axes or {}).get(name)
+        link = f" data-time-axes=\"{_e(json.dumps(ax))}\"" if ax else ""
+        parts.append(f'<figure id="fig-{_e(name)}"{link}><img alt="{_e(cap)}" src="{_data_uri(data, "image/png")}">'
                      f"<figcaption>{_e(cap)} (<code>{_e(name)}.png</code>)</figcaption></figure>")
     parts.append("</div>")
     return "\n".join(parts)
@@ -336,8 +343,8 @@ def _figures_section(figures: list[tuple[str, bytes]]) -> str:
 
 def _animation_section(gif: bytes | None, note: str) -> str:
     if gif is None:
-        return f"<h2 id=\"animation\">Animation</h2><p>{_e(note)}</p>" if note else ""
-    return ("<h2 id=\"animation\">Animation</h2>"
+        return f"<p class=\"note\">{_e(note)}</p>" if note else ""
+    return ("<h2 id=\"animation\">Animation (animation.gif)</h2>"
             "<p>Top view: base footprint with its wheels and heading (orange), the arm projected on the ground, "
             "the end-effector path (blue) against the reference (red, dashed), the base path (green). "
             "Right: the same in 3D.</p>"
@@ -347,8 +354,28 @@ def _animation_section(gif: bytes | None, note: str) -> str:
 
 # ----------------------------------------------------------------------------- entry points
 def render_report(result: SimResult, metrics: dict, figures: list[tuple[str, bytes]],
-                  animation: bytes | None = None, *, animation_note: str = "", title: str | None = None) -> str:
-    """The report as one HTML string (figures as (name, PNG bytes), animation as GIF bytes)."""
+                  animation: bytes | None = None, *, animation_note: str = "", title: str | None = None,
+                  viewer: str = "", time_axes: dict[str, list] | None = None) -> str:
+    """The report as one HTML string.
+
+    Parameters
+    ----------
+    result : SimResult
+    metrics : dict
+        :func:`mobman.metrics.compute_metrics` of the run.
+    figures : list of (str, bytes)
+        (name, PNG bytes) in the order shown.
+    animation : bytes, optional
+        A GIF to embed.
+    animation_note : str
+        Said where the 3D view and animation would be (why they are left out).
+    title : str, optional
+        The page's title.
+    viewer : str
+        The 3D view's HTML (:func:`mobman.viz.viewer.viewer_section`), shown first.
+    time_axes : dict, optional
+        Per figure name, its time axes (:mod:`mobman.viz.figure_axes`), linked with the 3D view.
+    """
     from mobman import __version__
 
     meta = result.metadata or {}
@@ -364,22 +391,25 @@ def render_report(result: SimResult, metrics: dict, figures: list[tuple[str, byt
     body = [f"<h1>{_e(title)}</h1>",
             f"<p class=\"sub\">Status: <span class=\"status-{_e(status)}\">{_e(status)}</span> "
             f"({_e(result.message)}); {_e('; '.join(sub))}.</p>",
-            "<p class=\"sub\">Contents: scenario, thesis claims (seed cases), metrics, figures, animation.</p>",
+            "<p class=\"sub\">Contents: " + ("3D view, " if viewer else "")
+            + "thesis claims (seed cases), metrics, figures, scenario.</p>",
+            viewer,
+            _animation_section(animation, animation_note),
             _claims_section(result, metrics),
             _metrics_section(metrics),
-            _animation_section(animation, animation_note),
-            _figures_section(figures),
+            _figures_section(figures, time_axes if viewer else None),
             _scenario_section(result),
             f"<footer>Written by mobman {_e(__version__)} on {_e(now)}. "
             + _e(", ".join(f"{k} {v}" for k, v in versions.items())) + "</footer>"]
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-            f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n<main>\n"
+            f"<title>{_e(title)}</title>\n<style>{_CSS}{VIEWER_CSS if viewer else ''}</style>\n</head>\n<body>\n<main>\n"
             + "\n".join(b for b in body if b) + "\n</main>\n</body>\n</html>\n")
 
 
 def write_report(folder: str | Path, *, output: str | Path | None = None, animation: bool = True,
-                 fps: float = 10.0, max_frames: int = 150, quiet: bool = True) -> Path:
+                 fps: float = DEFAULT_FPS, max_frames: int | None = None, quiet: bool = True,
+                 urdf: str | Path | None = None, max_triangles: int = DEFAULT_MAX_TRIANGLES) -> Path:
     """Write the self-contained HTML report of a run folder.
 
     Parameters
@@ -389,11 +419,18 @@ def write_report(folder: str | Path, *, output: str | Path | None = None, animat
     output : str or Path, optional
         Report file (default ``folder/report.html``).
     animation : bool
-        Embed an animation: ``folder/animation.gif`` if there is one, else one made now.
-    fps, max_frames : float, int
-        Frame rate and frame cap of an animation made now.
+        Show the run in motion: the interactive 3D view (and ``folder/animation.gif`` if
+        there is one). False: a light report of tables and figures, without scripts.
+    fps : float
+        Frames per second of simulated time in the 3D view (positive).
+    max_frames : int, optional
+        Cap on the 3D view's frames (fewer frames per second for a long run).
     quiet : bool
-        No progress bar.
+        No progress output.
+    urdf : str or Path, optional
+        The robot's URDF, if it is not where its import found it (its meshes are drawn).
+    max_triangles : int
+        Triangle budget of the robot's meshes in the 3D view.
 
     Returns
     -------
@@ -421,23 +458,25 @@ def write_report(folder: str | Path, *, output: str | Path | None = None, animat
         with tempfile.TemporaryDirectory() as tmp:
             plot_result(result, tmp, formats=("png",))
             figures = [(p.stem, p.read_bytes()) for p in _figure_files(Path(tmp))]
+            axes = read_time_axes(Path(tmp))
     else:
         figures = [(p.stem, p.read_bytes()) for p in files]
-    gif, note = None, ""
+        axes = read_time_axes(folder)
+    gif, note, viewer = None, "", ""
     if animation:
         existing = folder / "animation.gif"
         if existing.is_file():
             gif = existing.read_bytes()
-        else:
-            from mobman.viz.animate import animation_bytes
-
-            try:
-                gif = animation_bytes(result, fps=fps, max_frames=max_frames, quiet=quiet)
-            except (ValueError, KeyError) as exc:
-                note = f"No animation: {exc}"
+        if max_frames is not None and len(result.t) and result.t[-1] > result.t[0]:
+            fps = min(fps, max(1, max_frames - 1) / float(result.t[-1] - result.t[0]))
+        try:
+            viewer = viewer_section(build_scene(result, urdf=urdf, fps=fps, max_triangles=max_triangles))
+        except (ValueError, KeyError) as exc:
+            note = f"No 3D view: {exc}"
     else:
-        note = "Animation left out (--no-animation)."
-    text = render_report(result, metrics, figures, gif, animation_note=note)
+        note = "3D view and animation left out (--no-animation)."
+    text = render_report(result, metrics, figures, gif, animation_note=note, viewer=viewer,
+                         time_axes=axes)
     out = Path(output) if output is not None else folder / REPORT_NAME
     atomic_write_text(out, text)
     return out

@@ -1,0 +1,437 @@
+"""The 3D scene of a run: the robot's bodies, their world poses per frame, the paths.
+
+:func:`build_scene` makes a :class:`Scene` from a :class:`~mobman.sim.SimResult`: the
+URDF's visual meshes when the robot was imported from a URDF that can be found
+(:mod:`mobman.viz.urdf_scene`, needs ``mobman[viz]``), else shapes made from the robot
+description (:func:`primitive_bodies`: a box for the base, discs for the wheels, a cylinder
+per link, spheres at the joints). Every body's pose is computed here, in Python, for every
+frame; the report's viewer (:mod:`mobman.viz.viewer`) only draws them. :meth:`Scene.payload`
+is the scene as JSON-ready data, arrays as base64 of little-endian float32 and uint32.
+"""
+
+from __future__ import annotations
+
+import base64
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mobman.sim.result import SimResult
+
+__all__ = ["Geometry", "Visual", "Body", "Scene", "build_scene", "primitive_bodies", "base_transforms",
+           "wheel_angles", "link_frames", "DEFAULT_FPS", "DEFAULT_MAX_TRIANGLES"]
+
+log = logging.getLogger(__name__)
+
+#: Frames per second of simulated time in the scene.
+DEFAULT_FPS = 30.0
+
+#: Triangle budget of all meshes of a robot (TIAGo: about 2 MB in the report).
+DEFAULT_MAX_TRIANGLES = 120_000
+
+_BASE_COLOR = (0.93, 0.55, 0.18, 1.0)
+_WHEEL_COLOR = (0.15, 0.15, 0.17, 1.0)
+_MARK_COLOR = (0.95, 0.95, 0.95, 1.0)
+_LINK_COLORS = ((0.25, 0.47, 0.85, 1.0), (0.85, 0.85, 0.88, 1.0))
+_JOINT_COLOR = (0.3, 0.3, 0.33, 1.0)
+_EE_COLOR = (0.84, 0.15, 0.16, 1.0)
+
+
+# ------------------------------------------------------------------ data
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """A shape in its own frame: ``box`` (size), ``cylinder`` (radius, length; axis z),
+    ``sphere`` (radius) or ``mesh`` (vertices, faces)."""
+
+    kind: str
+    size: tuple[float, ...] = ()
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+    label: str = ""
+    normals: np.ndarray | None = None
+
+    @classmethod
+    def box(cls, size: Sequence[float]) -> "Geometry":
+        """A box of edge lengths ``size`` (x, y, z), centred on the origin."""
+        return cls("box", tuple(float(s) for s in size))
+
+    @classmethod
+    def cylinder(cls, radius: float, length: float) -> "Geometry":
+        """A cylinder along z, centred on the origin (URDF's convention)."""
+        return cls("cylinder", (float(radius), float(length)))
+
+    @classmethod
+    def sphere(cls, radius: float) -> "Geometry":
+        """A sphere on the origin."""
+        return cls("sphere", (float(radius),))
+
+    @classmethod
+    def mesh(cls, vertices: np.ndarray, faces: np.ndarray, label: str = "",
+             normals: np.ndarray | None = None) -> "Geometry":
+        """A triangle mesh: (V, 3) vertices, (F, 3) vertex indices, optional (V, 3) unit normals."""
+        return cls("mesh", (), np.asarray(vertices, dtype=np.float32), np.asarray(faces, dtype=np.uint32), label,
+                   None if normals is None else np.asarray(normals, dtype=np.float32))
+
+    @property
+    def triangles(self) -> int:
+        """Triangles of a mesh (0 for the shapes, which the viewer tessellates)."""
+        return 0 if self.faces is None else int(len(self.faces))
+
+
+@dataclass(frozen=True, eq=False)
+class Visual:
+    """A geometry placed in its body's frame (``pose``, 4x4) with an RGBA colour."""
+
+    geometry: Geometry
+    pose: np.ndarray
+    color: tuple[float, ...] = (0.7, 0.7, 0.72, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """A rigid body of the robot (a URDF link, or a part of the shapes' robot) and its visuals."""
+
+    name: str
+    visuals: tuple[Visual, ...]
+
+
+@dataclass(eq=False)
+class Scene:
+    """What the 3D view shows.
+
+    Attributes
+    ----------
+    robot : str
+        Robot name.
+    kind : str
+        ``"meshes"`` (the URDF's visuals) or ``"shapes"`` (made from the robot description).
+    note : str
+        How the robot is drawn and why (a missing extra, a URDF not found, ...).
+    bodies : list of Body
+    t : (F,) ndarray
+        Frame times.
+    poses : (F, B, 4, 4) ndarray
+        Each body's world pose at each frame.
+    paths : dict of str to (N, 3) ndarray
+        ``ee`` (the end effector's trace), ``ee_d`` (the reference; NaN where none),
+        ``base`` (the axle midpoint), on the run's samples.
+    path_t : (N,) ndarray
+        The samples' times.
+    obstacles : list of dict
+        ``{"kind": "box"|"sphere"|"cylinder", "size": [...], "xyz": [...]}``.
+    """
+
+    robot: str
+    kind: str
+    note: str
+    bodies: list[Body]
+    t: np.ndarray
+    poses: np.ndarray
+    paths: dict[str, np.ndarray]
+    path_t: np.ndarray
+    obstacles: list[dict] = field(default_factory=list)
+
+    @property
+    def n_meshes(self) -> int:
+        """Visuals in all (each one mesh in the viewer)."""
+        return sum(len(b.visuals) for b in self.bodies)
+
+    @property
+    def mesh_triangles(self) -> int:
+        """Triangles of the mesh visuals (the viewer adds the shapes')."""
+        return sum(v.geometry.triangles for b in self.bodies for v in b.visuals)
+
+    def payload(self) -> dict[str, Any]:
+        """The scene as JSON-ready data (arrays as base64 strings, little-endian).
+
+        Geometries are listed once and referenced by index (TIAGo's four casters share one
+        mesh); poses are ``(F, B, 7)`` float32: position, then the quaternion x, y, z, w.
+        """
+        geoms: list[Geometry] = []
+        index: dict[int, int] = {}
+
+        def gid(g: Geometry) -> int:
+            if id(g) not in index:
+                index[id(g)] = len(geoms)
+                geoms.append(g)
+            return index[id(g)]
+
+        bodies = [{"name": b.name, "visuals": [{"geometry": gid(v.geometry), "pose": _pose7(v.pose).tolist(),
+                                                 "color": [round(c, 4) for c in v.color]} for v in b.visuals]}
+                  for b in self.bodies]
+        poses = _pose7(self.poses.reshape(-1, 4, 4)).reshape(len(self.t), len(self.bodies), 7)
+        return {"format": 1, "robot": self.robot, "kind": self.kind, "note": self.note,
+                "geometries": [_geometry_payload(g) for g in geoms], "bodies": bodies,
+                "n_frames": int(len(self.t)), "t": _b64(self.t), "poses": _b64(poses),
+                "path_t": _b64(self.path_t), "paths": {k: _b64(v) for k, v in self.paths.items()},
+                "obstacles": self.obstacles}
+
+
+def _b64(a: np.ndarray, dtype: str = "<f4") -> str:
+    return base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode("ascii")
+
+
+def _geometry_payload(g: Geometry) -> dict[str, Any]:
+    if g.kind == "mesh":
+        out = {"kind": "mesh", "label": g.label, "positions": _b64(g.vertices), "indices": _b64(g.faces, "<u4")}
+        if g.normals is not None:     # int8, read as normalized (n * 127)
+            out["normals"] = _b64(np.round(np.clip(g.normals, -1, 1) * 127), "i1")
+        return out
+    return {"kind": g.kind, "size": list(g.size)}
+
+
+def _pose7(t: np.ndarray) -> np.ndarray:
+    """4x4 poses (..., 4, 4) as (..., 7): position and unit quaternion (x, y, z, w)."""
+    t = np.asarray(t, dtype=float)
+    r = t[..., :3, :3]
+    w = np.sqrt(np.maximum(0.0, 1.0 + r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2])) / 2
+    x = np.sqrt(np.maximum(0.0, 1.0 + r[..., 0, 0] - r[..., 1, 1] - r[..., 2, 2])) / 2
+    y = np.sqrt(np.maximum(0.0, 1.0 - r[..., 0, 0] + r[..., 1, 1] - r[..., 2, 2])) / 2
+    z = np.sqrt(np.maximum(0.0, 1.0 - r[..., 0, 0] - r[..., 1, 1] + r[..., 2, 2])) / 2
+    x = np.copysign(x, r[..., 2, 1] - r[..., 1, 2])
+    y = np.copysign(y, r[..., 0, 2] - r[..., 2, 0])
+    z = np.copysign(z, r[..., 1, 0] - r[..., 0, 1])
+    q = np.stack([x, y, z, w], axis=-1)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.concatenate([t[..., :3, 3], q], axis=-1)
+
+
+# ------------------------------------------------------------------ kinematics
+def _pose(rot: np.ndarray | None = None, pos: Sequence[float] | None = None) -> np.ndarray:
+    t = np.eye(4)
+    if rot is not None:
+        t[:3, :3] = rot
+    if pos is not None:
+        t[:3, 3] = pos
+    return t
+
+
+def _rpy(rpy: Sequence[float]) -> np.ndarray:
+    from mobman._urdf_xml import rpy_matrix
+
+    return rpy_matrix(rpy)
+
+
+def _axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
+    k = np.asarray(axis, dtype=float)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.eye(3) + s * kx + (1 - c) * (kx @ kx)
+
+
+def base_transforms(q: np.ndarray) -> np.ndarray:
+    """mobman's base frame in the world for each row of q: (F, 4, 4).
+
+    The origin on the ground (z = 0) under the axle midpoint (x, y), rotated by theta
+    about the vertical.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    out = np.repeat(np.eye(4)[None], len(q), axis=0)
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
+    out[:, 0, 3], out[:, 1, 3] = q[:, 0], q[:, 1]
+    return out
+
+
+def link_frames(robot: Any, q: np.ndarray) -> np.ndarray:
+    """World frames of the arm's links (after each joint's motion) per row of q: (F, n, 4, 4).
+
+    The same kinematics as :mod:`mobman.model.derive` (mount, then each link's joint origin
+    and its rotation about, or translation along, its axis), in numpy.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    t = base_transforms(q) @ _pose(_rpy(robot.mount_rpy), robot.mount_xyz)[None]
+    out = []
+    for i, link in enumerate(robot.links):
+        t = t @ _pose(_rpy(link.origin_rpy), link.origin_xyz)[None]
+        m = np.repeat(np.eye(4)[None], len(q), axis=0)
+        if link.joint == "prismatic":
+            m[:, :3, 3] = q[:, 3 + i, None] * np.asarray(link.axis)[None]
+        else:
+            m[:, :3, :3] = _axis_rotations(link.axis, q[:, 3 + i])
+        t = t @ m
+        out.append(t)
+    return np.stack(out, axis=1)
+
+
+def wheel_angles(result: SimResult, times: np.ndarray) -> np.ndarray:
+    """Right and left wheel spin angles at ``times`` (rad, positive rolls forward), (F, 2).
+
+    The wheel rates are the run's eta (``velocities = "wheels"``) or follow from its (v,
+    omega) (``"vw"``): theta_R_dot = (v + D omega) / R, theta_L_dot = (v - D omega) / R;
+    integrated by the trapezoid rule from 0 at the start.
+    """
+    meta = result.metadata or {}
+    base = (meta.get("robot") or {}).get("base") or {}
+    r, d = float(base.get("wheel_radius", 1.0)), float(base.get("half_track", 1.0))
+    eta = np.asarray(result.eta, dtype=float)
+    t = np.asarray(result.t, dtype=float)
+    if len(t) == 0 or eta.ndim != 2 or eta.shape[1] < 2:
+        return np.zeros((len(times), 2))
+    if meta.get("velocities", "wheels") == "vw":
+        rates = np.column_stack([(eta[:, 0] + d * eta[:, 1]) / r, (eta[:, 0] - d * eta[:, 1]) / r])
+    else:
+        rates = eta[:, :2]
+    rates = np.where(np.isfinite(rates), rates, 0.0)
+    dt = np.diff(t)[:, None]
+    ang = np.vstack([np.zeros((1, 2)), np.cumsum(0.5 * dt * (rates[1:] + rates[:-1]), axis=0)])
+    return np.column_stack([np.interp(times, t, ang[:, k]) for k in range(2)])
+
+
+# ------------------------------------------------------------------ shapes
+def primitive_bodies(robot: Any, q: np.ndarray, wheels: np.ndarray) -> tuple[list[Body], np.ndarray]:
+    """A robot without meshes drawn from its description, and the poses per frame.
+
+    The base is a box over the axle, the wheels are discs of radius R at +-D with a white
+    mark that shows their spin, each link a cylinder from its joint to the next joint (or
+    to the end effector), each joint a sphere (a box for a prismatic joint), the end
+    effector a red sphere.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+    q : (F, nq) ndarray
+    wheels : (F, 2) ndarray
+        Right and left wheel angles.
+
+    Returns
+    -------
+    (list of Body, (F, B, 4, 4) ndarray)
+    """
+    b = robot.base
+    r, d = b.wheel_radius, b.half_track
+    tb = base_transforms(q)
+    n = len(q)
+    bodies: list[Body] = []
+    poses: list[np.ndarray] = []
+    length = max(2.4 * r, 1.1 * d)
+    body = Geometry.box((length, max(2 * d - 0.5 * r, 1.2 * d), 0.7 * r))
+    bodies.append(Body("base", (Visual(body, _pose(pos=(0.0, 0.0, r)), _BASE_COLOR),)))
+    poses.append(tb)
+    disc = Geometry.cylinder(r, 0.3 * r)
+    mark = Geometry.box((0.9 * r, 0.32 * r, 0.12 * r))
+    spin_axis = _pose(_rpy((math.pi / 2, 0.0, 0.0)))       # the cylinder's z along the axle (y)
+    for k, (side, sign) in enumerate((("wheel_right", -1.0), ("wheel_left", 1.0))):
+        vis = (Visual(disc, spin_axis, _WHEEL_COLOR),
+               Visual(mark, _pose(pos=(0.5 * r, sign * 0.16 * r, 0.0)), _MARK_COLOR))
+        bodies.append(Body(side, vis))
+        spin = np.repeat(np.eye(4)[None], n, axis=0)
+        spin[:, :3, :3] = _axis_rotations((0.0, 1.0, 0.0), wheels[:, k])
+        poses.append(tb @ _pose(pos=(0.0, sign * d, r))[None] @ spin)
+    frames = link_frames(robot, q)
+    scale = max(r, 0.05 * _reach(robot))
+    for i, link in enumerate(robot.links):
+        nxt = np.asarray(robot.links[i + 1].origin_xyz if i + 1 < len(robot.links) else robot.ee_xyz)
+        vis: list[Visual] = []
+        joint_geom = (Geometry.box((0.5 * scale,) * 3) if link.joint == "prismatic"
+                      else Geometry.sphere(0.3 * scale))
+        vis.append(Visual(joint_geom, np.eye(4), _JOINT_COLOR))
+        seg = float(np.linalg.norm(nxt))
+        if seg > 1e-9:
+            vis.append(Visual(Geometry.cylinder(0.16 * scale, seg), _segment_pose(nxt),
+                              _LINK_COLORS[i % len(_LINK_COLORS)]))
+        if i + 1 == len(robot.links):
+            vis.append(Visual(Geometry.sphere(0.22 * scale), _pose(pos=nxt), _EE_COLOR))
+        bodies.append(Body(link.name, tuple(vis)))
+        poses.append(frames[:, i])
+    return bodies, np.stack(poses, axis=1)
+
+
+def _reach(robot: Any) -> float:
+    total = float(np.linalg.norm(robot.mount_xyz)) + float(np.linalg.norm(robot.ee_xyz))
+    return total + sum(float(np.linalg.norm(ln.origin_xyz)) for ln in robot.links)
+
+
+def _segment_pose(v: np.ndarray) -> np.ndarray:
+    """The pose of a z-axis cylinder spanning 0 -> v: centred at v/2, z along v."""
+    z = v / np.linalg.norm(v)
+    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    return _pose(np.column_stack([x, np.cross(z, x), z]), 0.5 * v)
+
+
+# ------------------------------------------------------------------ the scene
+def build_scene(result: SimResult, *, urdf: Any = None, fps: float = DEFAULT_FPS,
+                max_triangles: int = DEFAULT_MAX_TRIANGLES, meshes: bool = True) -> Scene:
+    """The 3D scene of a run.
+
+    Parameters
+    ----------
+    result : SimResult
+        A run with its metadata (``metadata["robot"]``).
+    urdf : str or Path, optional
+        The robot's URDF, when it is not where its import found it (see
+        :func:`mobman.viz.urdf_scene.find_urdf`).
+    fps : float
+        Frames per second of simulated time (positive); the run's samples are interpolated.
+    max_triangles : int
+        Triangle budget of the robot's meshes (at least 1,000).
+    meshes : bool
+        False: shapes from the robot description even for a URDF robot.
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    ValueError
+        If the run has no robot in its metadata, no samples, or an argument is out of range.
+    """
+    from mobman.robot import RobotSpec
+
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps: expected a positive number, got {fps!r}")
+    if not (isinstance(max_triangles, int) and max_triangles >= 1000):
+        raise ValueError(f"max_triangles: expected an integer of at least 1000, got {max_triangles!r}")
+    meta = result.metadata or {}
+    if "robot" not in meta:
+        raise ValueError("result: its metadata has no robot (was it written by mobman run?)")
+    t = np.asarray(result.t, dtype=float)
+    if len(t) == 0:
+        raise ValueError("result: no samples")
+    robot = RobotSpec.from_dict(meta["robot"])
+    n_frames = max(2, int(round((t[-1] - t[0]) * fps)) + 1)
+    times = np.linspace(t[0], t[-1], n_frames)
+    q = np.column_stack([np.interp(times, t, col) for col in np.asarray(result.q, dtype=float).T])
+    wheels = wheel_angles(result, times)
+    kind, note, bodies, poses = "shapes", "", [], None
+    if meshes:
+        kind, note, bodies, poses = _mesh_bodies(meta["robot"], urdf, q, wheels, max_triangles)
+    else:
+        note = "shapes from the robot description (meshes turned off)"
+    if poses is None:
+        bodies, poses = primitive_bodies(robot, q, wheels)
+        kind = "shapes"
+    paths = {"ee": np.asarray(result.ee, dtype=float), "ee_d": np.asarray(result.ee_d, dtype=float),
+             "base": np.column_stack([result.q[:, 0], result.q[:, 1], np.zeros(len(t))])}
+    obstacles = [o for o in (meta.get("obstacles") or []) if isinstance(o, Mapping)]
+    return Scene(robot=robot.name, kind=kind, note=note, bodies=bodies, t=times, poses=poses, paths=paths,
+                 path_t=t, obstacles=[dict(o) for o in obstacles])
+
+
+def _mesh_bodies(robot: Mapping[str, Any], urdf: Any, q: np.ndarray, wheels: np.ndarray,
+                 max_triangles: int) -> tuple[str, str, list[Body], np.ndarray | None]:
+    from mobman.viz.urdf_scene import find_urdf, urdf_bodies
+
+    origin, note = find_urdf(robot, urdf)
+    if origin is None:
+        return "shapes", f"shapes from the robot description: {note}", [], None
+    try:
+        bodies, poses, problems = urdf_bodies(origin, robot, q, wheels, max_triangles=max_triangles)
+    except ImportError as exc:
+        return "shapes", (f"shapes from the robot description: the URDF's meshes need trimesh and "
+                          f"fast-simplification (pip install \"mobman[viz]\"; {exc})"), [], None
+    except (ValueError, OSError) as exc:
+        log.warning("3D view: %s", exc)
+        return "shapes", f"shapes from the robot description: {str(exc)[:300]}", [], None
+    if not bodies:
+        return "shapes", f"shapes from the robot description: {origin.path.name} has no visuals", [], None
+    if problems:
+        note += "; not drawn: " + "; ".join(problems[:5]) + (f" (and {len(problems) - 5} more)"
+                                                            if len(problems) > 5 else "")
+    return "meshes", note, bodies, poses
