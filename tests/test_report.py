@@ -139,9 +139,11 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
     # none) is above 4000: a 1280 x 4000 screenshot shows every figure
     rows = np.flatnonzero(np.all(np.abs(img - [31, 119, 180]) < 30, axis=2).any(axis=1))
     assert rows.max() < 4000, rows.max()
-    # and the figures are spread over the page, not one broken strip: blue in each 1000-pixel band
-    bands = {int(r) // 1000 for r in rows}
-    assert {1, 2} <= bands, bands
+    # and the figures are spread over the page, not one broken strip: below the 3D view, the
+    # claims and the metrics (the first 1000 pixels and more), plot-blue rows over three rows
+    # of figures (about 300 pixels each)
+    figs = rows[rows >= 1000]
+    assert len(figs) and figs.max() - figs.min() > 700, (figs.min(), figs.max()) if len(figs) else rows
     Image.fromarray(top.astype(np.uint8)).save(tmp_path / "report-1280x4000.png")
 
 

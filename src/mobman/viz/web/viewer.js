@@ -1,7 +1,7 @@
 /* mobman's 3D view of a run (the report's first section, and `mobman view`).
  *
- * Reads the scene that mobman.viz.scene wrote into <script type="application/json"
- * id="mobman-scene"> (bodies, their visuals, every body's world pose per frame, the paths),
+ * Reads the scene that mobman.viz.scene wrote into the JSON script element #mobman-scene
+ * (bodies, their visuals, every body's world pose per frame, the paths),
  * draws it with three.js (the bundle defines window.THREE) in the element #viewer, and
  * links its timeline with the report's 2D plots (figures carrying data-time-axes): moving
  * the pointer over a plot moves the robot, and the plots' cursors follow the robot's time.
