@@ -150,10 +150,13 @@
     var baseTrail = line("base", 0x2ca02c);
     placeAt(0);
     var box = new T.Box3().setFromObject(robot);
-    ["ee", "ee_d", "base"].forEach(function (k) {
+    // framed on the robot, the reference and the base path: the end effector's own trace is
+    // left out, so that a run that lost its reference still opens on the robot
+    ["ee_d", "base"].forEach(function (k) {
       if (scene.paths[k]) {
         var pts = decode(scene.paths[k], Float32Array);
-        for (var i = 0; i + 2 < pts.length; i += 3) box.expandByPoint(new T.Vector3(pts[i], pts[i + 1], pts[i + 2]));
+        for (var i = 0; i + 2 < pts.length; i += 3)      // NaN where the reference prescribes nothing
+          if (isFinite(pts[i] + pts[i + 1] + pts[i + 2])) box.expandByPoint(new T.Vector3(pts[i], pts[i + 1], pts[i + 2]));
       }
     });
     (scene.obstacles || []).forEach(function (o) {
