@@ -17,7 +17,7 @@ from importlib import resources
 
 from mobman.viz.scene import Scene
 
-__all__ = ["viewer_section", "VIEWER_CSS", "THREE_VERSION"]
+__all__ = ["viewer_section", "viewer_page", "VIEWER_CSS", "THREE_VERSION"]
 
 #: The three.js release bundled.
 THREE_VERSION = "0.160.1"
@@ -88,3 +88,24 @@ def viewer_section(scene: Scene, *, heading: str = "3D view") -> str:
             '<button type="button" class="viewer-home">Reset view</button></div></div>\n'
             f'<script type="application/json" id="mobman-scene">{_scene_json(scene)}</script>\n'
             f"<script>{_asset('three.min.js')}</script>\n<script>{_asset('viewer.js')}</script>\n")
+
+
+def viewer_page(scene: Scene, *, title: str | None = None) -> str:
+    """The 3D view alone as one HTML page (what :mod:`mobman.viz.animate3d` films).
+
+    Parameters
+    ----------
+    scene : Scene
+        What to draw.
+    title : str, optional
+        The page's title (default: the robot's name).
+
+    Returns
+    -------
+    str
+        A complete HTML document with the scripts inline.
+    """
+    t = html.escape(title or f"mobman 3D view: {scene.robot}", quote=True)
+    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            f"<title>{t}</title>\n<style>body {{ font-family: sans-serif; margin: 0 8px; background: #fafafa; }}"
+            f"{VIEWER_CSS}</style>\n</head>\n<body>\n{viewer_section(scene)}</body>\n</html>\n")

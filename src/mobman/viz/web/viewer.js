@@ -7,7 +7,7 @@
  * the pointer over a plot moves the robot, and the plots' cursors follow the robot's time.
  *
  * window.mobman.viewer: ready (a Promise resolved once the scene is drawn), setTime(s),
- * time(), play(), pause(), stats() -> {meshes, triangles, frames, kind}.
+ * time(), play(), pause(), stats() -> {meshes, triangles, frames, kind}, setSize(w, h).
  */
 (function () {
   "use strict";
@@ -270,6 +270,16 @@
       draw();
     }
     window.addEventListener("resize", resize);
+    function setSize(w, h) {             // a fixed size in pixels (the 3D animation's frames)
+      if (!(w >= 16 && h >= 16 && w <= 8192 && h <= 8192))
+        throw new RangeError("setSize: expected 16..8192 pixels, got " + w + " x " + h);
+      window.removeEventListener("resize", resize);
+      renderer.setPixelRatio(1);
+      renderer.setSize(w, h, false);
+      camera.aspect = w / h;
+      camera.updateProjectionMatrix();
+      renderer.render(world, camera);
+    }
 
     function stats() {
       var meshes = 0, triangles = 0;
@@ -289,6 +299,7 @@
     api.play = play;
     api.pause = pause;
     api.stats = stats;
+    api.setSize = setSize;
     if (document.readyState === "loading")       // the figures come after the view
       document.addEventListener("DOMContentLoaded", function () { linkPlots(setTime, pause); });
     else linkPlots(setTime, pause);
