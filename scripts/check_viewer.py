@@ -1,6 +1,6 @@
 """Measure a report's 3D view in headless Chromium against issue 25's "What it must show".
 
-    python scripts/check_viewer.py REPORT.html [--t1 4] [--screenshot OUT.png] [--full OUT.png]
+    python scripts/check_viewer.py REPORT.html|URL [--t1 4] [--screenshot OUT.png] [--full OUT.png]
 
 Prints one JSON object: the file's size, the time until ``window.mobman.viewer.ready``
 resolved (from the start of the page's load, in a browser whose GPU process is already up,
@@ -35,7 +35,7 @@ def _png(data: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(data)).convert("RGB")).astype(int)
 
 
-def measure(report: Path, t1: float, screenshot: Path | None = None, full: Path | None = None) -> dict:
+def measure(report: Path | str, t1: float, screenshot: Path | None = None, full: Path | None = None) -> dict:
     """The figures of one report (see the module's docstring)."""
     with HeadlessPage(width=1280, height=900) as page:
         page.goto(WARM_UP)
@@ -56,9 +56,10 @@ def measure(report: Path, t1: float, screenshot: Path | None = None, full: Path 
         if full is not None:
             page.evaluate("window.mobman.viewer.setTime(0)")
             full.write_bytes(page.screenshot({"x": 0, "y": 0, "width": 1280, "height": 2400}))
-        outside = [u[:100] for u in page.requests if not u.startswith(("file:", "data:", "blob:", "about:"))]
-        return {"file": str(report), "bytes": report.stat().st_size,
-                "MiB": round(report.stat().st_size / 2**20, 2),
+        own = ("file:", "data:", "blob:", "about:") + ((str(report),) if isinstance(report, str) else ())
+        outside = [u[:100] for u in page.requests if not u.startswith(own)]
+        size = report.stat().st_size if isinstance(report, Path) else None
+        return {"file": str(report), "bytes": size, "MiB": None if size is None else round(size / 2**20, 2),
                 "ready_ms_since_load": round(stats["ms"]["ready"]), "ready_wall_s": round(wall, 2),
                 "meshes": stats["meshes"], "triangles": stats["triangles"], "kind": stats["kind"],
                 "frames": stats["frames"], "gl": stats.get("gl"),
@@ -71,15 +72,16 @@ def measure(report: Path, t1: float, screenshot: Path | None = None, full: Path 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("report", type=Path)
+    p.add_argument("report", help="a report file, or the http://127.0.0.1:PORT/ of `mobman view`")
     p.add_argument("--t1", type=float, default=4.0, help="the second time of the motion check (default 4)")
     p.add_argument("--screenshot", type=Path, help="save the 3D view at t = 0 as PNG")
     p.add_argument("--full", type=Path, help="save the page's first 1280 x 2400 pixels as PNG")
     args = p.parse_args(argv)
-    if not args.report.is_file():
+    report = args.report if args.report.startswith("http://") else Path(args.report)
+    if isinstance(report, Path) and not report.is_file():
         print(f"check_viewer.py: error: report: no such file {args.report}", file=sys.stderr)
         return 2
-    print(json.dumps(measure(args.report, args.t1, args.screenshot, args.full), indent=1))
+    print(json.dumps(measure(report, args.t1, args.screenshot, args.full), indent=1))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""``mobman report``, ``mobman animate``, ``mobman compare`` and ``mobman export csv|mat|parquet``.
+"""``mobman report``, ``mobman view``, ``mobman animate``, ``mobman compare``, ``mobman export csv|mat|parquet``.
 
 Bad arguments (a folder without a run, an unknown scenario, a malformed override) are one
 line on stderr and exit code 2, like argparse's own errors.
@@ -52,9 +52,65 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     folder = _run_dir(args.dir)
     path = write_report(folder, output=args.output, animation=not args.no_animation, fps=args.fps,
-                        quiet=args.quiet)
+                        quiet=args.quiet, urdf=_urdf(args), max_triangles=args.max_triangles)
     if not args.quiet:
         print(f"wrote {path}")
+    return 0
+
+
+def _urdf(args: argparse.Namespace) -> Path | None:
+    from mobman.cli import CLIError
+
+    if getattr(args, "urdf", None) is None:
+        return None
+    if not Path(args.urdf).is_file():
+        raise CLIError(f"--urdf: no such file {args.urdf}")
+    return Path(args.urdf)
+
+
+def _triangles(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1000:
+        raise argparse.ArgumentTypeError(f"expected an integer of at least 1000, got {text!r}")
+    return v
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, _, h = text.lower().partition("x")
+    try:
+        size = (int(w), int(h))
+    except ValueError:
+        size = (0, 0)
+    if not all(64 <= v <= 3840 and v % 2 == 0 for v in size):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, even numbers in [64, 3840], got {text!r}")
+    return size
+
+
+# ---------------------------------------------------------------------------- view
+def _cmd_view(args: argparse.Namespace) -> int:
+    import webbrowser
+
+    from mobman.viz.serve import ReportServer
+
+    folder = _run_dir(args.dir)
+    urdf = _urdf(args)
+    try:
+        server = ReportServer(folder, port=args.port, urdf=urdf)
+    except (OSError, ValueError) as exc:
+        from mobman.cli import CLIError
+
+        raise CLIError(f"--port {args.port}: {getattr(exc, 'strerror', None) or exc}") from None
+    with server:
+        print(f"serving {folder} at {server.url} (Ctrl-C to stop)", flush=True)
+        if not args.no_browser:
+            webbrowser.open(server.url)
+        try:
+            server.serve(args.serve_for)
+        except KeyboardInterrupt:
+            pass
     return 0
 
 
@@ -74,8 +130,19 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         raise CLIError(f"--output {args.output}: expected a .{fmt} file for format {fmt}")
     out = Path(args.output) if args.output else folder / f"animation.{fmt}"
     result = SimResult.load(folder)
-    animate(result, out, fmt=fmt, fps=args.fps, speed=args.speed, dpi=args.dpi,
-            max_frames=args.max_frames, quiet=args.quiet)
+    renderer = args.renderer
+    if renderer == "auto":
+        from mobman.viz.animate3d import can_animate_3d
+
+        renderer = "3d" if can_animate_3d() else "2d"
+    if renderer == "3d":
+        from mobman.viz.animate3d import animate_3d
+
+        animate_3d(result, out, fmt=fmt, fps=args.fps, speed=args.speed, size=args.size or (1024, 576),
+                   max_frames=args.max_frames, urdf=_urdf(args), quiet=args.quiet)
+    else:
+        animate(result, out, fmt=fmt, fps=args.fps, speed=args.speed, dpi=args.dpi,
+                max_frames=args.max_frames, quiet=args.quiet)
     if not args.quiet:
         print(f"wrote {out}")
     return 0
@@ -166,28 +233,54 @@ def _export_subparsers(sub):
 
 
 def add_view_commands(sub) -> None:
-    """Register ``report``, ``animate``, ``compare`` and ``export csv|mat|parquet`` on the CLI's sub-parsers."""
+    """Register ``report``, ``view``, ``animate``, ``compare`` and ``export csv|mat|parquet`` on the CLI's sub-parsers."""
     rep = sub.add_parser("report", help="write a self-contained HTML report of a run folder",
-                         description="Write DIR/report.html: scenario, thesis claims beside this run's values "
-                                     "(seed cases), metrics, every figure and an animation, all embedded; "
-                                     "it opens in any browser with no server and no network.")
+                         description="Write DIR/report.html: an interactive 3D view of the run (the URDF's "
+                                     "meshes, or shapes from the robot description), thesis claims beside this "
+                                     "run's values (seed cases), metrics, every figure (linked with the 3D "
+                                     "view's timeline) and the scenario, all embedded; it opens in any browser "
+                                     "with no server and no network.")
     rep.add_argument("dir", help="run folder written by `mobman run`")
     rep.add_argument("-o", "--output", help="report file (default DIR/report.html)")
-    rep.add_argument("--no-animation", action="store_true", help="leave the animation out (faster)")
-    rep.add_argument("--fps", type=_positive, default=10.0, help="frame rate of the embedded animation (default 10)")
+    rep.add_argument("--no-animation", action="store_true",
+                     help="leave the 3D view and the animation out: a light page of tables and figures, no script")
+    rep.add_argument("--fps", type=_positive, default=30.0,
+                     help="frames per second of simulated time in the 3D view (default 30)")
+    rep.add_argument("--urdf", help="the robot's URDF, if it is not where its import found it (its meshes are drawn)")
+    rep.add_argument("--max-triangles", type=_triangles, default=120_000,
+                     help="triangle budget of the robot's meshes in the 3D view (default 120000)")
     rep.add_argument("--quiet", action="store_true", help="print nothing, no progress bar")
     rep.set_defaults(func=_cmd_report)
 
+    view = sub.add_parser("view", help="open a run's report, 3D view first, in a browser (served locally)",
+                          description="Serve DIR's report page on http://127.0.0.1:PORT/ (this machine only) and "
+                                      "open it in the default browser; the page is rebuilt when the run folder "
+                                      "is written again. Ctrl-C stops.")
+    view.add_argument("dir", help="run folder written by `mobman run`")
+    view.add_argument("--port", type=int, default=0, help="TCP port (default 0: a free one, printed)")
+    view.add_argument("--no-browser", action="store_true", help="only serve; print the address")
+    view.add_argument("--urdf", help="the robot's URDF, if it is not where its import found it")
+    view.add_argument("--serve-for", type=_positive, default=None, metavar="SECONDS",
+                      help="stop after this many seconds (default: until Ctrl-C)")
+    view.set_defaults(func=_cmd_view)
+
     ani = sub.add_parser("animate", help="animate a run folder (GIF or MP4)",
-                         description="Top view (base footprint with heading and wheels, arm projection, "
-                                     "end-effector path against the reference) and a 3D view.")
+                         description="3d: filmed from the report's 3D view (the URDF's meshes or shapes from "
+                                     "the robot description) in headless Chromium with software GL. 2d: top view "
+                                     "(base footprint with heading and wheels, arm projection, end-effector path "
+                                     "against the reference) and a 3D plot, with matplotlib.")
     ani.add_argument("dir", help="run folder written by `mobman run`")
     ani.add_argument("--format", choices=("gif", "mp4"), default=None,
                      help="gif (Pillow) or mp4 (imageio-ffmpeg); default: from --output, else gif")
     ani.add_argument("--fps", type=_positive, default=20.0, help="frames per second of video (default 20)")
     ani.add_argument("--speed", type=_positive, default=1.0,
                      help="simulated seconds per second of video (default 1: real time)")
-    ani.add_argument("--dpi", type=_dpi, default=80, help="resolution; 80 gives 800 x 400 pixels (default)")
+    ani.add_argument("--renderer", choices=("auto", "3d", "2d"), default="auto",
+                     help="3d (needs chromium), 2d (matplotlib); auto: 3d when chromium is installed")
+    ani.add_argument("--size", type=_size, default=None, metavar="WxH",
+                     help="3d: frame size in pixels (default 1024x576)")
+    ani.add_argument("--dpi", type=_dpi, default=80, help="2d: resolution; 80 gives 800 x 400 pixels (default)")
+    ani.add_argument("--urdf", help="3d: the robot's URDF, if it is not where its import found it")
     ani.add_argument("--max-frames", type=lambda s: int(_positive(s)), default=None,
                      help="cap on the number of frames (plays faster)")
     ani.add_argument("-o", "--output", help="output file (default DIR/animation.FORMAT)")
