@@ -79,7 +79,7 @@ def test_documented_command_lines_parse(path):
         assert callable(args.func), line
 
 
-GUIDE_COMMANDS = ["list", "run", "report", "animate", "compare", "sweep", "export csv", "export mat", "export parquet",
+GUIDE_COMMANDS = ["list", "run", "report", "view", "animate", "compare", "sweep", "export csv", "export mat", "export parquet",
                   "export urdf", "export mjcf", "model show"]
 
 
