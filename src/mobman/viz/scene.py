@@ -22,7 +22,7 @@ import numpy as np
 from mobman.sim.result import SimResult
 
 __all__ = ["Geometry", "Visual", "Body", "Scene", "build_scene", "primitive_bodies", "base_transforms",
-           "wheel_angles", "link_frames", "DEFAULT_FPS", "DEFAULT_MAX_TRIANGLES"]
+           "wheel_angles", "link_frames", "axis_rotations", "DEFAULT_FPS", "DEFAULT_MAX_TRIANGLES"]
 
 log = logging.getLogger(__name__)
 
@@ -215,7 +215,8 @@ def _rpy(rpy: Sequence[float]) -> np.ndarray:
     return rpy_matrix(rpy)
 
 
-def _axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
+def axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
+    """Rotations by each of ``angles`` about the unit ``axis`` (Rodrigues), (F, 3, 3)."""
     k = np.asarray(axis, dtype=float)
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
@@ -251,7 +252,7 @@ def link_frames(robot: Any, q: np.ndarray) -> np.ndarray:
         if link.joint == "prismatic":
             m[:, :3, 3] = q[:, 3 + i, None] * np.asarray(link.axis)[None]
         else:
-            m[:, :3, :3] = _axis_rotations(link.axis, q[:, 3 + i])
+            m[:, :3, :3] = axis_rotations(link.axis, q[:, 3 + i])
         t = t @ m
         out.append(t)
     return np.stack(out, axis=1)
@@ -319,7 +320,7 @@ def primitive_bodies(robot: Any, q: np.ndarray, wheels: np.ndarray) -> tuple[lis
                Visual(mark, _pose(pos=(0.5 * r, sign * 0.16 * r, 0.0)), _MARK_COLOR))
         bodies.append(Body(side, vis))
         spin = np.repeat(np.eye(4)[None], n, axis=0)
-        spin[:, :3, :3] = _axis_rotations((0.0, 1.0, 0.0), wheels[:, k])
+        spin[:, :3, :3] = axis_rotations((0.0, 1.0, 0.0), wheels[:, k])
         poses.append(tb @ _pose(pos=(0.0, sign * d, r))[None] @ spin)
     frames = link_frames(robot, q)
     scale = max(r, 0.05 * _reach(robot))

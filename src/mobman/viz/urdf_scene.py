@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mobman._urdf_xml import UrdfJoint, UrdfTree, parse_urdf, pose, read_urdf, rpy_matrix
-from mobman.viz.scene import Body, Geometry, Visual, base_transforms
+from mobman.viz.scene import Body, Geometry, Visual, axis_rotations, base_transforms
 
 __all__ = ["UrdfOrigin", "find_urdf", "urdf_bodies", "crease_normals", "MESH_SUFFIXES", "MAX_MESH_BYTES"]
 
@@ -304,10 +304,7 @@ def _motions(j: UrdfJoint, values: np.ndarray) -> np.ndarray:
     if j.type == "prismatic":
         out[:, :3, 3] = values[:, None] * j.axis[None, :]
     elif j.type in ("revolute", "continuous"):
-        k = j.axis
-        kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        s, c = np.sin(values)[:, None, None], np.cos(values)[:, None, None]
-        out[:, :3, :3] = np.eye(3) + s * kx + (1 - c) * (kx @ kx)
+        out[:, :3, :3] = axis_rotations(j.axis, values)
     return out
 
 
