@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
-           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START",
+           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
            "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -118,6 +118,26 @@ after 5 s on tiago-reach at 300/s and 5/s; relative, 8.8e-4 m). A parameter erro
 the floor decays at about ADAPTATION_BANDWIDTH lam / (lam + floor). A lower share is not the
 default because of what it does at the limits: an absolute floor of 1e-6 locks the thesis
 robot's random reference ref00 at 28 N m at the limit for 28.5 s (5.7 m; 2.5e-4 m with 1e-3)."""
+SAMPLED_SHARE = 0.75
+"""Sampled-data design: the velocity loop's bandwidth is at most SAMPLED_SHARE / T (T the control
+period). Held over a period, tau = -K1(q) e with K1(q) = w_v Mbar(q) moves the velocity error by
+e_k+1 = (1 - a) e_k, a = T w_v: stable for a < 2, deadbeat at 1, and with one period of delay
+(z^2 - z + a = 0) stable for a < 1. 0.75 keeps a margin of 2.7x to the first for a Mbar that is off
+by its unknown parameters and of 1.33x to the second; measured (docs/theory.md, "Sampled-data
+design"): tiago-reach at 200 Hz 8.5e-4 m at 0.5 (the torso's first 10 ms sag g / w_v leaves its
+0.07 m/s range), 4.1e-4 m at 0.75, 2.5e-4 m at 1."""
+ADAPTATION_RATIO = 10.0
+"""The adaptation's bandwidth is at most the velocity loop's / ADAPTATION_RATIO (a time-scale
+separation: the velocity loop settles before the estimates move; continuous time has 30)."""
+HORIZON_SAMPLES = 2.0
+"""Sampled-data design: the adaptation's horizon in control periods (adaptation_horizon =
+HORIZON_SAMPLES T): the normalised update (:func:`mobman.control.adaptive.normalised_share`)
+moves no direction of the estimates by more than 1 / HORIZON_SAMPLES of its error per sample."""
+HORIZON_CONTINUOUS = 1.0
+"""Continuous time: the adaptation's horizon in units of the velocity loop's time constant
+(adaptation_horizon = HORIZON_CONTINUOUS / velocity bandwidth): the estimates never move faster
+than the velocity loop settles, so the closed loop is not stiff where a run excites them far
+more than the reference did (docs/theory.md)."""
 SOFT_START = 0.5
 """Soft start of the improved controller without known actuator limits, s: it bounds the torque
 peak (case1-z1: 601 N m against 2586 without it) and still meets the 2 s target."""
@@ -147,13 +167,20 @@ def soft_start(saturation=None) -> float:
 
 def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
                    saturation=None, n_samples: int = 121, velocity_bandwidth: float = VELOCITY_BANDWIDTH,
-                   adaptation_bandwidth: float = ADAPTATION_BANDWIDTH) -> dict:
-    """K1, Gamma and the soft start of the improved controller, from the robot and the reference.
+                   adaptation_bandwidth: float = ADAPTATION_BANDWIDTH, control_rate: float | None = None,
+                   schedule: bool = True) -> dict:
+    """K1, Gamma, the adaptation's horizon and the soft start of the improved controller, from the
+    robot, the reference and the control period.
 
     The rule (docs/theory.md, "Default gains"):
 
-    - K1 = VELOCITY_BANDWIDTH Mbar(q0): every mode of the velocity loop gets the same
-      bandwidth, whatever its inertia (a turning wheel pair and an arm joint differ by 50x).
+    - The velocity bandwidth w_v = VELOCITY_BANDWIDTH, and sampled every T = 1 / control_rate at
+      most SAMPLED_SHARE / T; the adaptation's w_a = ADAPTATION_BANDWIDTH, at most
+      w_v / ADAPTATION_RATIO (the adaptation stays slower than the velocity loop).
+    - K1(q) = w_v Mbar(q) (``schedule``; else the constant w_v Mbar(q0)): every mode of the
+      velocity loop gets the same bandwidth, whatever its inertia (a turning wheel pair and an
+      arm joint differ by 50x) and wherever the robot is (TIAGo's wrist inertia drops 31x along
+      tiago-reach: with a constant K1 its mode's bandwidth rises 31x, past what a period holds).
     - Gamma = ADAPTATION_BANDWIDTH^-1 (mean_k Y_k^T K1^-1 Y_k + diag(floors)): with
       eta_e ~ K1^-1 Y p_tilde, p_tilde_dot = -Gamma^-1 Y^T eta_e decays at about
       ADAPTATION_BANDWIDTH along the reference; the floors (:func:`gamma_floors`) are
@@ -161,6 +188,9 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
       the regressor at the states of the kinematic level run on the reference (q_dot = H
       eta_c, fixed-step RK4 over the span), with eta_r = eta_c and eta_r_dot its difference
       quotient.
+    - adaptation_horizon = HORIZON_SAMPLES T sampled, HORIZON_CONTINUOUS / w_v in continuous
+      time: the normalised update (:func:`mobman.control.adaptive.normalised_share`) keeps the
+      estimates' fastest rate under 1 / horizon.
     - ramp = SOFT_START without actuator limits, SOFT_START_LIMITED with them (the controller
       knows them and pauses its adaptation at them, :func:`mobman.control.adaptive.saturation_share`;
       the limits, not the ramp, then bound the torque).
@@ -179,21 +209,38 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
     n_samples : int
         Regressor samples along the reference.
     velocity_bandwidth, adaptation_bandwidth : float
-        The rule's two rates, 1/s (positive; defaults VELOCITY_BANDWIDTH, ADAPTATION_BANDWIDTH).
+        The rule's two rates in continuous time, 1/s (positive; defaults VELOCITY_BANDWIDTH,
+        ADAPTATION_BANDWIDTH).
+    control_rate : float, optional
+        Hz: the controller runs sampled every 1 / control_rate s (None: continuous time).
+    schedule : bool
+        K1 scheduled on Mbar(q) (the controller's ``gain_bandwidth``), else constant.
 
     Returns
     -------
     dict
-        ``K1`` ((n_eta, n_eta) ndarray), ``Gamma`` ((n_p, n_p) ndarray), ``ramp`` (float).
+        ``K1`` ((n_eta, n_eta) ndarray), ``Gamma`` ((n_p, n_p) ndarray), ``adaptation_horizon``
+        (float, s), ``ramp`` (float), ``velocity_bandwidth`` and ``adaptation_bandwidth`` (the
+        rates used, 1/s), ``gain_bandwidth`` (w_v if scheduled, else 0).
     """
     q0 = np.asarray(q0, dtype=float)
     if q0.shape != (model.nq,):
         raise ValueError(f"q0: expected {model.nq} numbers, got {q0.size}")
     if not (np.isfinite(t_final) and t_final >= 0):
         raise ValueError(f"t_final: expected a non-negative number, got {t_final}")
-    for name, val in (("velocity_bandwidth", velocity_bandwidth), ("adaptation_bandwidth", adaptation_bandwidth)):
+    for name, val in (("velocity_bandwidth", velocity_bandwidth), ("adaptation_bandwidth", adaptation_bandwidth),
+                      ("control_rate", 1.0 if control_rate is None else control_rate)):
         if not (np.isfinite(val) and val > 0):
             raise ValueError(f"{name}: expected a positive number, got {val}")
+    if control_rate is not None:
+        period = 1.0 / float(control_rate)
+        w_v = min(float(velocity_bandwidth), SAMPLED_SHARE / period)
+        horizon = HORIZON_SAMPLES * period
+    else:
+        w_v = float(velocity_bandwidth)
+        horizon = HORIZON_CONTINUOUS / w_v
+    adaptation_bandwidth = min(float(adaptation_bandwidth), w_v / ADAPTATION_RATIO)
+    velocity_bandwidth = w_v
     n = model.n_eta
     Mb0 = model.reduced_dynamics(q0, np.zeros(n))[0]
     K1 = velocity_bandwidth * 0.5 * (Mb0 + Mb0.T)
@@ -216,16 +263,29 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
             q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         qs.append(q)
         es.append(f(q, b))
+    # a kinematic level that leaves the finite numbers along the reference (an extreme gain) is
+    # sampled up to there: the run itself then says what it does
+    n_ok = next((i for i, (q, e) in enumerate(zip(qs, es)) if not (np.all(np.isfinite(q)) and np.all(np.isfinite(e)))),
+                len(qs))
+    qs, es, ts = qs[:max(n_ok, 1)], es[:max(n_ok, 1)], ts[:max(n_ok, 1)]
+    if not (np.all(np.isfinite(qs[0])) and np.all(np.isfinite(es[0]))):
+        raise ValueError("improved: the kinematic level's command at the initial state is not finite "
+                         "(check the [improved] gains)")
     es = np.array(es)
     ed = np.gradient(es, ts, axis=0) if len(ts) > 1 else np.zeros_like(es)
     info = 0.0
     for q, e, d in zip(qs, es, ed):
         Y = model.regressor(q, e, e, d, parameter_set)
+        if schedule:
+            Mb = model.reduced_mass(q)
+            K1_inv = np.linalg.inv(velocity_bandwidth * 0.5 * (Mb + Mb.T))
         info = info + Y.T @ K1_inv @ Y
     info = 0.5 * (info + np.transpose(info)) / len(qs)
     floors = gamma_floors(info, model.parameter_vector(parameter_set), GAMMA_FLOOR)
     Gamma = (info + np.diag(floors)) / adaptation_bandwidth
-    return {"K1": K1, "Gamma": Gamma, "ramp": soft_start(saturation)}
+    return {"K1": K1, "Gamma": Gamma, "adaptation_horizon": horizon, "ramp": soft_start(saturation),
+            "velocity_bandwidth": velocity_bandwidth, "adaptation_bandwidth": adaptation_bandwidth,
+            "gain_bandwidth": velocity_bandwidth if schedule else 0.0}
 
 
 def gamma_floors(info: ArrayLike, p_nominal: ArrayLike, share: float = GAMMA_FLOOR) -> np.ndarray:

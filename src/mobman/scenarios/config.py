@@ -31,13 +31,14 @@ from mobman.scenarios import schema as S
 from mobman.scenarios.schema import Table, option as _opt, required as _required
 from mobman.scenarios.values import (_ADAPTATION, _EXPR, _GAIN, _KGAIN, _NONNEG, _POS, _PSET, _REAL, Expression,
                                      Gain)
+from mobman.scenarios.interface_table import InterfaceConfig
 from mobman.scenarios.verdict_table import VerdictConfig
 from mobman.scenarios.world import ActuatorsConfig, DisturbanceConfig, NoiseConfig, PlantConfig
 
 __all__ = ["ScenarioConfig", "RobotConfig", "ModelConfig", "ReferenceConfig", "InitialConfig",
            "SimOptions", "SimConfig", "BacksteppingAdaptiveConfig", "BacksteppingKnownConfig",
            "ComputedTorqueConfig", "ZetaAdaptiveConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
-           "ActuatorsConfig", "PlantConfig", "VerdictConfig", "CONTROLLER_KINDS"]
+           "ActuatorsConfig", "PlantConfig", "VerdictConfig", "InterfaceConfig", "CONTROLLER_KINDS"]
 
 
 # ------------------------------------------------------------------------ robot, model, reference, initial
@@ -384,7 +385,12 @@ class ImprovedConfig(Table):
         The adaptive torque level knows [actuators].saturation and pauses its adaptation at
         the limits (``windup_band``: over which share of a limit the update fades out).
     velocity_bandwidth, adaptation_bandwidth : float
-        The rates (1/s) of the rule that derives K1 and Gamma when the table leaves them out.
+        The rates (1/s) of the rule that derives K1 and Gamma when the table leaves them out
+        (in continuous time; sampled, the rule caps them by the control period).
+    adaptation_horizon : float, optional
+        s: the normalised update keeps the estimates' fastest rate under 1 / horizon (0: off);
+        None: the rule's (a few control periods sampled, the velocity loop's time constant in
+        continuous time) with the rule's K1 and Gamma, off with a table's own.
     p_hat0 : "zero", "nominal" or tuple of float
         Initial estimates ("nominal": the controller's model's parameters).
     nominal : mapping of str to float, optional
@@ -428,6 +434,7 @@ class ImprovedConfig(Table):
     windup_band: float = _opt(S.number(gt=0, hi=1), D.WINDUP_BAND)
     velocity_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.VELOCITY_BANDWIDTH)
     adaptation_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.ADAPTATION_BANDWIDTH)
+    adaptation_horizon: float | None = _opt(_NONNEG)
     nominal: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (the preset's overrides)"))
     sim: SimOptions | None = _opt(SimOptions.as_field())
 
@@ -458,6 +465,8 @@ class ScenarioConfig(Table):
         The plant (default: the ideal plant).
     verdict : VerdictConfig, optional
         The verdict's thresholds (default :mod:`mobman.verdict`'s).
+    interface : InterfaceConfig, optional
+        The command interface (default: torques).
 
     Raises
     ------
@@ -480,6 +489,7 @@ class ScenarioConfig(Table):
     improved: ImprovedConfig | None = _opt(ImprovedConfig.as_field())
     plant: PlantConfig | None = _opt(PlantConfig.as_field())
     verdict: VerdictConfig | None = _opt(VerdictConfig.as_field())
+    interface: InterfaceConfig | None = _opt(InterfaceConfig.as_field())
 
     @property
     def has_improved(self) -> bool:
