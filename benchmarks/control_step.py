@@ -42,7 +42,10 @@ def measure(case: str, rate: float, t_final: float, interface: str, backend: str
     from mobman.scenarios import load_scenario
     from mobman.sim import simulate
 
-    ov = {"sim.control_rate": float(rate), "sim.t_final": float(t_final), "interface.command": interface}
+    from rate_sweep import OVERRIDES   # case1-z1: the rule's gains (its table's are unstable sampled)
+
+    ov = {"sim.control_rate": float(rate), "sim.t_final": float(t_final), "interface.command": interface,
+          **OVERRIDES.get(case, {})}
     plant, ctrl, ref, kw = load_scenario(case, ov).build("improved")
     r = simulate(plant, ctrl, ref, backend=backend, **kw)
     return {**r.metadata["control"], "backend": r.metadata["backend"], "status": r.status}

@@ -250,7 +250,8 @@ def build_improved(cfg: ScenarioConfig, source: str):
             # the horizon belongs to the rule's K1 and Gamma: with a table's own, 0 (Eq. 3.34 as it is)
             if horizon is None:
                 horizon = derived["adaptation_horizon"] if not table_K1 and imp.Gamma in (None, "rule") else 0.0
-        if rate is not None and gain_bw == 0.0:
+        iface = kwargs.get("interface")
+        if rate is not None and gain_bw == 0.0 and (iface is None or iface.command == "torque"):
             _warn_sampled_gain(ctrl_model, K1, kwargs["q0"], rate)
         if imp.torque == "known":
             ctrl = KnownParameterController(ctrl_model, kin, K1=K1)
