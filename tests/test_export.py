@@ -9,7 +9,7 @@ import pytest
 from scipy.io import loadmat
 
 from mobman.cli import main
-from mobman.export import column_names, from_pandas, read_csv, read_mat, to_csv, to_mat
+from mobman.sim.result import column_names, from_pandas, read_csv, read_mat, to_csv, to_mat
 from mobman.runner import run_scenario
 from mobman.scenarios import load_scenario
 from mobman.sim import SimResult
@@ -136,7 +136,7 @@ def test_mat_round_trip_of_a_run(run, tmp_path):
 def test_parquet_round_trip(run, tmp_path):
     pytest.importorskip("pyarrow")
     pd = pytest.importorskip("pandas")
-    from mobman.export import to_parquet
+    from mobman.sim.result import to_parquet
 
     result, _ = run
     to_parquet(result, tmp_path / "r.parquet")

@@ -143,7 +143,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------------- export
 def _cmd_export_data(args: argparse.Namespace) -> int:
-    from mobman.export import FORMATS, export
+    from mobman.sim.result import FORMATS, export
     from mobman.sim import SimResult
 
     folder = _run_dir(args.dir)
@@ -219,7 +219,7 @@ def add_view_commands(sub) -> None:
 
     esub = _export_subparsers(sub)
     if esub is not None:
-        from mobman.export import FORMATS
+        from mobman.sim.result import FORMATS
 
         helps = {"csv": "write a run's arrays as CSV (one row per sample)",
                  "mat": "write a run as a MATLAB .mat file (scipy.io.savemat)",

@@ -12,7 +12,8 @@ from enum import IntEnum
 import numpy as np
 
 __all__ = ["Diverged", "state_name", "Status", "OK", "DIVERGED", "ZETA_SINGULAR", "SINGULAR", "STEP_TOO_SMALL", "REF_MISSING",
-           "EXACT_SINGULAR", "REF_EE_MISSING", "MAX_NFEV", "MIN_STEP", "LAW_FAILED", "error_of"]
+           "EXACT_SINGULAR", "REF_EE_MISSING", "MAX_NFEV", "MIN_STEP", "LAW_FAILED", "error_of",
+           "numeric_failure"]
 
 
 class Diverged(Exception):
@@ -98,3 +99,25 @@ def error_of(status: int, *, rows: tuple[str, ...] = (), theta_b: float = float(
     if st is Status.LAW_FAILED:
         return ValueError("controller: the compiled law returned a failure status")
     return RuntimeError(f"law: unexpected status {st.name}")
+
+
+def numeric_failure(exc: BaseException) -> str:
+    """What a LinAlgError or ArithmeticError raised in the closed loop means, one phrase
+    naming the exception (the message of a failed run).
+
+    Parameters
+    ----------
+    exc : BaseException
+        A :class:`numpy.linalg.LinAlgError` or an :class:`ArithmeticError`.
+
+    Returns
+    -------
+    str
+    """
+    name = type(exc).__name__
+    if isinstance(exc, np.linalg.LinAlgError):
+        what = "singular matrix" if "singular" in str(exc).lower() else "linear algebra failure"
+        return f"{what} in the controller or plant (numpy.linalg.LinAlgError: {exc})"
+    what = {"ZeroDivisionError": "division by zero", "OverflowError": "overflow",
+            "FloatingPointError": "floating-point error"}.get(name, "arithmetic error")
+    return f"{what} in the closed loop ({name}: {exc})"

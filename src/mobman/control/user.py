@@ -57,7 +57,7 @@ def _law_key(law) -> str:
 
 
 def _record_path(key: str):
-    from mobman.fast.loopgen import fast_cache_dir
+    from mobman.fast.cache import fast_cache_dir
 
     return fast_cache_dir() / "user" / f"{key}.json"
 

@@ -20,6 +20,7 @@ No control law is written here; no name or other text of the user's reaches the 
 from __future__ import annotations
 
 import json
+import logging
 import time
 from typing import Any
 
@@ -30,21 +31,23 @@ from mobman.model import codegen
 
 __all__ = ["generate_source", "work_layout"]
 
+log = logging.getLogger(__name__)
+
 
 # ------------------------------------------------------------------ derived-model pieces
 def _piece(kind: str, key_parts: list, build) -> list[str]:
     """A generated block's lines, cached as text under a key of everything it depends on."""
-    from mobman.fast import loopgen
+    from mobman.fast.cache import fast_cache_dir, sources_digest, versions
 
-    key = codegen.digest(json.dumps([kind, key_parts, loopgen.sources_digest(), loopgen.versions()],
+    key = codegen.digest(json.dumps([kind, key_parts, sources_digest(), versions()],
                                     sort_keys=True))
-    path = loopgen.fast_cache_dir() / "pieces" / f"{kind}_{key}.txt"
+    path = fast_cache_dir() / "pieces" / f"{kind}_{key}.txt"
     if path.exists():
         return path.read_text().splitlines()
     t0 = time.perf_counter()
     lines = build()
     atomic_write_text(path, "\n".join(lines))
-    loopgen.log.info("generated %s in %.2f s", kind, time.perf_counter() - t0)
+    log.info("generated %s in %.2f s", kind, time.perf_counter() - t0)
     return lines
 
 
@@ -240,7 +243,7 @@ def _composite(plan) -> bool:
 # ------------------------------------------------------------------ work array
 def work_layout(plan):
     """The work array W of a plan: slots the glue hands to the laws as outputs and scratch."""
-    from mobman.fast.loopgen import Layout
+    from mobman.fast.layout import Layout
 
     nq, ne, nz = plan.nq, plan.ne, plan.nz
     W = Layout()
@@ -595,7 +598,7 @@ def _sampled_source(plan, S: _Slots) -> str:
 
 def generate_source(plan) -> str:
     """The full source of a plan's module (see the module docstring)."""
-    from mobman.fast.loopgen import FAST_VERSION
+    from mobman.fast.cache import FAST_VERSION
 
     P, W = plan.layout(), work_layout(plan)
     S = _Slots(P, W)

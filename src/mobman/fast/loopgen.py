@@ -26,7 +26,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
-import importlib
 import json
 import logging
 import threading
@@ -38,7 +37,9 @@ from typing import Any
 import numpy as np
 
 from mobman._io import atomic_write_text
-from mobman.jit import cache_dir_of, library_digest
+from mobman.fast.cache import FAST_VERSION, fast_cache_dir, sources_digest, versions
+from mobman.fast.layout import Layout
+from mobman.jit import cache_dir_of
 from mobman.model import codegen
 
 __all__ = ["Plan", "Layout", "make_plan", "load_loop", "fast_cache_dir", "FAST_VERSION", "sources_digest",
@@ -46,61 +47,8 @@ __all__ = ["Plan", "Layout", "make_plan", "load_loop", "fast_cache_dir", "FAST_V
 
 log = logging.getLogger(__name__)
 
-FAST_VERSION = "3"
 _LOCK = threading.Lock()
 _LOADED: dict[str, Any] = {}
-
-#: The modules whose source the compiled loops contain besides the library's compiled
-#: functions (:data:`mobman.jit.LIBRARY`, in the digest too): the model pieces and the glue.
-_SOURCES = ("mobman.fast.glue", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.loopgen",
-            "mobman.model.derive", "mobman.model.dynamics", "mobman.model.codegen")
-
-
-def fast_cache_dir() -> Path:
-    """Folder of the generated loop modules and pieces."""
-    return codegen.cache_dir() / "fast"
-
-
-@functools.lru_cache(maxsize=None)
-def sources_digest() -> str:
-    """Hash of every source the generated code depends on: numba's cache does not see a
-    change in a called module, so a changed law must change the loop's file name."""
-    parts = [Path(importlib.import_module(name).__file__).read_text() for name in _SOURCES]
-    return hashlib.sha256("\x00".join([*parts, library_digest()]).encode()).hexdigest()[:16]
-
-
-@functools.lru_cache(maxsize=None)
-def versions() -> str:
-    """Versions of the libraries the generated code depends on."""
-    import numba
-    import symengine
-    import sympy
-
-    return f"numba {numba.__version__} symengine {symengine.__version__} sympy {sympy.__version__}"
-
-
-# ------------------------------------------------------------------ layouts
-class Layout:
-    """Named slots in a flat float64 array."""
-
-    def __init__(self) -> None:
-        self.slots: dict[str, tuple[int, tuple[int, ...]]] = {}
-        self.size = 0
-
-    def add(self, name: str, *shape: int) -> int:
-        """Append a slot of the given shape (a scalar without one); its offset."""
-        n = int(np.prod(shape)) if shape else 1
-        self.slots[name] = (self.size, tuple(shape) if shape else (1,))
-        self.size += n
-        return self.slots[name][0]
-
-    def off(self, name: str) -> int:
-        """Offset of a slot."""
-        return self.slots[name][0]
-
-    def to_dict(self) -> dict:
-        """JSON-ready: size and slots."""
-        return {"size": self.size, "slots": {k: [o, list(s)] for k, (o, s) in self.slots.items()}}
 
 
 # ------------------------------------------------------------------ plan

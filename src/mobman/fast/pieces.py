@@ -170,7 +170,7 @@ def dyn_block(sm: SymbolicModel, sub: dict) -> Block:
 
 def _gravity(sm: SymbolicModel):
     """g as a symengine number."""
-    from mobman.model.derive import _num
+    from mobman.model.symbolic import num as _num
 
     return _num(sm.robot.gravity)
 
@@ -199,7 +199,7 @@ def reg_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
     is their combination by Pi[:, j] (a selection for the minimal set), then reduced by H^T
     with the wheels' term.
     """
-    from mobman.model.derive import _num
+    from mobman.model.symbolic import num as _num
 
     nq, ne = sm.nq, sm.n_eta
     Pi = np.asarray(Pi, dtype=float)
@@ -226,7 +226,7 @@ def mom_block(sm: SymbolicModel, Pi: np.ndarray, sub: dict) -> Block:
     symmetrised pass (u, a, b) = (0, q_dot, e_a) (:meth:`~mobman.model.dynamics.Chain.power_regressor`);
     the wheels' Iw Hw^T Hw eta adds to Y_m. Columns in the set: Y_std Pi.
     """
-    from mobman.model.derive import _num
+    from mobman.model.symbolic import num as _num
 
     nq, ne, npar = sm.nq, sm.n_eta, sm.n_p
     Pi = np.asarray(Pi, dtype=float)

@@ -32,7 +32,7 @@ class CompiledSampler:
     def __call__(self, t: float, xm: np.ndarray, u: np.ndarray) -> None:
         s = self._f(t, xm, self.P, self.W, u)
         if s:
-            from mobman.fast import _raise
+            from mobman.fast.loop import _raise
 
             _raise(self.loop, s, self.W[0], self.W[1], self.W[2], self.W, xm)
 
@@ -96,7 +96,7 @@ class CompiledOdePlant:
 
     def advance(self, t0: float, t1: float) -> None:
         """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
-        from mobman.fast import _stop_message
+        from mobman.fast.loop import _stop_message
         from mobman.sim.sampled import PlantStop
         from mobman.status import Diverged
 
@@ -141,7 +141,7 @@ def sampled_parts(model: Any, controller: Any, reference: Any, a: dict, *, effec
     """
     import os
 
-    from mobman.fast import get_loop
+    from mobman.fast.loop import get_loop
 
     def no(reason: str) -> None:
         if require:

@@ -40,6 +40,7 @@ import numpy as np
 import symengine as se
 
 from mobman.model.dynamics import Chain
+from mobman.model.symbolic import num as _num, nummat as _nummat, numvec as _numvec
 from mobman.robot import RobotSpec
 
 __all__ = ["SymbolicModel", "derive", "parameter_names", "parameter_values", "VELOCITY_FORMS"]
@@ -81,25 +82,6 @@ def parameter_values(robot: RobotSpec) -> np.ndarray:
         jo = np.asarray(link.inertia) + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
         vals += [m, *(m * c), jo[0, 0], jo[0, 1], jo[0, 2], jo[1, 1], jo[1, 2], jo[2, 2]]
     return np.array(vals, dtype=float)
-
-
-def _num(x: float) -> se.Basic:
-    """A number as a symengine constant; integers and round-off zeros made exact."""
-    x = float(x)
-    if abs(x) < 1e-14:
-        return se.Integer(0)
-    if x == round(x) and abs(x) < 1e6:
-        return se.Integer(int(round(x)))
-    return se.RealDouble(x)
-
-
-def _nummat(a: np.ndarray) -> se.DenseMatrix:
-    a = np.atleast_2d(np.asarray(a, dtype=float))
-    return se.DenseMatrix(a.shape[0], a.shape[1], [_num(v) for v in a.ravel()])
-
-
-def _numvec(a) -> se.DenseMatrix:
-    return se.DenseMatrix([_num(v) for v in np.asarray(a, dtype=float).ravel()])
 
 
 def rpy_matrix(r: float, p: float, y: float) -> np.ndarray:

@@ -40,6 +40,8 @@ from typing import Any
 
 import symengine as se
 
+from mobman.model.symbolic import num as _num
+
 __all__ = ["LOCAL_PARAMETERS", "Chain"]
 
 _Z = se.Integer(0)
@@ -475,9 +477,3 @@ class Chain:
                 if wr is not None:
                     row[k] = _dot(V[i][0], wr[0]) + _dot(V[i][1], wr[1])
         return row
-
-
-def _num(x: float) -> Any:
-    from mobman.model.derive import _num as num
-
-    return num(x)

@@ -41,7 +41,7 @@ def _geometry_key(robot: RobotSpec, velocities: str) -> str:
 
 
 def _g(sm: SymbolicModel):
-    from mobman.model.derive import _num
+    from mobman.model.symbolic import num as _num
 
     return _num(sm.robot.gravity)
 

@@ -474,7 +474,8 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
 
     from mobman.sim import backends
     from mobman.sim.arguments import budget_of
-    from mobman.sim.simulate import numeric_failure, run_metadata
+    from mobman.sim.metadata import run_metadata
+    from mobman.status import numeric_failure
 
     engine = getattr(plant, "engine", None)
     model = plant.model if engine else plant

@@ -27,11 +27,12 @@ from mobman.control.base import Controller
 from mobman.model import Model
 from mobman.plants.ode import check_state, ode_rhs
 from mobman.sim import backends
-from mobman.status import Diverged as Diverged, state_name
+from mobman.status import Diverged as Diverged, numeric_failure as numeric_failure, state_name
 from mobman.reference import Reference
 from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, Integrator, _short, budget_of,  # noqa: F401
                                   check_arguments, default_max_nfev)
 from mobman.sim.effects import Effects
+from mobman.sim.metadata import run_metadata as run_metadata
 from mobman.sim.result import SimResult
 
 __all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged", "MAX_SAMPLES", "MIN_STEP",
@@ -113,28 +114,6 @@ class _Stop(Exception):
     def message(self, t_now: float) -> str:
         t = t_now if self.t is None else self.t
         return f"failed at t = {t:.6g} s: {self.what}"
-
-
-def numeric_failure(exc: BaseException) -> str:
-    """What a LinAlgError or ArithmeticError raised in the closed loop means, one phrase
-    naming the exception (the message of a failed run).
-
-    Parameters
-    ----------
-    exc : BaseException
-        A :class:`numpy.linalg.LinAlgError` or an :class:`ArithmeticError`.
-
-    Returns
-    -------
-    str
-    """
-    name = type(exc).__name__
-    if isinstance(exc, np.linalg.LinAlgError):
-        what = "singular matrix" if "singular" in str(exc).lower() else "linear algebra failure"
-        return f"{what} in the controller or plant (numpy.linalg.LinAlgError: {exc})"
-    what = {"ZeroDivisionError": "division by zero", "OverflowError": "overflow",
-            "FloatingPointError": "floating-point error"}.get(name, "arithmetic error")
-    return f"{what} in the closed loop ({name}: {exc})"
 
 
 def _guarded(rhs: Callable, counter: list[int], max_nfev: int, max_wall_time: float | None,
@@ -492,37 +471,6 @@ def check_sampling(control_rate: Any, delay: Any, timestep: float | None = None)
     if not (math.isfinite(d) and d >= 0):
         raise ValueError(f"delay: expected a number of seconds >= 0, got {_short(delay)}")
     return rate, d
-
-
-def run_metadata(controller: Any, effects: Effects | None, metadata: dict | None, *, method: str, rtol: Any,
-                 atol: Any, dt: float, substeps: int, max_step: float, t_final: float,
-                 budget: dict | None = None) -> dict:
-    """The metadata of a run (integrator, controller, effects, the caller's ``metadata``), the
-    same for both backends.
-
-    Parameters
-    ----------
-    controller : Controller
-    effects : Effects or None
-    metadata : dict or None
-        The caller's extra metadata (merged last).
-    method, rtol, atol, dt, substeps, max_step, t_final
-        The integrator's settings.
-    budget : dict, optional
-        ``max_nfev``, ``max_wall_time`` and ``min_step`` of the run, stored under
-        ``integrator``.
-
-    Returns
-    -------
-    dict
-    """
-    integ = {"method": str(method), "rtol": rtol, "atol": atol, "dt": dt, "substeps": int(substeps),
-             "max_step": None if np.isinf(max_step) else max_step, **(budget or {})}
-    out = {"integrator": integ, "controller": controller.describe(), "t_final": t_final,
-           "effects": effects.describe() if effects is not None else {}, **(metadata or {})}
-    if hasattr(controller, "parameter_names"):
-        out["parameter_names"] = controller.parameter_names()
-    return out
 
 
 def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.ndarray, xs: np.ndarray,

@@ -56,7 +56,7 @@ def plot_sweep(table: Any, spec: Any, out_dir: str | Path, *, metric: str) -> li
     -------
     list of Path
     """
-    from mobman.sweep import SUMMARY_METRICS
+    from mobman.sweep.table import SUMMARY_METRICS
 
     out = Path(out_dir)
     written = []
