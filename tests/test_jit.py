@@ -27,7 +27,8 @@ from mobman import jit as mjit
 from mobman.jit import FLAGS
 
 MODULES = ("mobman.linalg", "mobman.control.kinematic", "mobman.control.priority", "mobman.control.damping",
-           "mobman.control.adaptive", "mobman.control.computed_torque", "mobman.fast.kernels", "mobman.fast.stiff",
+           "mobman.control.adaptive", "mobman.control.computed_torque", "mobman.fast.kernels",
+           "mobman.sim.integrators.core", "mobman.sim.integrators.runge_kutta", "mobman.sim.integrators.rosenbrock",
            "mobman.sim.effects", "mobman.plants.ode")
 
 

@@ -1,4 +1,4 @@
-"""The stiff integrator ROS34PW2 (mobman.fast.stiff).
+"""The stiff integrator ROS34PW2 (mobman.sim.integrators.rosenbrock).
 
 - Order 3, measured on a linear stiff system with forcing and exact solution.
 - L-stability: no blow-up and damped stiff modes with steps 1e7 times beyond explicit stability.
@@ -16,7 +16,7 @@ import pytest
 from numba import cfunc
 
 from mobman.fast import kernels as kn
-from mobman.fast import stiff, stiff_drive
+from mobman.sim.integrators import drive as stiff_drive, rosenbrock as stiff
 from mobman.scenarios import load_scenario
 from mobman.sim import simulate
 from mobman.sim.arguments import INTEGRATORS
@@ -174,7 +174,7 @@ def test_python_path_runs_the_same_kernel(improved):
     loop = fast.get_loop(plant, ctrl, ref)
     x0 = np.concatenate([kw["q0"], kw["eta0"], ctrl.initial_state()])
     out = []
-    for kernel, rhs in ((stiff.ros34pw2_run, loop.rhs_c), (stiff.ros34pw2_run.py_func, loop.module.rhs)):
+    for kernel, rhs in ((stiff.ros34pw2_run, loop.rhs_c), (stiff.ros34pw2_python, loop.module.rhs)):
         grid = np.linspace(0.0, 0.1, 11)
         xs = np.zeros((grid.size, loop.nx))
         xs[0] = x0

@@ -4,7 +4,7 @@
 SimResult fields, metadata, nfev counting right-hand-side calls, divergence handling)
 and returns None where the fast path does not apply: an unknown controller, plant or
 reference type, an unsupported option, a method other than RK45, RK4 and ROS34PW2
-(:mod:`mobman.fast.stiff`), or arguments
+(:mod:`mobman.sim.integrators`), or arguments
 simulate() would reject (so that simulate() reports them). The environment variable
 ``MOBMAN_FAST=0`` turns the fast path off.
 

@@ -126,7 +126,7 @@ def kernels_cached() -> bool:
     any loop's first-class functions, one type for all loops, so one compile serves every
     loop on the machine)."""
     from mobman.fast import kernels as kn
-    from mobman.fast import stiff
+    from mobman.sim.integrators import rosenbrock as stiff
 
     try:
         return all(any(Path(f._cache._cache_path).glob(f"*.{f.py_func.__name__}-*.nbi"))
@@ -147,7 +147,7 @@ def compile_kernels(module) -> None:
     import json
 
     from mobman.fast import kernels as kn
-    from mobman.fast import stiff
+    from mobman.sim.integrators import rosenbrock as stiff
 
     lay = json.loads(module.LAYOUT_JSON)
     if not hasattr(module, "_mobman_cfuncs"):
@@ -162,7 +162,7 @@ def compile_kernels(module) -> None:
     info = np.zeros(kn.N_INFO)
     kn.rk4_run(rhs_c, grid, 0, 0, 1, 1e6, P, W, xs, info, 1.0)
     kn.rk45_run(rhs_c, grid, 1e-3, np.ones(nx), 1e6, P, W, xs, info,
-                np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0, 0.0]), x.copy(), x.copy(), 0, np.zeros(3),
+                np.array([0.0, 0.0, np.inf, 1.0, 0.0, 1.0, 0.0] + [0.0] * (kn.N_S - 7)), x.copy(), x.copy(), 0, np.zeros(3),
                 np.array([1.0, 1e-12, np.inf]))
     z = [np.zeros((2, k)) for k in (ne, ne, ne, ne, 3, 3, 2, 2, nzeta, nzeta)]
     kn.assemble(output_c, grid, xs, 0, P, W, np.zeros(module.N_OUT), *z, np.zeros(2))

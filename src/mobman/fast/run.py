@@ -4,8 +4,8 @@
 SimResult fields, metadata, nfev counting right-hand-side calls, divergence handling)
 and returns None where the fast path does not apply (see :mod:`mobman.fast`).
 :func:`run_checked` is the back end registered as "fast" (:func:`register`): it drives the
-integrators of :mod:`mobman.fast.kernels` (RK4, RK45) and :mod:`mobman.fast.stiff`
-(ROS34PW2) over the loop of :func:`mobman.fast.loop.get_loop` and assembles the SimResult.
+integrators of :mod:`mobman.sim.integrators` (RK4, RK45 and ROS34PW2)
+over the loop of :func:`mobman.fast.loop.get_loop` and assembles the SimResult.
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                   f"{'' if kin is None else ' (' + type(kin).__name__ + ')'}, {type(reference).__name__}"
                   f"{'' if effects is None else ', effects'}")
     from mobman.fast import kernels as kn
-    from mobman.fast import stiff, stiff_drive
+    from mobman.sim.integrators import drive as stiff_drive, rosenbrock as stiff
 
     f = loop.rhs_c
     x0 = a["x0"]

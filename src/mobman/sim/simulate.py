@@ -240,7 +240,7 @@ def _run_rk4(rhs, x0, grid, a, progress, check, names) -> tuple[np.ndarray, int,
 
 
 def _run_ros34pw2(rhs, x0, grid, a, progress, check, names) -> tuple[np.ndarray, int, str]:
-    from mobman.fast import stiff_drive    # the compiled path's kernel, run as Python (its py_func)
+    from mobman.sim.integrators import drive as stiff_drive    # the compiled path's kernel, run as Python
 
     xs, n_ok, msg, _ = stiff_drive.run_python(rhs, x0, grid, rtol=a["rtol"], atol=a["atol"], bound=a["bound"],
                                               max_step=a["max_step"], max_nfev=a["max_nfev"],

@@ -1,5 +1,5 @@
-"""Driving the ROS34PW2 kernel (:mod:`mobman.fast.stiff`): pauses for progress and the wall-time
-limit, the Python path's run of the same kernel (its ``py_func``) and the stop messages."""
+"""Driving the ROS34PW2 kernel (:mod:`mobman.sim.integrators.rosenbrock`): pauses for progress and
+the wall-time limit, the Python path's run of the same kernel (as Python) and the stop messages."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from mobman.fast.kernels import ST_DIVERGED, ST_MAX_NFEV, ST_MIN_STEP, ST_SINGULAR, ST_STEP_TOO_SMALL
-from mobman.fast.stiff import JAC_MAX_AGE, JAC_REJECT_AGE, METHOD, N_S, _EPS, ros34pw2_run
+from mobman.sim.integrators.core import EPS as _EPS, N_INFO, N_S
+from mobman.sim.integrators.rosenbrock import JAC_MAX_AGE, JAC_REJECT_AGE, METHOD, ros34pw2_python
+from mobman.status import (DIVERGED as ST_DIVERGED, MAX_NFEV as ST_MAX_NFEV, MIN_STEP as ST_MIN_STEP,
+                           SINGULAR as ST_SINGULAR, STEP_TOO_SMALL as ST_STEP_TOO_SMALL)
 
 __all__ = ["WALL_CHUNK", "drive", "run_python", "stop_message"]
 
@@ -24,13 +26,14 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
           atol: Any, bound: float, P: np.ndarray, W: np.ndarray, max_step: float, max_nfev: int,
           min_step: float, progress: Callable[[float], None] | None = None, max_wall_time: float | None = None,
           t_start: float | None = None) -> tuple[int, bool, float]:
-    """Run ``kernel`` (:func:`ros34pw2_run` or its ``py_func``) over the grid, pausing for
+    """Run ``kernel`` (``ros34pw2_run`` or ``ros34pw2_python``) over the grid, pausing for
     progress reports and the wall-time limit as the compiled RK45 does.
 
     Parameters
     ----------
     kernel : callable
-        :func:`ros34pw2_run` (compiled) or ``ros34pw2_run.py_func`` (Python).
+        :func:`~mobman.sim.integrators.rosenbrock.ros34pw2_run` (compiled) or
+        :func:`~mobman.sim.integrators.rosenbrock.ros34pw2_python` (Python).
     rhs : cfunc or callable
         The right-hand side ``rhs(t, x, P, W, out) -> status``.
     grid : ndarray
@@ -100,7 +103,7 @@ def run_python(rhs: Callable[[float, np.ndarray], np.ndarray], x0: np.ndarray, g
                rtol: float, atol: Any, bound: float, max_step: float, max_nfev: int, min_step: float,
                names: Callable[[int], str], progress: Callable[[float], None] | None = None
                ) -> tuple[np.ndarray, int, str, int]:
-    """The Python path of ROS34PW2: the kernel's ``py_func`` with a Python right-hand side.
+    """The Python path of ROS34PW2: the kernel run as Python with a Python right-hand side.
 
     Parameters
     ----------
@@ -145,9 +148,9 @@ def run_python(rhs: Callable[[float, np.ndarray], np.ndarray], x0: np.ndarray, g
 
     xs = np.empty((grid.size, x0.size))
     xs[0] = x0
-    info = np.zeros(6)
+    info = np.zeros(N_INFO)
     W = np.zeros(3)
-    n_ok, _, _ = drive(ros34pw2_run.py_func, prhs, grid, xs, info, rtol=rtol, atol=atol, bound=bound,
+    n_ok, _, _ = drive(ros34pw2_python, prhs, grid, xs, info, rtol=rtol, atol=atol, bound=bound,
                        P=np.zeros(1), W=W, max_step=max_step, max_nfev=max_nfev, min_step=min_step,
                        progress=progress)
     st = int(info[1])
