@@ -6,7 +6,7 @@ import argparse
 import json
 import time
 
-from mobman.cli_run import arg_type, set_option
+from mobman.cli.run import arg_type, set_option
 
 __all__ = ["add_sweep_command"]
 
@@ -42,7 +42,7 @@ _nonneg_int = _int_at_least(0)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from mobman.cli import CLIError
+    from mobman.cli.common import CLIError
     from mobman.sweep import SweepSpec, run_sweep
 
     if args.sample and not args.samples:

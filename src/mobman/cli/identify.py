@@ -12,12 +12,12 @@ __all__ = ["add_excite_command", "add_identify_command"]
 
 def _cmd_identify(args: argparse.Namespace) -> int:
     from mobman._io import atomic_write_text
-    from mobman.cli import CLIError, _robot
+    from mobman.cli.common import CLIError, robot_of
     from mobman.identify import identify, load_data, true_minimal, validate
     from mobman.identify.report import add_noise, write_report
     from mobman.model.model import Model
 
-    robot = _robot(args.robot)
+    robot = robot_of(args.robot)
     data = load_data(args.data)
     velocities = args.velocities or data.velocities or "wheels"
     if data.velocities is not None and args.velocities is not None and args.velocities != data.velocities:
@@ -62,7 +62,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _noise(text: str | None) -> tuple[float, float, float] | None:
-    from mobman.cli import CLIError
+    from mobman.cli.common import CLIError
 
     if text is None:
         return None
@@ -110,7 +110,7 @@ def add_identify_command(sub: argparse._SubParsersAction) -> None:
 
 
 def _limits(text: str) -> tuple[tuple[float, float], ...]:
-    from mobman.cli import CLIError
+    from mobman.cli.common import CLIError
 
     out = []
     for i, part in enumerate(text.split(",")):
@@ -126,7 +126,7 @@ def _limits(text: str) -> tuple[tuple[float, float], ...]:
 def _cmd_excite(args: argparse.Namespace) -> int:
     from mobman import robots
     from mobman._io import atomic_write_text
-    from mobman.cli import CLIError, _robot
+    from mobman.cli.common import CLIError, robot_of
     from mobman.identify.excite import (
         ExciteOptions,
         excite_scenario,
@@ -134,7 +134,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     )
     from mobman.model.model import Model
 
-    robot = _robot(args.robot)
+    robot = robot_of(args.robot)
     if not args.t_final > 0:
         raise CLIError(f"--t-final: expected a positive number of seconds, got {args.t_final}")
     opts = {"period": args.period, "harmonics": args.harmonics, "joint_rate": args.joint_rate, "speed": args.speed,

@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from mobman.cli_run import set_option
+from mobman.cli.run import set_option
 
 __all__ = ["add_view_commands"]
 
@@ -36,7 +36,7 @@ def _dpi(text: str) -> int:
 
 
 def _run_dir(arg: str) -> Path:
-    from mobman.cli import CLIError
+    from mobman.cli.common import CLIError
 
     path = Path(arg)
     if not path.is_dir():
@@ -69,7 +69,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     suffix = Path(args.output).suffix.lstrip(".").lower() if args.output else ""
     fmt = args.format or (suffix if suffix in FORMATS else "gif")
     if args.output and suffix != fmt:
-        from mobman.cli import CLIError
+        from mobman.cli.common import CLIError
 
         raise CLIError(f"--output {args.output}: expected a .{fmt} file for format {fmt}")
     out = Path(args.output) if args.output else folder / f"animation.{fmt}"
@@ -83,7 +83,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------------- compare
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from mobman.cli import CLIError
+    from mobman.cli.common import CLIError
     from mobman.compare import M4_PREAMBLE, ItemSpec, compare, m4_items, parse_item, resolve
     from mobman.progress import progress_bar
     from mobman.scenarios import load_scenario

@@ -14,9 +14,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.repeats < 1 or args.number < 1:
         raise ValueError("bench: --repeats and --number must be >= 1")
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    from mobman.cli import _robot
+    from mobman.cli.common import robot_of
 
-    specs = [(name, _robot(name)) for name in args.robot]      # each checked before anything runs
+    specs = [(name, robot_of(name)) for name in args.robot]      # each checked before anything runs
     res = run_bench(repeats=args.repeats, number=args.number, baseline_repeats=args.baseline_repeats,
                     links=tuple(args.links), baseline=not args.no_baseline, scaling=not args.no_scaling,
                     cold=args.cold, log=log, robots=specs)

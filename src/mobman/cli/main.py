@@ -14,50 +14,22 @@ import warnings
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["main"]
+from mobman.cli.common import CLIError, robot_of, write_output
 
-
-class CLIError(Exception):
-    """An error reported to the user as one line."""
-
-
-def _robot(arg: str):
-    from mobman import robots
-    from mobman.robot import RobotSpec
-
-    if arg in robots.PRESETS:
-        return robots.get(arg)
-    path = Path(arg)
-    if path.suffix == ".toml" or path.exists():
-        if not path.exists():
-            raise CLIError(f"robot: file not found: {arg}")
-        return RobotSpec.load(path)
-    raise CLIError(f"robot: expected a preset ({', '.join(robots.PRESETS)}) or a TOML file, got {arg!r}")
+__all__ = ["main", "build_parser"]
 
 
 def _cmd_model_show(args: argparse.Namespace) -> int:
     from mobman.model.show import describe
 
-    print(describe(_robot(args.robot), velocities=args.velocities, simplify=not args.no_simplify))
+    print(describe(robot_of(args.robot), velocities=args.velocities, simplify=not args.no_simplify))
     return 0
 
 
 def _cmd_export_urdf(args: argparse.Namespace) -> int:
     from mobman.model.urdf import robot_to_urdf
 
-    return _write_output(robot_to_urdf(_robot(args.robot), base=args.base), args.output)
-
-
-def _write_output(text: str, output: str) -> int:
-    """Write an export to ``output`` atomically, or to stdout for ``-``."""
-    from mobman._io import atomic_write_text
-
-    if output == "-":
-        sys.stdout.write(text)
-    else:
-        atomic_write_text(Path(output), text)
-        print(f"wrote {output}")
-    return 0
+    return write_output(robot_to_urdf(robot_of(args.robot), base=args.base), args.output)
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
@@ -78,7 +50,7 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
         options = MjcfOptions(**{k: v for k, v in given.items() if v is not None})
     except ValueError as exc:
         raise CLIError(str(exc)) from None
-    return _write_output(robot_to_mjcf(_robot(args.robot), options=options), args.output)
+    return write_output(robot_to_mjcf(robot_of(args.robot), options=options), args.output)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -127,11 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     import importlib
 
-    for module, register in (("mobman.cli_run", "add_run_commands"), ("mobman.cli_bench", "add_bench_command"),
-                             ("mobman.cli_sweep", "add_sweep_command"), ("mobman.cli_view", "add_view_commands"),
-                             ("mobman.cli_robot", "add_robot_command"),
-                             ("mobman.cli_identify", "add_identify_command"),
-                             ("mobman.cli_identify", "add_excite_command")):
+    for module, register in (("mobman.cli.run", "add_run_commands"), ("mobman.cli.bench", "add_bench_command"),
+                             ("mobman.cli.sweep", "add_sweep_command"), ("mobman.cli.view", "add_view_commands"),
+                             ("mobman.cli.robot", "add_robot_command"),
+                             ("mobman.cli.identify", "add_identify_command"),
+                             ("mobman.cli.identify", "add_excite_command")):
         try:
             mod = importlib.import_module(module)
         except ImportError:  # pragma: no cover - during development

@@ -40,7 +40,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from mobman.cli import CLIError
+    from mobman.cli.common import CLIError
     from mobman.progress import progress_bar
     from mobman.runner import run_scenario
     from mobman.scenarios import load_scenario
