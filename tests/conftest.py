@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mobman.robot import DiffDriveBase, Link, RobotSpec
+from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 
 
 def three_link_robot() -> RobotSpec:

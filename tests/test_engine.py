@@ -22,7 +22,7 @@ import symengine as se
 import mobman
 from mobman.benchmarks import general_robot
 from mobman.model import codegen
-from mobman.robot import MAX_LINKS
+from mobman.robots.spec import MAX_LINKS
 
 pin = pytest.importorskip("pinocchio")
 

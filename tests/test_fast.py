@@ -104,7 +104,7 @@ def test_rhs_variants_per_call(variant):
         ctrl = ComputedTorqueController(plant.with_parameters(plant.parameter_vector() * 0.9), Kp=2.0, Kzeta=1.5,
                                         Ki=0.3)
     else:
-        from mobman.robot import DiffDriveBase, Link, RobotSpec
+        from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 
         robot = RobotSpec(name="one", base=DiffDriveBase(wheel_radius=0.2, half_track=0.3, mass=10.0, yaw_inertia=1.0,
                                                          com=(0.1, 0.0, 0.1)),

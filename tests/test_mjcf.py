@@ -19,7 +19,7 @@ import pytest
 import mobman
 from conftest import three_link_robot
 from mobman.plants.mjcf import MjcfOptions, equivalent_robot, mass_split, robot_to_mjcf
-from mobman.robot import DiffDriveBase, Link, RobotSpec
+from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 from mobman.robots import li_ge_ming_2007, thesis_5dof
 
 mujoco = pytest.importorskip("mujoco")

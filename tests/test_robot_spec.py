@@ -10,7 +10,7 @@ import pytest
 
 from conftest import three_link_robot
 from mobman import Model
-from mobman.robot import DiffDriveBase, Link, RobotSpec, links_from_dh
+from mobman.robots.spec import DiffDriveBase, Link, RobotSpec, links_from_dh
 from mobman.robots import li_ge_ming_2007, thesis_5dof
 
 EYE = ((0.1, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.1))

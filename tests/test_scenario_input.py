@@ -172,7 +172,7 @@ def test_files(tmp_path):
 def test_robot_names_never_reach_generated_code(tmp_path, monkeypatch):
     """A robot name or link name with quotes is data: the generated module holds none of it."""
     import mobman
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     monkeypatch.chdir(tmp_path)
     canary = tmp_path / "pwned.txt"

@@ -215,7 +215,7 @@ def test_heading_error_shape_is_the_error_up_to_2_rad_and_c1_through_pi():
 # ------------------------------------------------------------ the yaw row on other robots
 def _prismatic_first():
     """thesis_5dof with a vertical prismatic lift before its arm (TIAGo's layout)."""
-    from mobman.robot import Link
+    from mobman.robots.spec import Link
 
     r = mobman.robots.thesis_5dof()
     lift = Link(name="lift", mass=3.0, com=(0.0, 0.0, 0.05), inertia=((0.01, 0, 0), (0, 0.01, 0), (0, 0, 0.01)),

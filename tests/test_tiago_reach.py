@@ -25,7 +25,9 @@ def test_the_tiago_preset_names_what_it_needs_when_it_is_missing(monkeypatch):
     def missing(*parts):
         raise ModuleNotFoundError("example-robot-data is not installed (pip install 'mobman[robots]')")
 
-    monkeypatch.setattr(robots, "example_robot_data_file", missing)
+    from mobman.robots import presets
+
+    monkeypatch.setattr(presets, "example_robot_data_file", missing)   # where the presets look it up
     with pytest.raises(ValueError, match=r"^robot\.preset: 'tiago' needs example-robot-data is not installed"):
         robots.get("tiago")
     with pytest.raises(ValueError, match=r"robot\.overrides\.m_b: unknown override for tiago"):

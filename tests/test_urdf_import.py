@@ -1,4 +1,4 @@
-"""URDF import (mobman.urdf_import.from_urdf) checked against Pinocchio loading the same URDF itself.
+"""URDF import (mobman.robots.urdf_import.from_urdf) checked against Pinocchio loading the same URDF itself.
 
 Pinocchio gets the original file with a planar root joint (x, y, yaw; its velocity is the
 root frame's, in the root frame) and the locked joints removed by ``buildReducedModel``
@@ -32,8 +32,8 @@ import pytest
 
 import mobman
 from mobman.cli import main
-from mobman.robot import DiffDriveBase, RobotSpec
-from mobman.urdf_import import MAX_URDF_BYTES, from_urdf, import_urdf
+from mobman.robots.spec import DiffDriveBase, RobotSpec
+from mobman.robots.urdf_import import MAX_URDF_BYTES, from_urdf, import_urdf
 
 pin = pytest.importorskip("pinocchio")
 

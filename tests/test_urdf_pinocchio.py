@@ -18,7 +18,7 @@ import mobman
 
 from conftest import three_link_robot
 from mobman.model.urdf import robot_to_urdf
-from mobman.robot import DiffDriveBase, Link, RobotSpec
+from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 from mobman.robots import li_ge_ming_2007, thesis_5dof
 
 pin = pytest.importorskip("pinocchio")

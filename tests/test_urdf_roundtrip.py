@@ -120,7 +120,7 @@ def test_base_form_checked_and_cli(tmp_path, capsys):
 def test_limits_survive_both_urdf_forms(tmp_path):
     """Position, velocity and effort limits written by the export come back from the import
     (arm joints in both forms; the wheels' in the physical form, where wheels are joints)."""
-    from mobman.robot import DiffDriveBase, Link, RobotSpec
+    from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 
     r = thesis_5dof()
     links = (dataclasses.replace(r.links[0], position_limits=(-2.0, 2.5), effort_limit=80.0, velocity_limit=3.0),

@@ -28,6 +28,9 @@ MOVED: dict[str, str] = {
     "mobman.cli_run": "mobman.cli.run",
     "mobman.cli_sweep": "mobman.cli.sweep",
     "mobman.cli_view": "mobman.cli.view",
+    "mobman.robot": "mobman.robots.spec",
+    "mobman.urdf_import": "mobman.robots.urdf_import",
+    "mobman._urdf_xml": "mobman.robots._urdf_xml",
     "mobman.fast.stiff": "mobman.sim.integrators.rosenbrock",
     "mobman.fast.stiff_drive": "mobman.sim.integrators.drive",
 }

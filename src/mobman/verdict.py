@@ -211,7 +211,7 @@ def _robot(result: SimResult):
     data = (result.metadata or {}).get("robot")
     if not isinstance(data, Mapping):
         return None
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     try:
         return RobotSpec.from_dict(data)

@@ -56,7 +56,7 @@ def _median_time(fn: Callable[[], Any], repeats: int) -> float:
 def scaling_robot(n_links: int):
     """An irregular arm of ``n_links`` links on a differential-drive base (axes z, y, x, z, ...,
     off-axis CoMs, full inertia tensors, rotated joint origins), like the tests' three-link robot."""
-    from mobman.robot import DiffDriveBase, Link, RobotSpec
+    from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 
     axes = [(0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)]
     links = []
@@ -84,7 +84,7 @@ def general_robot(n_links: int, prismatic: tuple[int, ...] = (), seed: int | Non
     Parameters
     ----------
     n_links : int
-        Number of arm links (1 to :data:`mobman.robot.MAX_LINKS`).
+        Number of arm links (1 to :data:`mobman.robots.spec.MAX_LINKS`).
     prismatic : tuple of int
         0-based indices of the prismatic joints.
     seed : int, optional
@@ -94,7 +94,7 @@ def general_robot(n_links: int, prismatic: tuple[int, ...] = (), seed: int | Non
     -------
     RobotSpec
     """
-    from mobman.robot import DiffDriveBase, Link, RobotSpec
+    from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 
     rng = np.random.default_rng(n_links if seed is None else seed)
     links = []

@@ -29,7 +29,7 @@ def robot_of(arg: str) -> "RobotSpec":
     RobotSpec
     """
     from mobman import robots
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     if arg in robots.PRESETS:
         return robots.get(arg)

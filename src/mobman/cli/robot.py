@@ -1,4 +1,4 @@
-"""``mobman robot import``: a RobotSpec TOML from a URDF (:func:`mobman.urdf_import.import_urdf`)."""
+"""``mobman robot import``: a RobotSpec TOML from a URDF (:func:`mobman.robots.urdf_import.import_urdf`)."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def _base(arg: str | None):
     if arg is None:
         return None
     from mobman import robots
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     if arg in robots.PRESETS:
         return robots.get(arg).base
@@ -54,7 +54,7 @@ def _base(arg: str | None):
 
 def _cmd_robot_import(args: argparse.Namespace) -> int:
     from mobman._io import atomic_write_text
-    from mobman.urdf_import import import_urdf
+    from mobman.robots.urdf_import import import_urdf
 
     mount_xyz = _triple(args.mount_xyz, "--mount-xyz", "X,Y,Z")
     mount_rpy = _triple(args.mount_rpy, "--mount-rpy", "R,P,Y")

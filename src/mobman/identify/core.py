@@ -275,7 +275,7 @@ class IdentificationResult:
 
 def _model(model_or_robot: Any, velocities: str | None):
     from mobman.model.model import Model
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     if isinstance(model_or_robot, Model):
         if velocities is not None and velocities != model_or_robot.velocities:
@@ -558,7 +558,7 @@ def true_minimal(model: Any, robot: Mapping | Any) -> np.ndarray | None:
     """
     from mobman.model.derive import parameter_values
     from mobman.model.model import _geometry_key
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     spec = robot if isinstance(robot, RobotSpec) else RobotSpec.from_dict(robot)
     if spec.nq != model.nq or _geometry_key(spec, model.velocities) != model.key:

@@ -1,6 +1,6 @@
 """Symbolic derivation of the mobile manipulator's model (symengine).
 
-From a :class:`~mobman.robot.RobotSpec` (revolute and prismatic joints) this builds,
+From a :class:`~mobman.robots.spec.RobotSpec` (revolute and prismatic joints) this builds,
 without typing a single matrix:
 
 - the forward kinematics of every link frame and of the end effector, the end-effector
@@ -41,7 +41,7 @@ import symengine as se
 
 from mobman.model.dynamics import Chain
 from mobman.model.symbolic import num as _num, nummat as _nummat, numvec as _numvec
-from mobman.robot import RobotSpec
+from mobman.robots.spec import RobotSpec
 
 __all__ = ["SymbolicModel", "derive", "parameter_names", "parameter_values", "VELOCITY_FORMS"]
 

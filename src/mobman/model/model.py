@@ -13,7 +13,7 @@ import numpy as np
 from mobman.model import codegen
 from mobman.model.derive import VELOCITY_FORMS, SymbolicModel, derive, parameter_names, parameter_values
 from mobman.model.params import ParameterSet, minimal_set, named_set, PARAMETER_SETS
-from mobman.robot import RobotSpec
+from mobman.robots.spec import RobotSpec
 
 __all__ = ["Model"]
 

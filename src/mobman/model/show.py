@@ -5,7 +5,7 @@ from __future__ import annotations
 import sympy
 
 from mobman.model.derive import derive, parameter_values
-from mobman.robot import RobotSpec
+from mobman.robots.spec import RobotSpec
 
 __all__ = ["describe", "symbolic_matrix"]
 

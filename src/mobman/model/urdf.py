@@ -1,10 +1,10 @@
-"""URDF export of a :class:`~mobman.robot.RobotSpec` (for Pinocchio, RViz, meshcat, simulators).
+"""URDF export of a :class:`~mobman.robots.spec.RobotSpec` (for Pinocchio, RViz, meshcat, simulators).
 
-Convention (the same as :mod:`mobman.urdf_import` and the MJCF export): mobman's base frame
+Convention (the same as :mod:`mobman.robots.urdf_import` and the MJCF export): mobman's base frame
 has its origin on the ground under the wheel-axle midpoint, x forward, z up; the wheels'
 centres are at (0, -+D, R).
 
-``base="planar"`` (default) describes exactly the robot of the :mod:`mobman.robot` frames
+``base="planar"`` (default) describes exactly the robot of the :mod:`mobman.robots.spec` frames
 with virtual joints, as Pinocchio checks it:
 
 - a root link ``world``;
@@ -41,7 +41,7 @@ link holds the rest of the base's mass and yaw inertia
 mobman's mass, first moments and yaw inertia about the axle midpoint.
 
 In the planar form all joints are of type ``revolute`` / ``prismatic`` with huge limits
-(+-1e9, which :mod:`mobman.urdf_import` reads as none), never ``continuous``: Pinocchio
+(+-1e9, which :mod:`mobman.robots.urdf_import` reads as none), never ``continuous``: Pinocchio
 maps a ``continuous`` joint to a 2-dimensional unbounded revolute joint (nq = 2, nv = 1),
 a ``revolute`` one to a 1-dof joint (nq = nv = 1).
 
@@ -66,7 +66,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from mobman.robot import RobotSpec, rpy_from_matrix
+from mobman.robots.spec import RobotSpec, rpy_from_matrix
 
 __all__ = ["robot_to_urdf", "BASE_FORMS"]
 

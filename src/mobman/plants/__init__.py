@@ -1,6 +1,6 @@
 """Plants: what a controller drives. For now the MJCF export that a MuJoCo plant will load.
 
-:mod:`mobman.plants.mjcf` writes a :class:`~mobman.robot.RobotSpec` as MJCF (free base on a
+:mod:`mobman.plants.mjcf` writes a :class:`~mobman.robots.spec.RobotSpec` as MJCF (free base on a
 ground plane, wheels as hinged bodies, frictionless casters, torque actuators) whose reduced
 dynamics equal mobman's. It builds XML text only and does not import MuJoCo.
 """

@@ -1,6 +1,6 @@
-"""MJCF export of a :class:`~mobman.robot.RobotSpec`: the robot as a MuJoCo contact model.
+"""MJCF export of a :class:`~mobman.robots.spec.RobotSpec`: the robot as a MuJoCo contact model.
 
-The MJCF describes the robot of the :mod:`mobman.robot` frames on a ground plane, so that
+The MJCF describes the robot of the :mod:`mobman.robots.spec` frames on a ground plane, so that
 its dynamics, restricted to rolling without slip, equal mobman's reduced dynamics
 (Mbar, Gbar). The XML is built with :mod:`xml.etree.ElementTree`; numbers are written
 with ``repr`` of Python floats. MuJoCo is not imported here.
@@ -105,7 +105,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from mobman.robot import RobotSpec, _scalar
+from mobman.robots.spec import RobotSpec, _scalar
 
 __all__ = ["MassSplit", "MjcfOptions", "equivalent_robot", "mass_split", "robot_to_mjcf"]
 

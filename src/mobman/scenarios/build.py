@@ -39,7 +39,7 @@ def robot_spec(cfg: ScenarioConfig, source: str) -> Any:
         Naming ``robot.preset``, ``robot.overrides.*`` or ``robot.file``.
     """
     from mobman import robots
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     r = cfg.robot
     if r.preset is not None:

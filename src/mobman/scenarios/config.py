@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Mapping, Union
 
 from mobman.control import defaults as D
-from mobman.robot import RobotSpec
+from mobman.robots.spec import RobotSpec
 from mobman.scenarios import schema as S
 from mobman.scenarios.schema import Table, option as _opt, required as _required
 from mobman.scenarios.values import (_ADAPTATION, _EXPR, _GAIN, _KGAIN, _NONNEG, _POS, _PSET, _REAL, Expression,

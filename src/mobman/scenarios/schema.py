@@ -548,6 +548,6 @@ class Table:
 
 
 def _join(errors: Sequence[str]) -> str:
-    from mobman.robot import join_errors
+    from mobman.robots.spec import join_errors
 
     return join_errors(errors)

@@ -31,7 +31,7 @@ FORMATS = {"gif": ".gif", "mp4": ".mp4"}
 def model_of(result: SimResult):
     """The :class:`~mobman.Model` of the robot a run recorded in its metadata."""
     from mobman.model import Model
-    from mobman.robot import RobotSpec
+    from mobman.robots.spec import RobotSpec
 
     meta = result.metadata or {}
     if "robot" not in meta:

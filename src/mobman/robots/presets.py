@@ -1,6 +1,6 @@
 """Preset robots: the thesis's chapter-5 robot and the chapter-4 robot of Li, Ge and Ming (2007).
 
-Robots from a URDF: :func:`from_urdf` (re-exported from :mod:`mobman.urdf_import`).
+Robots from a URDF: :func:`from_urdf` (re-exported from :mod:`mobman.robots.urdf_import`).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from mobman.robot import DiffDriveBase, Link, RobotSpec
-from mobman.urdf_import import from_urdf
+from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
+from mobman.robots.urdf_import import from_urdf
 
 __all__ = ["thesis_5dof", "li_ge_ming_2007", "tiago", "example_robot_data_file", "PRESETS", "get", "preset_defaults",
            "from_urdf"]

@@ -1,6 +1,6 @@
 """Reading a URDF as untrusted data: the file, its <link> and <joint> elements, and the kinematic tree.
 
-Used by :mod:`mobman.urdf_import`. The file is a regular UTF-8 file of at most
+Used by :mod:`mobman.robots.urdf_import`. The file is a regular UTF-8 file of at most
 :data:`MAX_URDF_BYTES`; DOCTYPE and ENTITY declarations are refused before the XML is
 parsed, so no entity can expand; only the direct ``<link>`` and ``<joint>`` children of
 ``<robot>`` are read. Every problem is one ``ValueError`` line naming the element.

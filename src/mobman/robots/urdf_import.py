@@ -1,4 +1,4 @@
-"""URDF import: a mobile manipulator (or an arm on a given base) as a :class:`~mobman.robot.RobotSpec`.
+"""URDF import: a mobile manipulator (or an arm on a given base) as a :class:`~mobman.robots.spec.RobotSpec`.
 
 What :func:`from_urdf` does with a URDF
 ---------------------------------------
@@ -66,9 +66,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from mobman._urdf_xml import (MAX_URDF_BYTES, MAX_URDF_ELEMENTS, UrdfJoint, UrdfLink, UrdfTree, axis_matrix,
+from mobman.robots._urdf_xml import (MAX_URDF_BYTES, MAX_URDF_ELEMENTS, UrdfJoint, UrdfLink, UrdfTree, axis_matrix,
                               inverse, names_list, parse_urdf, pose, read_urdf, rpy_matrix)
-from mobman.robot import (MAX_LINKS, DiffDriveBase, Link, RobotSpec, _check_inertia, _valid_name,
+from mobman.robots.spec import (MAX_LINKS, DiffDriveBase, Link, RobotSpec, _check_inertia, _valid_name,
                           rpy_from_matrix)
 
 __all__ = ["from_urdf", "import_urdf", "UrdfImport", "MAX_URDF_BYTES", "MAX_URDF_ELEMENTS"]
