@@ -15,7 +15,7 @@ import sys
 import time
 
 import numpy as np
-from mobman.jit import jit
+from mobman.numerics.jit import jit
 
 import mobman
 from mobman.control import LawController

@@ -1,7 +1,7 @@
-"""Compiled library code does not depend on who compiled it first (mobman.jit; issue 11 item 7).
+"""Compiled library code does not depend on who compiled it first (mobman.numerics.jit; issue 11 item 7).
 
 numba compiles a function without its own ``fastmath`` / ``error_model`` with the flags of the
-caller that first needs it, and caches that code for everyone. Measured before mobman.jit:
+caller that first needs it, and caches that code for everyone. Measured before mobman.numerics.jit:
 ``linalg.lu_factor`` first compiled inside the fastmath loop carried fused multiply-adds and
 differed from IEEE arithmetic by 4e-13, and the ROS34PW2 run of case1-z1 differed at 4e-7 between
 processes (the flaky bit-for-bit test of test_stiff).
@@ -23,10 +23,10 @@ import textwrap
 import pytest
 from numba.core.registry import CPUDispatcher
 
-from mobman import jit as mjit
-from mobman.jit import FLAGS
+from mobman.numerics import jit as mjit
+from mobman.numerics.jit import FLAGS
 
-MODULES = ("mobman.linalg", "mobman.control.kinematic", "mobman.control.priority", "mobman.control.damping",
+MODULES = ("mobman.numerics.linalg", "mobman.control.kinematic", "mobman.control.priority", "mobman.control.damping",
            "mobman.control.adaptive", "mobman.control.computed_torque", "mobman.fast.kernels",
            "mobman.sim.integrators.core", "mobman.sim.integrators.runge_kutta", "mobman.sim.integrators.rosenbrock",
            "mobman.sim.effects", "mobman.plants.ode")
@@ -57,7 +57,7 @@ def test_the_library_cache_is_stamped_with_all_its_sources():
     digest of all of LIBRARY; other code keeps numba's own locators."""
     from pathlib import Path
 
-    root = Path(mjit.__file__).parent
+    root = Path(mjit.__file__).parents[1]          # the package folder (jit.py is in mobman/numerics/)
     with_jit = sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
                       if "\n@jit" in p.read_text() and p.name != "glue.py")
     assert with_jit and set(with_jit) <= set(mjit.LIBRARY)
@@ -72,7 +72,7 @@ def test_the_library_cache_is_stamped_with_all_its_sources():
 _CHILD = textwrap.dedent("""
     import numpy as np
     from numba import njit
-    from mobman.linalg import lu_factor, lu_solve
+    from mobman.numerics.linalg import lu_factor, lu_solve
 
     @njit(fastmath=True, error_model="numpy")
     def first(A, piv, b):            # a fastmath caller compiles them first, as the loop does

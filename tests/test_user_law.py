@@ -14,7 +14,7 @@ from numba import njit
 
 import mobman
 from mobman.control import LawController
-from mobman.jit import jit
+from mobman.numerics.jit import jit
 from mobman.reference import Reference
 from mobman.sim import simulate
 
@@ -99,9 +99,9 @@ def test_bad_arguments_are_named(model):
 
 def test_a_law_without_its_flags_warns(model):
     """numba compiles a law that leaves fastmath and error_model unset with its first caller's
-    flags (mobman.jit); the controller says so and names the fix."""
+    flags (mobman.numerics.jit); the controller says so and names the fix."""
     bare = njit(pid_law.py_func)
-    with pytest.warns(UserWarning, match=r"^law: fastmath and error_model not set: .*mobman\.jit\.jit"):
+    with pytest.warns(UserWarning, match=r"^law: fastmath and error_model not set: .*mobman\.numerics\.jit\.jit"):
         LawController(model, bare, [1.0])
     with pytest.warns(UserWarning, match=r"^law: error_model not set"):
         LawController(model, njit(fastmath=True)(pid_law.py_func), [1.0])

@@ -31,6 +31,9 @@ MOVED: dict[str, str] = {
     "mobman.robot": "mobman.robots.spec",
     "mobman.urdf_import": "mobman.robots.urdf_import",
     "mobman._urdf_xml": "mobman.robots._urdf_xml",
+    "mobman.jit": "mobman.numerics.jit",
+    "mobman.linalg": "mobman.numerics.linalg",
+    "mobman.status": "mobman.numerics.status",
     "mobman.fast.stiff": "mobman.sim.integrators.rosenbrock",
     "mobman.fast.stiff_drive": "mobman.sim.integrators.drive",
 }

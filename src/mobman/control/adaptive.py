@@ -27,11 +27,11 @@ import numpy as np
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.control.kinematic import BacksteppingKinematic
-from mobman.jit import jit
-from mobman.linalg import matrix_view, solve, spd_solve
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import matrix_view, solve, spd_solve
 from mobman.model import Model
 from mobman.reference import RefSample
-from mobman.status import SINGULAR, error_of
+from mobman.numerics.status import SINGULAR, error_of
 
 __all__ = ["ADAPTATIONS", "AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
            "composite_rate", "composite_sizes", "known_torque", "normalised_share", "saturation_share"]

@@ -19,11 +19,11 @@ import math
 
 import numpy as np
 
-from mobman import status as st
+from mobman.numerics import status as st
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
-from mobman.jit import jit
-from mobman.linalg import matrix_view, solve
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import matrix_view, solve
 from mobman.model import Model
 from mobman.reference import RefSample
 

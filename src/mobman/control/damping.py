@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mobman.jit import jit
-from mobman.linalg import jacobi_svd, matrix_view
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import jacobi_svd, matrix_view
 
 __all__ = ["damped_pinv", "pinv_work_size", "smallest_singular_value_gradient", "variable_damping_pinv"]
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mobman import status as st
-from mobman.jit import jit
-from mobman.linalg import ldl_factor, ldl_solve, matrix_view, rmatvec, solve
+from mobman.numerics import status as st
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import ldl_factor, ldl_solve, matrix_view, rmatvec, solve
 from mobman.control import defaults
 from mobman.model import Model
 from mobman.reference import RefSample

@@ -36,9 +36,9 @@ import math
 
 import numpy as np
 
-from mobman import status as st
-from mobman.jit import jit
-from mobman.linalg import jacobi_svd, matmul, matrix_view, matvec
+from mobman.numerics import status as st
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import jacobi_svd, matmul, matrix_view, matvec
 from mobman.control import defaults
 from mobman.control.damping import pinv_work_size, smallest_singular_value_gradient, variable_damping_pinv
 from mobman.model import Model

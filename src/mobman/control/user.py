@@ -34,7 +34,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from mobman import status as st
+from mobman.numerics import status as st
 from mobman.control.base import ControlOutput
 from mobman.model import Model
 from mobman.reference import RefSample
@@ -102,7 +102,7 @@ class LawController:
     model : Model
         The controller's own model (geometry and its own parameter values).
     law : numba dispatcher
-        The law, decorated with :func:`mobman.jit.jit` (``numba.njit`` with ``cache``,
+        The law, decorated with :func:`mobman.numerics.jit.jit` (``numba.njit`` with ``cache``,
         ``fastmath`` and ``error_model`` set; a law without the last two is compiled with the
         flags of its first caller, and warns).
     params : array_like
@@ -125,7 +125,7 @@ class LawController:
         if unset:
             warnings.warn(f"law: {' and '.join(unset)} not set: numba then compiles it with the flags of whichever "
                           "caller compiles it first (the loop's fastmath, or none from Python), so its numbers "
-                          "depend on that; decorate it with mobman.jit.jit", UserWarning, stacklevel=2)
+                          "depend on that; decorate it with mobman.numerics.jit.jit", UserWarning, stacklevel=2)
         p = np.ascontiguousarray(np.atleast_1d(np.asarray(params, dtype=float)).ravel())
         if not np.all(np.isfinite(p)):
             raise ValueError(f"params: expected finite numbers, got {p.tolist()}")

@@ -15,7 +15,7 @@ import hashlib
 import importlib
 from pathlib import Path
 
-from mobman.jit import library_digest
+from mobman.numerics.jit import library_digest
 from mobman.model import codegen
 
 __all__ = ["FAST_VERSION", "fast_cache_dir", "sources_digest", "versions"]
@@ -23,7 +23,7 @@ __all__ = ["FAST_VERSION", "fast_cache_dir", "sources_digest", "versions"]
 FAST_VERSION = "3"
 
 #: The modules whose source the compiled loops contain besides the library's compiled
-#: functions (:data:`mobman.jit.LIBRARY`, in the digest too): the model pieces and the glue.
+#: functions (:data:`mobman.numerics.jit.LIBRARY`, in the digest too): the model pieces and the glue.
 _SOURCES = ("mobman.fast.glue", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.loopgen",
             "mobman.fast.cache", "mobman.fast.layout",
             "mobman.model.derive", "mobman.model.dynamics", "mobman.model.codegen")

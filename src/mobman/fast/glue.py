@@ -316,8 +316,8 @@ import numpy as np
 from numba import njit
 from math import sin, cos, tan, exp, log, sqrt, asin, acos, atan, sinh, cosh, tanh
 
-from mobman import status as st
-from mobman.linalg import matrix_view, matvec, unmanaged
+from mobman.numerics import status as st
+from mobman.numerics.linalg import matrix_view, matvec, unmanaged
 from mobman.control.kinematic import task_velocity, dls_command, exact_command, pinv_command
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
 from mobman.control.adaptive import (adaptive_torque, adaptation_rate, composite_rate, known_torque, normalised_share,

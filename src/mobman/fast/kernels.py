@@ -35,15 +35,15 @@ status but ``ST_DIVERGED``, info[5] is the time: of the failing right-hand-side 
 
 from numba import types
 
-from mobman import status as _st
-from mobman.jit import jit
+from mobman.numerics import status as _st
+from mobman.numerics.jit import jit
 
 __all__ = ["RHS_SIG", "lu_factor", "lu_solve", "jacobi_svd", "check_state", "rk4_run", "rk45_run", "assemble",
            "bench_rhs", "ST_OK", "ST_DIVERGED", "ST_ZETA_SINGULAR", "ST_SINGULAR", "ST_STEP_TOO_SMALL",
            "ST_REF_MISSING", "ST_EXACT_SINGULAR", "ST_REF_EE_MISSING", "ST_MAX_NFEV", "ST_MIN_STEP", "N_INFO",
            "N_S", "N_LIM"]
 
-# the named codes of mobman.status (plain ints: numba freezes them as constants)
+# the named codes of mobman.numerics.status (plain ints: numba freezes them as constants)
 ST_OK = _st.OK
 ST_DIVERGED = _st.DIVERGED
 ST_ZETA_SINGULAR = _st.ZETA_SINGULAR
@@ -58,8 +58,8 @@ ST_MIN_STEP = _st.MIN_STEP
 _arr = types.float64[::1]
 RHS_SIG = types.int64(types.float64, _arr, _arr, _arr, _arr)
 
-# ---------------------------------------------------------------- linear algebra (one implementation, mobman.linalg)
-from mobman.linalg import jacobi_svd, lu_factor, lu_solve  # noqa: E402,F401
+# ---------------------------------------------------------------- linear algebra (one implementation, mobman.numerics.linalg)
+from mobman.numerics.linalg import jacobi_svd, lu_factor, lu_solve  # noqa: E402,F401
 
 
 # ---------------------------------------------------------------- state check (one implementation, plants.ode)

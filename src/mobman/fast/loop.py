@@ -171,15 +171,15 @@ def compile_kernels(module) -> None:
 
 
 def _names(plan, idx: int) -> str:
-    from mobman.status import state_name
+    from mobman.numerics.status import state_name
 
     return state_name(idx, plan.nq, plan.ne)
 
 
 def _raise(loop: FastLoop, st: int, a: float, b: float, c: float, W: np.ndarray | None = None,
            x: np.ndarray | None = None):
-    from mobman import status
-    from mobman.status import Diverged
+    from mobman.numerics import status
+    from mobman.numerics.status import Diverged
 
     if st == status.DIVERGED:
         raise Diverged(a, f"{_names(loop.plan, int(b))} = {c:.6g}")
@@ -195,7 +195,7 @@ def _stop_message(loop: FastLoop, info: np.ndarray, W: np.ndarray, *, method: st
     (the controller's errors during the run, a singular map or a missing reference row, are
     a failed run there too)."""
     from mobman.fast import kernels as kn
-    from mobman.status import numeric_failure
+    from mobman.numerics.status import numeric_failure
 
     st, t = int(info[1]), float(info[5])
     if st == kn.ST_DIVERGED:

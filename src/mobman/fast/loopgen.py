@@ -39,7 +39,7 @@ import numpy as np
 from mobman._io import atomic_write_text
 from mobman.fast.cache import FAST_VERSION, fast_cache_dir, sources_digest, versions
 from mobman.fast.layout import Layout
-from mobman.jit import cache_dir_of
+from mobman.numerics.jit import cache_dir_of
 from mobman.model import codegen
 
 __all__ = ["Plan", "Layout", "make_plan", "load_loop", "fast_cache_dir", "FAST_VERSION", "sources_digest",

@@ -98,7 +98,7 @@ class CompiledOdePlant:
         """Advance from t0 to t1 s with the held torques; raises Diverged or PlantStop."""
         from mobman.fast.loop import _stop_message
         from mobman.sim.sampled import PlantStop
-        from mobman.status import Diverged
+        from mobman.numerics.status import Diverged
 
         n = max(1, int(math.ceil((t1 - t0) / self.step * (1 - 1e-9))))
         g = self._grid

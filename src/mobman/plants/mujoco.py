@@ -41,9 +41,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from mobman.jit import jit
+from mobman.numerics.jit import jit
 from mobman.plants.mjcf import MjcfOptions, equivalent_robot, robot_to_mjcf
-from mobman.status import Diverged
+from mobman.numerics.status import Diverged
 
 __all__ = ["MujocoPlant", "PLANT_OPTIONS", "PLANT_DEFAULTS", "EXTRAS", "plant_options"]
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mobman import status as st
-from mobman.jit import jit
-from mobman.linalg import matvec, spd_solve
+from mobman.numerics import status as st
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import matvec, spd_solve
 
 __all__ = ["ode_rhs", "check_state"]
 

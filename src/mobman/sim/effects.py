@@ -15,9 +15,9 @@ import math
 import numpy as np
 
 from mobman import expr as _expr
-from mobman import status as st
-from mobman.jit import jit
-from mobman.linalg import matvec, solve
+from mobman.numerics import status as st
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import matvec, solve
 
 __all__ = ["Disturbance", "SensorNoise", "Effects", "sensor_noise", "actuate", "actuator_command",
            "actuator_output"]

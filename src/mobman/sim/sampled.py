@@ -37,7 +37,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from mobman.plants.ode import check_state, ode_rhs
-from mobman.status import Diverged, state_name
+from mobman.numerics.status import Diverged, state_name
 
 __all__ = ["SampledPlant", "PlantStop", "OdePlant", "PythonSampler", "run_sampled", "u_size", "period_steps"]
 
@@ -225,7 +225,7 @@ class PythonSampler:
         self.nzeta = -1
 
     def __call__(self, t: float, xm: np.ndarray, u: np.ndarray) -> None:
-        from mobman import status as st
+        from mobman.numerics import status as st
 
         nq, ne = self.nq, self.ne
         q, eta, z = xm[:nq], xm[nq:nq + ne], xm[nq + ne:]
@@ -475,7 +475,7 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
     from mobman.sim import backends
     from mobman.sim.arguments import budget_of
     from mobman.sim.metadata import run_metadata
-    from mobman.status import numeric_failure
+    from mobman.numerics.status import numeric_failure
 
     engine = getattr(plant, "engine", None)
     model = plant.model if engine else plant

@@ -27,7 +27,7 @@ from mobman.control.base import Controller
 from mobman.model import Model
 from mobman.plants.ode import check_state, ode_rhs
 from mobman.sim import backends
-from mobman.status import Diverged as Diverged, numeric_failure as numeric_failure, state_name
+from mobman.numerics.status import Diverged as Diverged, numeric_failure as numeric_failure, state_name
 from mobman.reference import Reference
 from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, Integrator, _short, budget_of,  # noqa: F401
                                   check_arguments, default_max_nfev)

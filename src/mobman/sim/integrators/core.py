@@ -41,10 +41,10 @@ import math
 
 import numpy as np
 
-from mobman.linalg import lu_factor, lu_solve
-from mobman.status import DIVERGED, MAX_NFEV, MIN_STEP, STEP_TOO_SMALL
+from mobman.numerics.linalg import lu_factor, lu_solve
+from mobman.numerics.status import DIVERGED, MAX_NFEV, MIN_STEP, STEP_TOO_SMALL
 from mobman.plants.ode import check_state
-from mobman.jit import jit
+from mobman.numerics.jit import jit
 
 __all__ = ["adaptive_run", "error_norm", "step_factor", "initial_step", "interpolate", "halt", "N_INFO", "N_S",
            "EPS"]

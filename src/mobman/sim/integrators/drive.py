@@ -12,7 +12,7 @@ import numpy as np
 
 from mobman.sim.integrators.core import EPS as _EPS, N_INFO, N_S
 from mobman.sim.integrators.rosenbrock import JAC_MAX_AGE, JAC_REJECT_AGE, METHOD, ros34pw2_python
-from mobman.status import (DIVERGED as ST_DIVERGED, MAX_NFEV as ST_MAX_NFEV, MIN_STEP as ST_MIN_STEP,
+from mobman.numerics.status import (DIVERGED as ST_DIVERGED, MAX_NFEV as ST_MAX_NFEV, MIN_STEP as ST_MIN_STEP,
                            SINGULAR as ST_SINGULAR, STEP_TOO_SMALL as ST_STEP_TOO_SMALL)
 
 __all__ = ["WALL_CHUNK", "drive", "run_python", "stop_message"]
@@ -127,7 +127,7 @@ def run_python(rhs: Callable[[float, np.ndarray], np.ndarray], x0: np.ndarray, g
     tuple
         (xs, grid points done, "" or the stop message, right-hand-side calls of the kernel).
     """
-    from mobman.status import Diverged
+    from mobman.numerics.status import Diverged
 
     last: list[BaseException | None] = [None]
 

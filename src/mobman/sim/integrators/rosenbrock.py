@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from mobman.jit import jit
+from mobman.numerics.jit import jit
 from mobman.sim.integrators.core import N_INFO, N_S, adaptive_run
 from mobman.sim.integrators.tableaus import (ERROR_EXPONENT, RW_A, RW_AI, RW_C, RW_E, RW_G, RW_GI, RW_M,
                                              ros34pw2 as tableau)

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mobman.jit import jit
+from mobman.numerics.jit import jit
 from mobman.plants.ode import check_state
 from mobman.sim.integrators.core import adaptive_run
 from mobman.sim.integrators.tableaus import ERROR_EXPONENT, RK_A, RK_B, RK_C, RK_E, RK_P
-from mobman.status import DIVERGED, MAX_NFEV
+from mobman.numerics.status import DIVERGED, MAX_NFEV
 
 __all__ = ["rk4_run", "rk45_run", "N_LIM"]
 

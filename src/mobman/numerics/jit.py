@@ -10,11 +10,11 @@ both flags set here, a function's machine code no longer depends on who compiled
 IEEE arithmetic (no contraction, no reassociation) and numpy's error model (a division by
 zero gives inf or nan, as in the compiled loop), from Python and inside the loop alike.
 
-Use it for your own compiled law too (``from mobman.jit import jit``), or give ``numba.njit``
+Use it for your own compiled law too (``from mobman.numerics.jit import jit``), or give ``numba.njit``
 both flags yourself.
 
 numba keys a function's cache by its own file's content only, so a law whose module is
-unchanged kept its cached code, with the old helpers of :mod:`mobman.linalg` inlined, after
+unchanged kept its cached code, with the old helpers of :mod:`mobman.numerics.linalg` inlined, after
 linalg changed (seen in a working tree; after an upgrade that leaves the old cache files
 beside the package it would run old code). Importing this module puts locators in front
 of numba's that, for the modules of :data:`LIBRARY` only, stamp the cache with the digest of
@@ -33,14 +33,15 @@ from numba.core import caching
 
 __all__ = ["FLAGS", "LIBRARY", "jit", "library_digest", "cache_dir_of"]
 
-LIBRARY: tuple[str, ...] = ("jit.py", "linalg.py", "status.py", "control/kinematic.py", "control/priority.py",
+LIBRARY: tuple[str, ...] = ("numerics/jit.py", "numerics/linalg.py", "numerics/status.py", "control/kinematic.py",
+                            "control/priority.py",
                             "control/damping.py", "control/adaptive.py", "control/computed_torque.py",
                             "fast/kernels.py", "sim/integrators/core.py", "sim/integrators/tableaus.py",
                             "sim/integrators/runge_kutta.py", "sim/integrators/rosenbrock.py", "sim/effects.py",
                             "plants/ode.py", "plants/mujoco.py")
 """The package's files with compiled functions, and what they call (paths inside the package)."""
 
-_ROOT = Path(__file__).resolve().parent
+_ROOT = Path(__file__).resolve().parents[1]          # the package folder, mobman/
 
 FLAGS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy"}
 """The flags of every compiled function of the library (cached on disk; see the module docstring)."""

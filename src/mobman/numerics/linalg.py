@@ -14,7 +14,7 @@ import numpy as np
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from mobman.jit import jit
+from mobman.numerics.jit import jit
 
 __all__ = ["unmanaged", "matrix_view", "lu_factor", "lu_solve", "ldl_factor", "ldl_solve", "spd_solve", "solve", "jacobi_svd", "matvec", "rmatvec",
            "matmul"]
