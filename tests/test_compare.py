@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mobman.cli import main
-from mobman.compare import ItemSpec, m4_items, parse_assignment, parse_item, parse_value, resolve
+from mobman.metrics.compare import ItemSpec, m4_items, parse_assignment, parse_item, parse_value, resolve
 from mobman.runner import run_scenario
 from mobman.scenarios import load_scenario
 

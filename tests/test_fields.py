@@ -8,7 +8,7 @@ import json
 import pytest
 
 from mobman.cli import build_parser, main
-from mobman.compare import parse_item
+from mobman.metrics.compare import parse_item
 from mobman.scenarios import load_scenario
 from mobman.scenarios.fields import (get_field, parse_assignment, parse_path, parse_value, path_text, resolve,
                                      set_fields)

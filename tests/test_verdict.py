@@ -16,7 +16,7 @@ from mobman.metrics import compute_metrics
 from mobman.scenarios import load_scenario
 from mobman.scenarios.config import ScenarioConfig, VerdictConfig
 from mobman.sim.result import SimResult
-from mobman.verdict import (AFTER, CHATTER_RATE, EE_TOL, RANGE_TOL, describe_reason, verdict_of,
+from mobman.metrics.verdict import (AFTER, CHATTER_RATE, EE_TOL, RANGE_TOL, describe_reason, verdict_of,
                             verdict_settings)
 
 DT = 0.01
@@ -365,7 +365,7 @@ def test_bad_verdict_setting_exit_2(capsys, tmp_path, setting, needle):
 
 # ------------------------------------------------------------------------ where it is shown
 def test_compare_table_and_report_show_the_verdict(tmp_path):
-    from mobman.compare import Item, metrics_rows, rows_to_csv
+    from mobman.metrics.compare import Item, metrics_rows, rows_to_csv
     from mobman.viz.report import _metrics_section
 
     good, bad = run(), run(lambda t: 0.5 + 0 * t, saturation=10.0)

@@ -31,6 +31,8 @@ MOVED: dict[str, str] = {
     "mobman.robot": "mobman.robots.spec",
     "mobman.urdf_import": "mobman.robots.urdf_import",
     "mobman._urdf_xml": "mobman.robots._urdf_xml",
+    "mobman.compare": "mobman.metrics.compare",
+    "mobman.verdict": "mobman.metrics.verdict",
     "mobman.jit": "mobman.numerics.jit",
     "mobman.linalg": "mobman.numerics.linalg",
     "mobman.status": "mobman.numerics.status",

@@ -61,7 +61,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     t_final = float(scn.data.get("sim", {}).get("t_final", 1.0))
     with progress_bar(t_final, f"run {scn.name}", unit="s", quiet=args.quiet) as bar:
         result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats, progress=bar.to)
-    from mobman.verdict import describe_reason
+    from mobman.metrics.verdict import describe_reason
 
     ee = metrics.get("ee_error") or {}
     verdict = metrics.get("verdict") or {}

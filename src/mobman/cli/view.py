@@ -84,7 +84,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------- compare
 def _cmd_compare(args: argparse.Namespace) -> int:
     from mobman.cli.common import CLIError
-    from mobman.compare import M4_PREAMBLE, ItemSpec, compare, m4_items, parse_item, resolve
+    from mobman.metrics.compare import M4_PREAMBLE, ItemSpec, compare, m4_items, parse_item, resolve
     from mobman.progress import progress_bar
     from mobman.scenarios import load_scenario
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from mobman import verdict as V
+from mobman.metrics import verdict as V
 from mobman.scenarios import schema as S
 from mobman.scenarios.schema import Table, option as _opt
 

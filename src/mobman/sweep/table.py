@@ -21,7 +21,7 @@ DEFAULT_METRIC = "ee_error.max_after.5"
 #: Metrics whose distributions are drawn (those present in the table).
 SUMMARY_METRICS = ("ee_error.max_after.2", "ee_error.max_after.5", "ee_error.final", "ee_error.rms",
                    "base_velocity_error.max_after.5", "eta_error.final", "zeta_error.final", "torque.peak")
-#: The column of each run's verdict (:func:`mobman.verdict.verdict_of`'s result).
+#: The column of each run's verdict (:func:`mobman.metrics.verdict.verdict_of`'s result).
 VERDICT_COLUMN = "verdict.result"
 log = logging.getLogger("mobman.sweep")
 

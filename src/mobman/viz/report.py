@@ -284,7 +284,7 @@ def _verdict_line(verdict: Any) -> str:
     """The verdict in one paragraph: the result in bold, its tolerance and window, its reasons."""
     if not isinstance(verdict, dict):
         return ""
-    from mobman.verdict import describe_reason
+    from mobman.metrics.verdict import describe_reason
 
     cls = "" if verdict.get("result") == "tracking" else ' class="note"'
     reasons = "".join(f"<li>{_e(describe_reason(r))}</li>" for r in verdict.get("reasons") or []
@@ -429,7 +429,7 @@ def write_report(folder: str | Path, *, output: str | Path | None = None, animat
     mfile = folder / "metrics.json"
     metrics = json.loads(mfile.read_text()) if mfile.is_file() else compute_metrics(result)
     if not isinstance(metrics.get("verdict"), dict):   # a run folder written before verdicts
-        from mobman.verdict import verdict_of
+        from mobman.metrics.verdict import verdict_of
 
         metrics["verdict"] = verdict_of(result).to_dict()
     files = _figure_files(folder)

@@ -112,7 +112,7 @@ def resolve(spec: ItemSpec, runs_dir: Path | None, *, common: dict[str, Any] | N
 
     ``progress(label, t_final)`` may return a callback for simulate's ``progress``.
     """
-    from mobman.metrics import compute_metrics
+    from mobman.metrics.performance import compute_metrics
 
     label = spec.name()
     path = Path(spec.target)
@@ -125,7 +125,7 @@ def resolve(spec: ItemSpec, runs_dir: Path | None, *, common: dict[str, Any] | N
         mfile = path / "metrics.json"
         metrics = json.loads(mfile.read_text()) if mfile.is_file() else compute_metrics(result)
         if not isinstance(metrics.get("verdict"), dict):   # a run folder written before verdicts
-            from mobman.verdict import verdict_of
+            from mobman.metrics.verdict import verdict_of
 
             metrics["verdict"] = verdict_of(result).to_dict()
         return Item(label, result, metrics, f"run folder {path}", path, spec.note)
@@ -232,7 +232,7 @@ def rows_to_csv(header: list[str], rows: list[list[Any]]) -> str:
 
 # ------------------------------------------------------------------------ figures
 def _norm(a: np.ndarray, d: np.ndarray) -> np.ndarray | None:
-    from mobman.metrics import error_norm
+    from mobman.metrics.errors import error_norm
 
     return error_norm(a, d)
 
@@ -358,7 +358,7 @@ def compare(items: Sequence[Item], out_dir: str | Path, *, formats: Sequence[str
     md.append(rows_to_markdown([header[j] for j in keep], [[r[j] for j in keep] for r in rows]))
     md.append("\nSources:\n")
     md += [f"- {it.label}: {it.source}" + (f" ({it.note})" if it.note else "") for it in items]
-    md.append("\nThe verdict is mobman.verdict's (tracking: completed, EE error after `after` within `ee_tol`, "
+    md.append("\nThe verdict is mobman.metrics.verdict's (tracking: completed, EE error after `after` within `ee_tol`, "
               "inside the joint ranges, no chattering at a limit, within the velocity and effort limits; "
               "see the user guide, 'Verdicts'); its figures are in comparison.json.\n")
     md.append("Errors are Euclidean norms; `max after T` is the largest error over t >= T; eta errors are in "

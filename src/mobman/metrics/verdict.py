@@ -231,7 +231,7 @@ def _first_time(t: np.ndarray, mask: np.ndarray) -> float | None:
 
 
 def _tracking_error(result: SimResult, s: Mapping[str, Any]) -> tuple[str, float, np.ndarray | None]:
-    from mobman.metrics import error_norm
+    from mobman.metrics.errors import error_norm
 
     err = error_norm(result.ee, result.ee_d)
     if err is not None:

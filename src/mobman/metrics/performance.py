@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from mobman._io import atomic_write_text
+from mobman.metrics.errors import error_norm
 from mobman.sim.result import SimResult
 
 __all__ = ["compute_metrics", "slip_metrics", "write_metrics", "settling_time", "error_norm", "error_summary",
@@ -36,40 +37,6 @@ def _float_or_none(x: Any) -> float | None:
 def _key(T: float) -> str:
     """JSON key of a time: ``"2"`` for 2.0, ``"2.5"`` for 2.5."""
     return str(int(T)) if float(T).is_integer() else repr(float(T))
-
-
-def error_norm(actual: np.ndarray, desired: np.ndarray) -> np.ndarray | None:
-    """Row-wise Euclidean norm of ``actual - desired`` over the referenced components.
-
-    Parameters
-    ----------
-    actual, desired : (N, k) array_like
-        Actual and desired signals; NaN in ``desired`` marks a component without a
-        reference.
-
-    Returns
-    -------
-    (N,) ndarray or None
-        ``sqrt(sum of finite (actual - desired)_j**2)`` per row, NaN for rows without any
-        finite component; ``None`` if no component has a reference at any time (or
-        ``k == 0``).
-    """
-    a = np.asarray(actual, dtype=float)
-    d = np.asarray(desired, dtype=float)
-    if a.ndim == 1:
-        a = a[:, None]
-    if d.ndim == 1:
-        d = d[:, None]
-    if a.shape != d.shape:
-        raise ValueError(f"actual and desired: shapes differ, {a.shape} vs {d.shape}")
-    if a.shape[1] == 0 or not np.isfinite(d).any():
-        return None
-    diff = a - d
-    finite = np.isfinite(diff)
-    sq = np.where(finite, diff, 0.0) ** 2
-    err = np.sqrt(sq.sum(axis=1))
-    err[~finite.any(axis=1)] = np.nan
-    return err
 
 
 def _trapezoid(y: np.ndarray, x: np.ndarray) -> float:
@@ -196,7 +163,7 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
         - ``"slip"`` (a plant that records wheel slip, :mod:`mobman.plants.mujoco`; absent
           otherwise): see :func:`slip_metrics`.
         - ``"verdict"``: ``{"result", "ee_tol", "after", "reasons", "checked"}``, the run's
-          verdict with the scenario's [verdict] settings (:func:`mobman.verdict.verdict_of`).
+          verdict with the scenario's [verdict] settings (:func:`mobman.metrics.verdict.verdict_of`).
 
         Non-finite numbers are reported as ``None``.
     """
@@ -219,7 +186,7 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     }
     if "slip" in result.extras:
         metrics["slip"] = slip_metrics(result)
-    from mobman.verdict import verdict_of
+    from mobman.metrics.verdict import verdict_of
 
     metrics["verdict"] = verdict_of(result).to_dict()
     return metrics
