@@ -15,7 +15,7 @@ import pytest
 import sympy
 
 from mobman import expr, robots
-from mobman.feasibility import check_reference
+from mobman.model.feasibility import check_reference
 from mobman.model import Model
 from mobman.model import model as model_module
 from mobman.model import params
@@ -201,7 +201,7 @@ def test_reference_check_is_served_only_for_the_same_inputs(monkeypatch):
     assert first["status"] == "infeasible"
     first["warnings"].append("mutated by the caller")
     again = check_reference(plant.with_parameters(plant.parameter_vector() * 1.3), ref, q0, tf)
-    monkeypatch.setattr("mobman.feasibility._CHECKS", {})
+    monkeypatch.setattr("mobman.model.feasibility._CHECKS", {})
     fresh = check_reference(plant, ref, q0, tf)
     assert again == fresh and "mutated by the caller" not in again["warnings"]
     # a changed reference, start or span is checked anew
@@ -219,7 +219,7 @@ def test_reference_check_logs_its_warnings_on_every_call(caplog):
     plant, ref, q0, tf = _case("case1")
     for _ in range(2):
         caplog.clear()
-        with caplog.at_level("WARNING", logger="mobman.feasibility"):
+        with caplog.at_level("WARNING", logger="mobman.model.feasibility"):
             res = check_reference(plant, ref, q0, tf)
         assert res["warnings"] and [r.getMessage() for r in caplog.records] == \
             [f"reference: {w}" for w in res["warnings"]]
@@ -237,7 +237,7 @@ def test_a_run_gives_the_same_row_with_cold_and_warm_caches(monkeypatch):
     warm = run_task(task)
     for mod, name in ((model_module, "_MODULES"), (params, "_REGRESSORS")):
         monkeypatch.setattr(mod, name, {})
-    monkeypatch.setattr("mobman.feasibility._CHECKS", {})
+    monkeypatch.setattr("mobman.model.feasibility._CHECKS", {})
     for f in (expr._parse_cached, expr._derivatives_cached, expr._compiled, expr._span_problem):
         f.cache_clear()
     cold = run_task(copy.deepcopy(task))

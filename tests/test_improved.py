@@ -9,7 +9,7 @@ import mobman
 from mobman.control import AdaptiveController, BacksteppingKinematic
 from mobman.control.damping import damped_pinv
 from mobman.control.priority import TaskPriorityKinematic
-from mobman.feasibility import check_reference
+from mobman.model.feasibility import check_reference
 from mobman.reference import Reference
 from mobman.scenarios import load_scenario
 from mobman.sim.effects import Disturbance, Effects, SensorNoise

@@ -33,6 +33,7 @@ MOVED: dict[str, str] = {
     "mobman._urdf_xml": "mobman.robots._urdf_xml",
     "mobman.compare": "mobman.metrics.compare",
     "mobman.verdict": "mobman.metrics.verdict",
+    "mobman.feasibility": "mobman.model.feasibility",
     "mobman.jit": "mobman.numerics.jit",
     "mobman.linalg": "mobman.numerics.linalg",
     "mobman.status": "mobman.numerics.status",

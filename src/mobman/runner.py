@@ -62,7 +62,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
 
     if controller not in CONTROLLER_CHOICES:
         raise ValueError(f"controller: expected one of {', '.join(CONTROLLER_CHOICES)}, got {controller!r}")
-    from mobman.feasibility import check_reference
+    from mobman.model.feasibility import check_reference
 
     t0 = time.perf_counter()
     plant, ctrl, reference, kwargs = scenario.build(controller)

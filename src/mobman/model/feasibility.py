@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from mobman.model import Model
+from mobman.model.model import Model
 from mobman.reference import Reference
 
 __all__ = ["check_reference"]
