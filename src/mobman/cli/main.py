@@ -11,7 +11,6 @@ import argparse
 import logging
 import sys
 import warnings
-from pathlib import Path
 from typing import Sequence
 
 from mobman.cli.common import CLIError, robot_of, write_output

@@ -105,7 +105,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from mobman.robots.spec import RobotSpec, _scalar
+from mobman.robots.parts import _scalar
+from mobman.robots.spec import RobotSpec
 
 __all__ = ["MassSplit", "MjcfOptions", "equivalent_robot", "mass_split", "robot_to_mjcf"]
 

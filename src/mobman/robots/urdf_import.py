@@ -68,8 +68,8 @@ import numpy as np
 
 from mobman.robots._urdf_xml import (MAX_URDF_BYTES, MAX_URDF_ELEMENTS, UrdfJoint, UrdfLink, UrdfTree, axis_matrix,
                               inverse, names_list, parse_urdf, pose, read_urdf, rpy_matrix)
-from mobman.robots.spec import (MAX_LINKS, DiffDriveBase, Link, RobotSpec, _check_inertia, _valid_name,
-                          rpy_from_matrix)
+from mobman.robots.parts import MAX_LINKS, DiffDriveBase, Link, _check_inertia, _valid_name
+from mobman.robots.spec import RobotSpec, rpy_from_matrix
 
 __all__ = ["from_urdf", "import_urdf", "UrdfImport", "MAX_URDF_BYTES", "MAX_URDF_ELEMENTS"]
 
