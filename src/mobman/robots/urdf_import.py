@@ -57,174 +57,24 @@ the base and is added to it.
 from __future__ import annotations
 
 import dataclasses
-
 import math
 import numbers
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
-from mobman.robots._urdf_xml import (MAX_URDF_BYTES, MAX_URDF_ELEMENTS, UrdfJoint, UrdfLink, UrdfTree, axis_matrix,
-                              inverse, names_list, parse_urdf, pose, read_urdf, rpy_matrix)
+from mobman.robots import _urdf_joints as J
+from mobman.robots._urdf_xml import (MAX_URDF_BYTES, MAX_URDF_ELEMENTS, UrdfTree, inverse, names_list, parse_urdf, pose,
+                                     read_urdf, rpy_matrix)
 from mobman.robots.parts import MAX_LINKS, DiffDriveBase, Link, _check_inertia, _valid_name
 from mobman.robots.spec import RobotSpec, rpy_from_matrix
+from mobman.robots.urdf_result import UrdfImport
 
 __all__ = ["from_urdf", "import_urdf", "UrdfImport", "MAX_URDF_BYTES", "MAX_URDF_ELEMENTS"]
 
 _PARALLEL_TOL = 1e-6     # rad: axes parallel, horizontal, collinear
 _MAX_MAGNITUDE = 1e9
-
-
-# ------------------------------------------------------------------ result
-@dataclass(frozen=True, kw_only=True)
-class UrdfImport:
-    """What :func:`import_urdf` made of a URDF, and how.
-
-    Parameters
-    ----------
-    spec : RobotSpec
-        The robot.
-    chain : tuple of str
-        The chain's moving joints in order (the arm links' joints), then q[3:].
-    locked : dict of str to float
-        Every non-fixed joint that was locked, with its value (chain joints made fixed and
-        joints off the chain: casters, head, grippers).
-    merged : dict of str to tuple of str
-        For ``"base"`` and each arm link: the URDF links merged into it.
-    wheels : tuple of 2 str or None
-        The (right, left) wheel joints, or None for an arm mounted on a given base.
-    wheel_signs : tuple of 2 float
-        +1 if a positive rate of the URDF wheel joint rolls the base forward, else -1
-        (right, left); (1, 1) without wheels.
-    wheel_radius_source : str
-        Where R came from: ``"collision cylinder"``, ``"collision sphere"``, ``"given"`` or
-        ``"base"``.
-    base_pose : tuple of (3,) tuple and (3, 3) tuple
-        Position and rotation of mobman's base frame in the root link's frame.
-    limits : dict of str to dict
-        For each chain joint, its URDF ``lower``, ``upper``, ``velocity`` and ``effort``
-        (None when absent), as read; the RobotSpec holds them too (``Link.position_limits``,
-        ``velocity_limit``, ``effort_limit``; the wheels' in ``DiffDriveBase``), without the
-        ones that mean none (a continuous joint's range, values of 1e9 and more).
-    """
-
-    spec: RobotSpec
-    chain: tuple[str, ...]
-    locked: Mapping[str, float]
-    merged: Mapping[str, tuple[str, ...]]
-    wheels: tuple[str, str] | None
-    wheel_signs: tuple[float, float] = (1.0, 1.0)
-    wheel_radius_source: str = "base"
-    base_pose: tuple[tuple[float, ...], tuple[tuple[float, ...], ...]] = (
-        (0.0, 0.0, 0.0), ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))
-    limits: Mapping[str, Mapping[str, float | None]] = field(default_factory=dict)
-
-    def summary(self) -> str:
-        """A few lines saying what the import did: chain, wheels, base, locked and merged joints."""
-        s, b = self.spec, self.spec.base
-        lines = [f"robot {s.name}: {s.n_links} arm link(s), q = [x, y, theta, {', '.join(self.chain)}]"]
-        if self.wheels is not None:
-            lines.append(f"wheels: {self.wheels[0]} (right), {self.wheels[1]} (left); R = {b.wheel_radius:.6g} m "
-                         f"({self.wheel_radius_source}), D = {b.half_track:.6g} m, Iw = {b.wheel_inertia:.6g} kg m^2")
-        else:
-            lines.append(f"base: given (R = {b.wheel_radius:.6g} m, D = {b.half_track:.6g} m)")
-        lines.append(f"base: mass {b.mass:.6g} kg, CoM ({', '.join(f'{c:.6g}' for c in b.com)}) m, "
-                     f"yaw inertia {b.yaw_inertia:.6g} kg m^2; merged: {', '.join(self.merged.get('base', ())) or '-'}")
-        if self.locked:
-            lines.append("locked: " + ", ".join(f"{k} = {v:g}" for k, v in self.locked.items()))
-        for link in s.links:
-            extra = [n for n in self.merged.get(link.name, ()) if n != link.name]
-            if extra:
-                lines.append(f"merged into {link.name}: {', '.join(extra)}")
-        lines.append(f"end effector: ({', '.join(f'{c:.6g}' for c in s.ee_xyz)}) m in {s.links[-1].name}")
-        return "\n".join(lines)
-
-
-def _motion(j: UrdfJoint, value: float) -> np.ndarray:
-    if j.type == "prismatic":
-        return pose(None, j.axis * value)
-    if j.type in ("revolute", "continuous"):
-        return pose(axis_matrix(j.axis, value))
-    return np.eye(4)
-
-
-def _composite(parts: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> tuple[float, np.ndarray, np.ndarray]:
-    """Total mass, CoM and inertia about the CoM of (mass, com, inertia about own com) in one frame."""
-    mass = float(sum(m for m, _, _ in parts))
-    if mass <= 0:
-        return 0.0, np.zeros(3), sum((i for _, _, i in parts), np.zeros((3, 3)))
-    com = sum(m * c for m, c, _ in parts) / mass
-    inertia = np.zeros((3, 3))
-    for m, c, i in parts:
-        d = c - com
-        inertia += i + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
-    return mass, com, 0.5 * (inertia + inertia.T)
-
-
-def _in_frame(link: UrdfLink, t: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    r = t[:3, :3]
-    return link.mass, r @ link.com + t[:3, 3], r @ link.inertia @ r.T
-
-
-_HUGE_LIMIT = 1e9
-"""Revolute limits at least this large count as none (mobman's planar URDF export writes 1e10)."""
-
-
-def _is_unlimited(j: UrdfJoint) -> bool:
-    lo, hi = j.limits["lower"], j.limits["upper"]
-    return j.type == "continuous" or (j.type == "revolute" and (
-        (lo is None and hi is None) or (lo is not None and hi is not None and -lo >= _HUGE_LIMIT and hi >= _HUGE_LIMIT)))
-
-
-def _rate_limit(value: float | None) -> float | None:
-    """A URDF velocity or effort limit as RobotSpec keeps it: None for none (absent, not
-    positive, or at least _HUGE_LIMIT, the export's stand-in for none)."""
-    return None if value is None or not 0 < value < _HUGE_LIMIT else float(value)
-
-
-def _range(j: UrdfJoint) -> tuple[float, float] | None:
-    """A chain joint's position limits as RobotSpec keeps them (None: unlimited)."""
-    lo, hi = j.limits["lower"], j.limits["upper"]
-    if _is_unlimited(j) or lo is None or hi is None or not lo < hi:
-        return None
-    return (float(lo), float(hi))
-
-
-def _tuple3(v: np.ndarray) -> tuple[float, float, float]:
-    return tuple(float(x) + 0.0 for x in v)  # type: ignore[return-value]
-
-
-def _vec_arg(value: Any, what: str) -> tuple[float, float, float]:
-    ok = isinstance(value, (list, tuple, np.ndarray)) and len(value) == 3 and all(
-        isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in value)
-    if not ok or not all(math.isfinite(float(v)) and abs(float(v)) <= _MAX_MAGNITUDE for v in value):
-        raise ValueError(f"{what}: expected 3 finite numbers, got {value!r:.60}")
-    return tuple(float(v) + 0.0 for v in value)  # type: ignore[return-value]
-
-
-def _check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, UrdfJoint]) -> dict[str, float]:
-    if lock is None:
-        return {}
-    if not isinstance(lock, Mapping):
-        raise ValueError(f"lock: expected a mapping of joint names to values, got {type(lock).__name__}")
-    out = {}
-    for name, value in lock.items():
-        if name not in joints:
-            raise ValueError(f"lock: no joint {str(name)[:100]!r} in the URDF (joints: {names_list(sorted(joints))})")
-        j = joints[name]
-        if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)) or not math.isfinite(value):
-            raise ValueError(f"lock[{name!r}]: expected a finite number, got {value!r:.60}")
-        if j.type in ("fixed", "floating", "planar"):
-            raise ValueError(f"lock[{name!r}]: joint {name!r} is {j.type}; only revolute, continuous and "
-                             "prismatic joints can be locked")
-        lo, hi = j.limits["lower"], j.limits["upper"]
-        if j.type != "continuous" and lo is not None and hi is not None and not (lo - 1e-12 <= value <= hi + 1e-12):
-            raise ValueError(f"lock[{name!r}]: expected a value within the joint limits [{lo:g}, {hi:g}], "
-                             f"got {value:g}")
-        out[name] = float(value)
-    return out
 
 
 def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
@@ -248,7 +98,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     root_elem = read_urdf(path)
     urdf_name, links, joints = parse_urdf(root_elem)
     tree = UrdfTree(links, joints)
-    locks = _check_lock(lock, joints)
+    locks = J.check_lock(lock, joints)
 
     if not isinstance(ee_link, str) or ee_link not in links:
         raise ValueError(f"ee_link: no link {str(ee_link)[:100]!r} in the URDF (links: {names_list(sorted(links))})")
@@ -263,7 +113,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
                                      or not math.isfinite(wheel_radius) or not wheel_radius > 0):
         raise ValueError(f"wheel_radius: expected a positive number, got {wheel_radius!r:.60}")
 
-    m_xyz_arg, m_rpy_arg = _vec_arg(mount_xyz, "mount_xyz"), _vec_arg(mount_rpy, "mount_rpy")
+    m_xyz_arg, m_rpy_arg = J.vec_arg(mount_xyz, "mount_xyz"), J.vec_arg(mount_rpy, "mount_rpy")
     if base is None and any(m_xyz_arg + m_rpy_arg):
         raise ValueError("mount_xyz, mount_rpy: only with base= (an arm URDF); a mobile URDF's mount comes from "
                          "its wheels")
@@ -331,13 +181,13 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
         v = 0.0 if (j.type == "fixed" or jn in moving) else value_of(jn)
         if j.type not in ("fixed",) and jn not in moving:
             values[jn] = v
-        t_root[link] = t_root[j.parent] @ j.origin @ _motion(j, v)
+        t_root[link] = t_root[j.parent] @ j.origin @ J.motion(j, v)
 
     wheel_pair: tuple[str, str] | None = None
     radius_src = "base"
     signs = (1.0, 1.0)
     up = np.array([0.0, 0.0, 1.0])
-    cands = [jn for jn, j in joints.items() if jn not in on_chain and jn not in locks and _is_unlimited(j)
+    cands = [jn for jn, j in joints.items() if jn not in on_chain and jn not in locks and J.is_unlimited(j)
              and j.mimic is None and rigid_to_root(j.parent, declared_rigid)]
     info = {}
     for jn in cands:
@@ -444,24 +294,24 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             t_body[link] = np.eye(4)
         else:
             j = joints[tree.parent_joint[link]]
-            t_body[link] = t_body[j.parent] @ j.origin @ _motion(j, values.get(j.name, 0.0))
+            t_body[link] = t_body[j.parent] @ j.origin @ J.motion(j, values.get(j.name, 0.0))
 
     t_inv_base = inverse(t_base)
     # the base: root group plus the wheel groups at spin angle 0, in the base frame
     base_parts, base_members = [], list(members[""])
     for link in members[""]:
-        base_parts.append(_in_frame(links[link], t_inv_base @ t_body[link]))
+        base_parts.append(J.in_frame(links[link], t_inv_base @ t_body[link]))
     wheel_iw = []
     for jn in wheel_pair or ():
         j = joints[jn]
         # in the wheel's own frame: the axle is j.axis through the origin
-        m_w, c_w, i_w = _composite([_in_frame(links[lk], t_body[lk]) for lk in members[j.child]])
+        m_w, c_w, i_w = J.composite([J.in_frame(links[lk], t_body[lk]) for lk in members[j.child]])
         d_perp = c_w - (c_w @ j.axis) * j.axis
         wheel_iw.append(float(j.axis @ i_w @ j.axis) + m_w * float(d_perp @ d_perp))
         t_w = t_inv_base @ t_root[j.parent] @ j.origin
-        base_parts += [_in_frame(links[lk], t_w @ t_body[lk]) for lk in members[j.child]]
+        base_parts += [J.in_frame(links[lk], t_w @ t_body[lk]) for lk in members[j.child]]
         base_members += members[j.child]
-    m_b, c_b, i_b = _composite(base_parts)
+    m_b, c_b, i_b = J.composite(base_parts)
     if base is None:
         if m_b <= 0:
             raise ValueError(f"base: the base body ({names_list(base_members)}) has no mass")
@@ -478,19 +328,19 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             # one limit for both motors: the smaller of the two wheel joints' (mobman's wheels are alike)
             w_lim = {}
             for key, field_name in (("effort", "wheel_effort_limit"), ("velocity", "wheel_velocity_limit")):
-                vals = [_rate_limit(joints[jw].limits[key]) for jw in wheel_pair]  # type: ignore[union-attr]
+                vals = [J.rate_limit(joints[jw].limits[key]) for jw in wheel_pair]  # type: ignore[union-attr]
                 w_lim[field_name] = None if None in vals else min(vals)
             the_base = DiffDriveBase(wheel_radius=R, half_track=half_track, mass=m_b, yaw_inertia=float(i_b[2, 2]),
-                                     com=_tuple3(c_b), wheel_inertia=iw, **w_lim)
+                                     com=J.tuple3(c_b), wheel_inertia=iw, **w_lim)
         except ValueError as exc:
             raise ValueError(f"base (merged {names_list(base_members)}): {exc}") from None
     elif m_b > 0:
         # mass fixed at the arm's root belongs to the base it is mounted on
         m0, c0 = base.mass, np.asarray(base.com, dtype=float)
         i0 = np.diag([0.0, 0.0, base.yaw_inertia])
-        m_t, c_t, i_t = _composite([(m0, c0, i0), (m_b, c_b, i_b)])
+        m_t, c_t, i_t = J.composite([(m0, c0, i0), (m_b, c_b, i_b)])
         the_base = DiffDriveBase(wheel_radius=base.wheel_radius, half_track=base.half_track, mass=m_t,
-                                 yaw_inertia=float(i_t[2, 2]), com=_tuple3(c_t), wheel_inertia=base.wheel_inertia,
+                                 yaw_inertia=float(i_t[2, 2]), com=J.tuple3(c_t), wheel_inertia=base.wheel_inertia,
                                  wheel_effort_limit=base.wheel_effort_limit,
                                  wheel_velocity_limit=base.wheel_velocity_limit)
     else:
@@ -499,7 +349,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     # -------------------------------------------------------- the arm links
     t_mount = t_inv_base @ t_body[base_link]
     if base is None:
-        m_xyz, m_rpy = _tuple3(t_mount[:3, 3]), _tuple3(rpy_from_matrix(t_mount[:3, :3]))
+        m_xyz, m_rpy = J.tuple3(t_mount[:3, 3]), J.tuple3(rpy_from_matrix(t_mount[:3, :3]))
     else:
         m_xyz, m_rpy = m_xyz_arg, m_rpy_arg
     arm: list[Link] = []
@@ -515,9 +365,9 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             o_xyz, o_rpy = tuple(j.xyz), tuple(j.rpy)
         else:
             t = prefix @ j.origin
-            o_xyz, o_rpy = _tuple3(t[:3, 3]), _tuple3(rpy_from_matrix(t[:3, :3]))
+            o_xyz, o_rpy = J.tuple3(t[:3, 3]), J.tuple3(rpy_from_matrix(t[:3, :3]))
         body = members[j.child]
-        mass, com, inertia = _composite([_in_frame(links[lk], t_body[lk]) for lk in body])
+        mass, com, inertia = J.composite([J.in_frame(links[lk], t_body[lk]) for lk in body])
         if mass <= 0:
             raise ValueError(f"joint {jn!r}: its link {j.child!r} (with {names_list(body[1:]) or 'nothing'} fixed "
                              "to it) has no mass; mobman needs a positive mass on every moving link")
@@ -525,16 +375,16 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
             raise ValueError(f"joint {jn!r}: child link name: expected a printable string of at most 100 "
                              f"characters, got {j.child[:60]!r}")
         try:
-            arm.append(Link(name=j.child, mass=mass, com=_tuple3(com), inertia=tuple(map(tuple, inertia)),
-                            origin_xyz=o_xyz, origin_rpy=o_rpy, axis=_tuple3(j.axis),
-                            joint="prismatic" if j.type == "prismatic" else "revolute", position_limits=_range(j),
-                            velocity_limit=_rate_limit(j.limits["velocity"]),
-                            effort_limit=_rate_limit(j.limits["effort"])))
+            arm.append(Link(name=j.child, mass=mass, com=J.tuple3(com), inertia=tuple(map(tuple, inertia)),
+                            origin_xyz=o_xyz, origin_rpy=o_rpy, axis=J.tuple3(j.axis),
+                            joint="prismatic" if j.type == "prismatic" else "revolute", position_limits=J.joint_range(j),
+                            velocity_limit=J.rate_limit(j.limits["velocity"]),
+                            effort_limit=J.rate_limit(j.limits["effort"])))
         except ValueError as exc:
             raise ValueError(f"joint {jn!r} (link {j.child!r}, merged {names_list(body)}): {exc}") from None
         merged[j.child] = tuple(body)
         frame_link = j.child
-    ee_xyz = _tuple3(t_body[ee_link][:3, 3])
+    ee_xyz = J.tuple3(t_body[ee_link][:3, 3])
 
     robot_name = name if name is not None else (urdf_name or Path(path).stem)
     if not _valid_name(robot_name):
@@ -547,7 +397,7 @@ def import_urdf(path: str | Path, *, ee_link: str, base_link: str | None = None,
     limits = {jn: dict(joints[jn].limits) for jn in moving}
     imp = UrdfImport(spec=spec, chain=tuple(moving), locked=locked, merged=merged, wheels=wheel_pair,
                      wheel_signs=signs, wheel_radius_source=radius_src,
-                     base_pose=(_tuple3(t_base[:3, 3]), tuple(map(_tuple3, t_base[:3, :3]))), limits=limits)
+                     base_pose=(J.tuple3(t_base[:3, 3]), tuple(map(J.tuple3, t_base[:3, :3]))), limits=limits)
     # the RobotSpec records what the import did (its TOML keeps it)
     source = f"imported from the URDF {Path(path).name} (ee_link {ee_link})\n{imp.summary()}"
     return dataclasses.replace(imp, spec=dataclasses.replace(spec, source=source[:20000]))
