@@ -34,7 +34,7 @@ from numba.core import caching
 __all__ = ["FLAGS", "LIBRARY", "jit", "library_digest", "cache_dir_of"]
 
 LIBRARY: tuple[str, ...] = ("numerics/jit.py", "numerics/linalg.py", "numerics/status.py", "control/kinematic.py",
-                            "control/priority.py",
+                            "control/priority.py", "control/priority_law.py",
                             "control/damping.py", "control/adaptive.py", "control/computed_torque.py",
                             "fast/kernels.py", "sim/integrators/core.py", "sim/integrators/tableaus.py",
                             "sim/integrators/runge_kutta.py", "sim/integrators/rosenbrock.py", "sim/effects.py",
