@@ -28,7 +28,8 @@ from mobman.numerics.jit import FLAGS
 
 MODULES = ("mobman.numerics.linalg", "mobman.control.kinematic", "mobman.control.priority", "mobman.control.damping",
            "mobman.control.adaptive", "mobman.control.computed_torque", "mobman.fast.kernels",
-           "mobman.sim.integrators.core", "mobman.sim.integrators.runge_kutta", "mobman.sim.integrators.rosenbrock",
+           "mobman.control.priority_law", "mobman.sim.integrators.core", "mobman.sim.integrators.steps",
+           "mobman.sim.integrators.runge_kutta", "mobman.sim.integrators.rosenbrock",
            "mobman.sim.effects", "mobman.plants.ode")
 
 

@@ -33,12 +33,12 @@ from numba.core import caching
 
 __all__ = ["FLAGS", "LIBRARY", "jit", "library_digest", "cache_dir_of"]
 
-LIBRARY: tuple[str, ...] = ("numerics/jit.py", "numerics/linalg.py", "numerics/status.py", "control/kinematic.py",
-                            "control/priority.py", "control/priority_law.py",
+LIBRARY: tuple[str, ...] = ("numerics/jit.py", "numerics/linalg.py", "numerics/status.py",
+                            "control/kinematic.py", "control/priority.py", "control/priority_law.py",
                             "control/damping.py", "control/adaptive.py", "control/computed_torque.py",
-                            "fast/kernels.py", "sim/integrators/core.py", "sim/integrators/tableaus.py",
-                            "sim/integrators/runge_kutta.py", "sim/integrators/rosenbrock.py", "sim/effects.py",
-                            "plants/ode.py", "plants/mujoco.py")
+                            "fast/kernels.py", "sim/integrators/core.py", "sim/integrators/steps.py",
+                            "sim/integrators/tableaus.py", "sim/integrators/runge_kutta.py",
+                            "sim/integrators/rosenbrock.py", "sim/effects.py", "plants/ode.py", "plants/mujoco.py")
 """The package's files with compiled functions, and what they call (paths inside the package)."""
 
 _ROOT = Path(__file__).resolve().parents[1]          # the package folder, mobman/
