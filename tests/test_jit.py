@@ -27,7 +27,7 @@ from mobman.numerics import jit as mjit
 from mobman.numerics.jit import FLAGS
 
 MODULES = ("mobman.numerics.linalg", "mobman.control.kinematic", "mobman.control.priority", "mobman.control.damping",
-           "mobman.control.adaptive", "mobman.control.computed_torque", "mobman.fast.kernels",
+           "mobman.control.adaptive", "mobman.control.laws", "mobman.control.computed_torque", "mobman.fast.kernels",
            "mobman.control.priority_law", "mobman.sim.integrators.core", "mobman.sim.integrators.steps",
            "mobman.sim.integrators.runge_kutta", "mobman.sim.integrators.rosenbrock",
            "mobman.sim.effects", "mobman.plants.ode")
