@@ -32,7 +32,7 @@ _SOLIMP_TAIL = (0.5, 2.0)                 # MuJoCo's defaults of solimp's midpoi
 # ----------------------------------------------------------------- validation
 def _number(value: Any, name: str, errors: list[str], *, positive: bool = False,
             nonnegative: bool = False) -> float:
-    """A number (not a boolean or a string) as robot.py checks one, with the same messages."""
+    """A number (not a boolean or a string) as robots/parts.py checks one, with the same messages."""
     return _scalar(value, name, errors, positive=positive, nonnegative=nonnegative)
 
 

@@ -18,6 +18,7 @@ _MAX_MAGNITUDE = 1e9
 
 
 def motion(j: UrdfJoint, value: float) -> np.ndarray:
+    """The 4x4 motion of joint ``j`` at ``value`` (rad or m): about or along its axis; identity if fixed."""
     if j.type == "prismatic":
         return pose(None, j.axis * value)
     if j.type in ("revolute", "continuous"):
@@ -39,6 +40,7 @@ def composite(parts: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> tuple[fl
 
 
 def in_frame(link: UrdfLink, t: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """A link's (mass, CoM, inertia about the CoM) in the frame where the link sits at pose ``t``."""
     r = t[:3, :3]
     return link.mass, r @ link.com + t[:3, 3], r @ link.inertia @ r.T
 
@@ -48,6 +50,7 @@ HUGE_LIMIT = 1e9
 
 
 def is_unlimited(j: UrdfJoint) -> bool:
+    """True for a continuous joint or a revolute one without limits (or with limits of 1e9 and more)."""
     lo, hi = j.limits["lower"], j.limits["upper"]
     return j.type == "continuous" or (j.type == "revolute" and (
         (lo is None and hi is None) or (lo is not None and hi is not None and -lo >= HUGE_LIMIT and hi >= HUGE_LIMIT)))
@@ -68,10 +71,12 @@ def joint_range(j: UrdfJoint) -> tuple[float, float] | None:
 
 
 def tuple3(v: np.ndarray) -> tuple[float, float, float]:
+    """Three plain floats (no negative zeros) from a vector."""
     return tuple(float(x) + 0.0 for x in v)  # type: ignore[return-value]
 
 
 def vec_arg(value: Any, what: str) -> tuple[float, float, float]:
+    """An argument that must be 3 finite numbers, checked (ValueError naming ``what``)."""
     ok = isinstance(value, (list, tuple, np.ndarray)) and len(value) == 3 and all(
         isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in value)
     if not ok or not all(math.isfinite(float(v)) and abs(float(v)) <= _MAX_MAGNITUDE for v in value):
@@ -80,6 +85,7 @@ def vec_arg(value: Any, what: str) -> tuple[float, float, float]:
 
 
 def check_lock(lock: Mapping[str, float] | None, joints: Mapping[str, UrdfJoint]) -> dict[str, float]:
+    """The ``lock`` argument checked against the URDF's joints: names, types, finite values within limits."""
     if lock is None:
         return {}
     if not isinstance(lock, Mapping):
