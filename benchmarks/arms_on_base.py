@@ -2,7 +2,7 @@
 
 Two arms of example-robot-data on a differential-drive base (tests/test_urdf_import.py's
 ``ARM_BASE``: R = 0.12 m, D = 0.3 m, 25 kg, yaw inertia 1.2 kg m^2, CoM (-0.05, 0.01, 0.2),
-Iw = 0.015 kg m^2), imported with :func:`mobman.urdf_import.import_urdf`:
+Iw = 0.015 kg m^2), imported with :func:`mobman.robots.urdf_import.import_urdf`:
 
 - ``ur5``: ``ur_description/urdf/ur5_robot.urdf``, end effector ``ee_link``, mounted at
   (0.12, 0, 0.35) with yaw 0.3 rad (the import test's mount);
@@ -59,7 +59,7 @@ import robot_references as rr
 from mobman._io import atomic_write_text
 
 if TYPE_CHECKING:
-    from mobman.urdf_import import UrdfImport
+    from mobman.robots.urdf_import import UrdfImport
 
 __all__ = ["ARMS", "ARM_BASE", "BOXES", "CONFIGS", "TARGET", "T_FINAL", "PinocchioEE", "build_robot", "evaluate",
            "main"]
@@ -120,10 +120,10 @@ def build_robot(robot: str) -> UrdfImport:
 
     Returns
     -------
-    mobman.urdf_import.UrdfImport
+    mobman.robots.urdf_import.UrdfImport
     """
-    from mobman.robot import DiffDriveBase
-    from mobman.urdf_import import import_urdf
+    from mobman.robots.spec import DiffDriveBase
+    from mobman.robots.urdf_import import import_urdf
 
     effort, rate = wheel_limits()
     base = DiffDriveBase(**ARM_BASE, wheel_effort_limit=effort, wheel_velocity_limit=rate)
@@ -209,7 +209,7 @@ def evaluate(robot: str, imp: UrdfImport, scenario_file: Path, run_dir: Path, ee
     Parameters
     ----------
     robot : str
-    imp : mobman.urdf_import.UrdfImport
+    imp : mobman.robots.urdf_import.UrdfImport
         The robot's import (limits, chain).
     scenario_file : Path
     run_dir : Path

@@ -30,7 +30,7 @@ from mobman.control.laws import (adaptation_rate, adaptive_torque, composite_rat
                                 known_torque, normalised_share, saturation_share)
 from mobman.model import Model
 from mobman.reference import RefSample
-from mobman.status import error_of
+from mobman.numerics.status import error_of
 
 __all__ = ["ADAPTATIONS", "AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
            "composite_rate", "composite_sizes", "configuration_gain", "known_torque", "normalised_share",

@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 
-from mobman.jit import jit
-from mobman.linalg import ldl_factor, ldl_solve, matrix_view, solve, spd_solve
-from mobman.status import SINGULAR
+from mobman.numerics.jit import jit
+from mobman.numerics.linalg import ldl_factor, ldl_solve, matrix_view, solve, spd_solve
+from mobman.numerics.status import SINGULAR
 
 __all__ = ["adaptive_torque", "adaptation_rate", "composite_rate", "composite_sizes", "configuration_gain",
            "known_torque", "normalised_share", "saturation_share"]
@@ -267,7 +267,7 @@ def composite_rate(Y: np.ndarray, e: np.ndarray, tau_bar: np.ndarray, Ym: np.nda
     Returns
     -------
     int
-        0, or :data:`mobman.status.SINGULAR` if Q is singular (numerically).
+        0, or :data:`mobman.numerics.status.SINGULAR` if Q is singular (numerically).
     """
     ne, n_p = Y.shape
     o_tf, o_wz = n_p, n_p + ne

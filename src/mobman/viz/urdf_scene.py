@@ -27,8 +27,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from mobman._urdf_xml import UrdfJoint, UrdfTree, parse_urdf, pose, read_urdf, rpy_matrix
-from mobman.viz.scene import Body, Geometry, Visual, axis_rotations, base_transforms
+from mobman.robots._urdf_xml import UrdfJoint, UrdfTree, parse_urdf, pose, read_urdf, rpy_matrix
+from mobman.viz.bodies import Body, Geometry, Visual, axis_rotations, base_transforms
 
 __all__ = ["UrdfOrigin", "find_urdf", "urdf_bodies", "crease_normals", "MESH_SUFFIXES", "MAX_MESH_BYTES"]
 
@@ -340,8 +340,8 @@ def urdf_bodies(origin: UrdfOrigin, robot: Mapping[str, Any], q: np.ndarray, whe
     import trimesh  # noqa: F401  (fail early, before any work, when the extra is missing)
     import fast_simplification  # noqa: F401
 
-    from mobman.robot import DiffDriveBase
-    from mobman.urdf_import import import_urdf
+    from mobman.robots.parts import DiffDriveBase
+    from mobman.robots.urdf_import import import_urdf
 
     spec_links = [ln["name"] for ln in robot.get("links", [])]
     kwargs: dict[str, Any] = {"ee_link": origin.ee_link, "lock": dict(origin.lock)}

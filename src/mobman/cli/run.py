@@ -1,0 +1,109 @@
+"""``mobman run`` and ``mobman list``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any, Callable
+
+__all__ = ["add_run_commands", "arg_type", "set_option"]
+
+
+def arg_type(parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """An argparse type from a parser that raises ValueError: its message becomes argparse's
+    one-line error (``mobman: error: argument --set: ...``, exit code 2)."""
+    def typed(text: str) -> Any:
+        try:
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    typed.__name__ = parse.__name__
+    return typed
+
+
+def set_option(text: str) -> tuple[str, Any]:
+    """The argparse type of ``--set KEY=VALUE`` (run, compare, sweep): ``(field, value)`` by
+    :func:`mobman.scenarios.fields.parse_assignment`."""
+    from mobman.scenarios.fields import parse_assignment
+
+    return arg_type(parse_assignment)(text)
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from mobman.scenarios import list_scenarios
+
+    scenarios = list_scenarios()
+    width = max(map(len, scenarios), default=0)
+    for name, summary in scenarios.items():
+        print(f"{name:{width}s} {summary}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from mobman.cli.common import CLIError
+    from mobman.progress import progress_bar
+    from mobman.runner import run_scenario
+    from mobman.scenarios import load_scenario
+
+    try:
+        scn = load_scenario(args.scenario)
+        overrides = dict(args.set or [])
+        if args.max_wall_time is not None:
+            overrides["sim.max_wall_time"] = args.max_wall_time
+        if args.plant is not None:
+            overrides["plant.engine"] = args.plant
+        if overrides:
+            scn = scn.with_overrides(overrides)
+    except ValueError as exc:  # unknown name, missing file, invalid content: a bad argument
+        raise CLIError(str(exc).strip().splitlines()[0]) from None
+    formats = ("png", "pdf") if args.pdf else ("png",)
+    out = args.out or f"out/{scn.name}"
+    t_final = float(scn.data.get("sim", {}).get("t_final", 1.0))
+    with progress_bar(t_final, f"run {scn.name}", unit="s", quiet=args.quiet) as bar:
+        result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats, progress=bar.to)
+    from mobman.metrics.verdict import describe_reason
+
+    ee = metrics.get("ee_error") or {}
+    verdict = metrics.get("verdict") or {}
+    summary = {"status": result.status, "verdict": verdict.get("result"),
+               "reasons": [describe_reason(r) for r in verdict.get("reasons", [])],
+               "message": result.message, "ee_error_final": ee.get("final"),
+               "wall_time_s": round(result.wall_time, 3), "nfev": result.nfev, "out": out}
+    if args.report:
+        from mobman.viz.report import write_report
+
+        summary["report"] = str(write_report(out, quiet=args.quiet))
+    if not args.quiet:
+        print(json.dumps(summary))
+    if not result.success:
+        return 3
+    return 3 if args.strict and verdict.get("result") != "tracking" else 0
+
+
+def add_run_commands(sub) -> None:
+    """Register ``run`` and ``list`` on the CLI's sub-parsers."""
+    run = sub.add_parser("run", help="run a scenario (built-in name or TOML path)",
+                         description="Run a scenario and write result.npz, metadata.json, metrics.json and the "
+                                     "figures into its folder. Exit code 3 if the run diverged or failed.")
+    run.add_argument("scenario", help="scenario name (see `mobman list`) or path to a scenario TOML file")
+    run.add_argument("--out", help="output folder (default out/NAME)")
+    run.add_argument("--controller", choices=("seed", "improved"), default="seed",
+                     help="seed: the thesis's controller as specified (default)")
+    run.add_argument("--set", action="append", type=set_option, metavar="KEY=VALUE",
+                     help="override a scenario field before the run, e.g. sim.t_final=5, controller.K1=250 or "
+                          "initial.q[2]=0.3 (TOML values; repeatable)")
+    run.add_argument("--plant", choices=("ode", "mujoco"),
+                     help="the plant: the ideal ODE plant or MuJoCo (contact, slip; sets plant.engine; "
+                          "the controller is then sampled, at sim.control_rate or every MuJoCo step)")
+    run.add_argument("--pdf", action="store_true", help="also write PDF figures")
+    run.add_argument("--report", action="store_true", help="also write the HTML report (report.html)")
+    run.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")
+    run.add_argument("--strict", action="store_true",
+                     help="exit 3 unless the verdict is 'tracking' (the [verdict] table's ee_tol and after; "
+                          "e.g. --set verdict.ee_tol=0.002)")
+    run.add_argument("--max-wall-time", type=float, metavar="SECONDS",
+                     help="stop the integration after this wall time (status failed, exit 3; "
+                          "the scenario's sim.max_wall_time otherwise, default no limit)")
+    run.set_defaults(func=_cmd_run)
+    lst = sub.add_parser("list", help="list the built-in scenarios")
+    lst.set_defaults(func=_cmd_list)
