@@ -250,3 +250,21 @@ def test_sampled_improved_controller_converges_to_its_continuous_loop_at_first_o
         errs.append(np.abs(r.ee - cont.ee).max())
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((orders > 0.8) & (orders < 1.2)), (errs, orders)
+
+
+@pytest.mark.parametrize("d", [0, 1, 2, 3])
+def test_sampled_share_is_half_the_delayed_loops_stability_bound(d):
+    """e_k+1 = e_k - a e_k-d (the velocity loop held over a period, d periods of delay) decays
+    for a just below 2 sampled_share(d) and grows just above it; sampled_share(d) itself decays."""
+    from mobman.control.defaults import sampled_share
+
+    def grows(a: float) -> bool:
+        e = [1.0] * (d + 1)
+        for _ in range(4000):
+            e.append(e[-1] - a * e[-1 - d])
+        return abs(e[-1]) > 1.0
+
+    bound = 2 * sampled_share(d)
+    assert not grows(0.99 * bound) and grows(1.01 * bound)
+    assert not grows(sampled_share(d))
+    assert sampled_share(0) == pytest.approx(1.0) and sampled_share(1) == pytest.approx(0.5)

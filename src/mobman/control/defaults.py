@@ -7,6 +7,8 @@ leaves an option out runs exactly what the constructor would run without it.
 
 from __future__ import annotations
 
+import math
+
 import itertools
 
 import numpy as np
@@ -15,7 +17,7 @@ from numpy.typing import ArrayLike
 __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "SIGMA", "E_MODIFICATION",
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
-           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
+           "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "sampled_share", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
            "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -118,14 +120,14 @@ after 5 s on tiago-reach at 300/s and 5/s; relative, 8.8e-4 m). A parameter erro
 the floor decays at about ADAPTATION_BANDWIDTH lam / (lam + floor). A lower share is not the
 default because of what it does at the limits: an absolute floor of 1e-6 locks the thesis
 robot's random reference ref00 at 28 N m at the limit for 28.5 s (5.7 m; 2.5e-4 m with 1e-3)."""
-SAMPLED_SHARE = 0.75
-"""Sampled-data design: the velocity loop's bandwidth is at most SAMPLED_SHARE / T (T the control
-period). Held over a period, tau = -K1(q) e with K1(q) = w_v Mbar(q) moves the velocity error by
-e_k+1 = (1 - a) e_k, a = T w_v: stable for a < 2, deadbeat at 1, and with one period of delay
-(z^2 - z + a = 0) stable for a < 1. 0.75 keeps a margin of 2.7x to the first for a Mbar that is off
-by its unknown parameters and of 1.33x to the second; measured (docs/theory.md, "Sampled-data
-design"): tiago-reach at 200 Hz 8.5e-4 m at 0.5 (the torso's first 10 ms sag g / w_v leaves its
-0.07 m/s range), 4.1e-4 m at 0.75, 2.5e-4 m at 1."""
+SAMPLED_SHARE = 0.5
+"""Sampled-data design: the velocity loop's a = T w_v is SAMPLED_SHARE of the largest a its
+sampled loop holds (:func:`sampled_share`). Held over a period, tau = -K1(q) e with
+K1(q) = w_v Mbar(q) moves the velocity error by e_k+1 = (1 - a) e_k (stable for a < 2), and with
+d periods of measurement delay by e_k+1 = e_k - a e_k-d (stable for a < 2 sin(pi / (2 (2 d + 1))):
+1 for d = 1). Half of it: a = 1 (deadbeat) without delay, 1/2 with one period; a margin of 2 to an
+inertia that is off (the true one at least half the model's) and to the delay's bound
+(docs/theory.md section 14)."""
 ADAPTATION_RATIO = 10.0
 """The adaptation's bandwidth is at most the velocity loop's / ADAPTATION_RATIO (a time-scale
 separation: the velocity loop settles before the estimates move; continuous time has 30)."""
@@ -148,6 +150,26 @@ and 200 N m: EE error max after 2 s 8.8e-3 and 7.5e-3 m, against 1.25e-2 and 1.0
 docs/theory.md section 13)."""
 
 
+def sampled_share(delay_steps: int = 0) -> float:
+    """a = T w_v of the sampled velocity loop: SAMPLED_SHARE of its stability bound with
+    ``delay_steps`` periods of measurement delay, 2 sin(pi / (2 (2 d + 1))).
+
+    Parameters
+    ----------
+    delay_steps : int
+        d >= 0.
+
+    Returns
+    -------
+    float
+        1 for d = 0, 0.5 for d = 1, 0.309 for d = 2.
+    """
+    d = int(delay_steps)
+    if d < 0:
+        raise ValueError(f"delay_steps: expected a non-negative integer, got {delay_steps!r}")
+    return SAMPLED_SHARE * 2.0 * math.sin(math.pi / (2 * (2 * d + 1)))
+
+
 def soft_start(saturation=None) -> float:
     """The improved controller's soft start: SOFT_START, or SOFT_START_LIMITED when it knows
     actuator limits.
@@ -168,14 +190,14 @@ def soft_start(saturation=None) -> float:
 def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str = PARAMETER_SET,
                    saturation=None, n_samples: int = 121, velocity_bandwidth: float = VELOCITY_BANDWIDTH,
                    adaptation_bandwidth: float = ADAPTATION_BANDWIDTH, control_rate: float | None = None,
-                   schedule: bool = True) -> dict:
+                   schedule: bool = True, delay_steps: int = 0) -> dict:
     """K1, Gamma, the adaptation's horizon and the soft start of the improved controller, from the
     robot, the reference and the control period.
 
     The rule (docs/theory.md, "Default gains"):
 
     - The velocity bandwidth w_v = VELOCITY_BANDWIDTH, and sampled every T = 1 / control_rate at
-      most SAMPLED_SHARE / T; the adaptation's w_a = ADAPTATION_BANDWIDTH, at most
+      most :func:`sampled_share` / T (1 / T, or 0.5 / T with a period of delay); the adaptation's w_a = ADAPTATION_BANDWIDTH, at most
       w_v / ADAPTATION_RATIO (the adaptation stays slower than the velocity loop).
     - K1(q) = w_v Mbar(q) (``schedule``; else the constant w_v Mbar(q0)): every mode of the
       velocity loop gets the same bandwidth, whatever its inertia (a turning wheel pair and an
@@ -215,6 +237,8 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
         Hz: the controller runs sampled every 1 / control_rate s (None: continuous time).
     schedule : bool
         K1 scheduled on Mbar(q) (the controller's ``gain_bandwidth``), else constant.
+    delay_steps : int
+        The measurement delay of the sampled controller, in periods.
 
     Returns
     -------
@@ -234,7 +258,7 @@ def improved_gains(model, kinematic, q0, t_final: float, *, parameter_set: str =
             raise ValueError(f"{name}: expected a positive number, got {val}")
     if control_rate is not None:
         period = 1.0 / float(control_rate)
-        w_v = min(float(velocity_bandwidth), SAMPLED_SHARE / period)
+        w_v = min(float(velocity_bandwidth), sampled_share(delay_steps) / period)
         horizon = HORIZON_SAMPLES * period
     else:
         w_v = float(velocity_bandwidth)

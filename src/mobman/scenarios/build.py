@@ -242,7 +242,7 @@ def build_improved(cfg: ScenarioConfig, source: str):
             # only when needed; a Monte Carlo sweep over masses would otherwise redo it every run)
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
                                      imp.parameter_set, known_limits, imp.velocity_bandwidth,
-                                     imp.adaptation_bandwidth, rate)
+                                     imp.adaptation_bandwidth, rate, _delay_steps(kwargs, rate))
             table_K1 = K1 is not None
             if not table_K1:   # the rule's K1: scheduled on Mbar(q)
                 K1, gain_bw = derived["K1"], derived["gain_bandwidth"]
@@ -313,8 +313,15 @@ def control_rate(cfg: ScenarioConfig, kwargs: Mapping[str, Any]) -> float | None
     return None
 
 
+def _delay_steps(kwargs: Mapping[str, Any], rate: float | None) -> int:
+    """The measurement delay in control periods (0 in continuous time)."""
+    delay = float(kwargs.get("delay") or 0.0)
+    return 0 if rate is None or delay <= 0 else int(round(delay * rate))
+
+
 def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str, saturation,
-                   velocity_bandwidth: float, adaptation_bandwidth: float, rate: float | None = None) -> dict:
+                   velocity_bandwidth: float, adaptation_bandwidth: float, rate: float | None = None,
+                   delay_steps: int = 0) -> dict:
     """:func:`mobman.control.defaults.improved_gains`, computed once per process for each set of
     what it depends on (a sweep builds the same run again and again)."""
     import json
@@ -325,13 +332,13 @@ def _derived_gains(model, kin, reference, q0, t_final: float, parameter_set: str
     key = (model.key, np.asarray(model.parameter_vector(), float).tobytes(),
            json.dumps(reference.to_dict(), sort_keys=True, default=str), np.asarray(q0, float).tobytes(),
            float(t_final), json.dumps(kin.describe(), sort_keys=True, default=str), parameter_set, sat,
-           float(velocity_bandwidth), float(adaptation_bandwidth), rate)
+           float(velocity_bandwidth), float(adaptation_bandwidth), rate, int(delay_steps))
     if key not in _GAINS:
         if len(_GAINS) > 256:
             _GAINS.clear()
         _GAINS[key] = improved_gains(model, kin, q0, t_final, parameter_set=parameter_set, saturation=saturation,
                                      velocity_bandwidth=velocity_bandwidth, adaptation_bandwidth=adaptation_bandwidth,
-                                     control_rate=rate)
+                                     control_rate=rate, delay_steps=delay_steps)
     return {k: np.array(v, copy=True) if isinstance(v, np.ndarray) else v for k, v in _GAINS[key].items()}
 
 
