@@ -24,7 +24,7 @@ FAST_VERSION = "3"
 
 #: The modules whose source the compiled loops contain besides the library's compiled
 #: functions (:data:`mobman.numerics.jit.LIBRARY`, in the digest too): the model pieces and the glue.
-_SOURCES = ("mobman.fast.glue", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.loopgen",
+_SOURCES = ("mobman.fast.glue", "mobman.fast.glue_model", "mobman.fast.emit", "mobman.fast.pieces", "mobman.fast.loopgen",
             "mobman.fast.cache", "mobman.fast.layout",
             "mobman.model.derive", "mobman.model.dynamics", "mobman.model.codegen")
 
