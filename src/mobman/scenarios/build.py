@@ -235,21 +235,19 @@ def build_improved(cfg: ScenarioConfig, source: str):
         Gamma = None if imp.Gamma == "rule" else imp.Gamma
         horizon, gain_bw = imp.adaptation_horizon, 0.0
         rate = control_rate(cfg, kwargs)
-        if horizon is None and K1 is not None and (Gamma is not None or imp.torque == "known"):
-            horizon = 0.0   # a table's own K1 and Gamma: Eq. 3.34 as it is, no derivation needed
-        if K1 is None or (Gamma is None and imp.torque != "known") or horizon is None:
+        rule_K1, rule_Gamma = K1 is None, Gamma is None
+        if rule_K1 or (rule_Gamma and imp.torque != "known"):
             # what the table leaves out comes from the robot and the reference (a run along it:
             # only when needed; a Monte Carlo sweep over masses would otherwise redo it every run)
             derived = _derived_gains(ctrl_model, kin, reference, kwargs["q0"], float(kwargs.get("t_final", 0.0)),
                                      imp.parameter_set, known_limits, imp.velocity_bandwidth,
                                      imp.adaptation_bandwidth, rate, _delay_steps(kwargs, rate))
-            table_K1 = K1 is not None
-            if not table_K1:   # the rule's K1: scheduled on Mbar(q)
+            if rule_K1:   # the rule's K1: scheduled on Mbar(q)
                 K1, gain_bw = derived["K1"], derived["gain_bandwidth"]
-            Gamma = derived["Gamma"] if Gamma is None else Gamma
-            # the horizon belongs to the rule's K1 and Gamma: with a table's own, 0 (Eq. 3.34 as it is)
-            if horizon is None:
-                horizon = derived["adaptation_horizon"] if not table_K1 and imp.Gamma in (None, "rule") else 0.0
+            if rule_Gamma:
+                Gamma = derived["Gamma"]
+        if horizon is None:   # it belongs to the rule's K1 and Gamma together; else Eq. 3.34 as it is
+            horizon = derived["adaptation_horizon"] if rule_K1 and rule_Gamma else 0.0
         iface = kwargs.get("interface")
         if rate is not None and gain_bw == 0.0 and (iface is None or iface.command == "torque"):
             _warn_sampled_gain(ctrl_model, K1, kwargs["q0"], rate)

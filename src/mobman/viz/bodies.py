@@ -70,21 +70,6 @@ class Body:
 
 
 # ------------------------------------------------------------------ kinematics
-def _pose(rot: np.ndarray | None = None, pos: Sequence[float] | None = None) -> np.ndarray:
-    t = np.eye(4)
-    if rot is not None:
-        t[:3, :3] = rot
-    if pos is not None:
-        t[:3, 3] = pos
-    return t
-
-
-def _rpy(rpy: Sequence[float]) -> np.ndarray:
-    from mobman.robots._urdf_xml import rpy_matrix
-
-    return rpy_matrix(rpy)
-
-
 def axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
     """Rotations by each of ``angles`` about the unit ``axis`` (Rodrigues), (F, 3, 3)."""
     k = np.asarray(axis, dtype=float)

@@ -20,7 +20,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from mobman.sim.result import SimResult
-from mobman.viz.bodies import Body, Geometry, Visual, _pose, _rpy, axis_rotations, base_transforms
+from mobman.robots._urdf_xml import pose as _pose, rpy_matrix as _rpy
+from mobman.viz.bodies import Body, Geometry, Visual, axis_rotations, base_transforms
 
 __all__ = ["Geometry", "Visual", "Body", "Scene", "build_scene", "primitive_bodies", "base_transforms",
            "wheel_angles", "link_frames", "axis_rotations", "DEFAULT_FPS", "DEFAULT_MAX_TRIANGLES"]
