@@ -92,9 +92,10 @@ def add_run_commands(sub) -> None:
     run.add_argument("--set", action="append", type=set_option, metavar="KEY=VALUE",
                      help="override a scenario field before the run, e.g. sim.t_final=5, controller.K1=250 or "
                           "initial.q[2]=0.3 (TOML values; repeatable)")
-    run.add_argument("--plant", choices=("ode", "mujoco"),
-                     help="the plant: the ideal ODE plant or MuJoCo (contact, slip; sets plant.engine; "
-                          "the controller is then sampled, at sim.control_rate or every MuJoCo step)")
+    run.add_argument("--plant", choices=("ode", "mujoco", "kinematic"),
+                     help="the plant: the ideal ODE plant, MuJoCo (contact, slip) or the kinematic plant "
+                          "(velocity commands integrated exactly); sets plant.engine; the controller is then "
+                          "sampled, at sim.control_rate or every MuJoCo step")
     run.add_argument("--pdf", action="store_true", help="also write PDF figures")
     run.add_argument("--report", action="store_true", help="also write the HTML report (report.html)")
     run.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")

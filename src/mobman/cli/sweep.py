@@ -112,7 +112,7 @@ def add_sweep_command(sub) -> None:
     sw.add_argument("--set", action="append", type=set_option, metavar="KEY=VALUE",
                     help="fixed override of every run, e.g. sim.t_final=5 (repeatable)")
     sw.add_argument("--controller", choices=("seed", "improved"), default="seed")
-    sw.add_argument("--plant", choices=("ode", "mujoco"), help="the plant of every run (sets plant.engine)")
+    sw.add_argument("--plant", choices=("ode", "mujoco", "kinematic"), help="the plant of every run (sets plant.engine)")
     sw.add_argument("--executor", choices=EXECUTORS, default="processes",
                     help="serial, processes (local pool, the default) or dask (Dask distributed)")
     sw.add_argument("--workers", type=_positive_int, help="worker processes (default: all cores)")

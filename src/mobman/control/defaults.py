@@ -18,7 +18,8 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "sampled_share", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
-           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start"]
+           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_WEIGHTS",
+           "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -56,6 +57,24 @@ them: 30 random references at 28 N m, the elbow holding up to 96 % of it, meet 2
 with 0.01, on 27 with 0.2; benchmarks/random_references.py)."""
 ANTI_WINDUP = True
 """The improved controller knows the scenario's actuator limits and pauses its adaptation at them."""
+
+# -- the whole-body QP (WholeBodyQP; [controller] kind = "whole_body_qp")
+QP_TASK_SHARE = 0.5
+"""K T of the end-effector task: the share of the position error the next period removes
+(1: dead-beat on the kinematic plant; docs/theory.md section 15)."""
+QP_WEIGHTS: dict[str, float] = {"base": 0.1, "arm": 1.0, "slack": 1e4}
+"""The cost's weights: the base's (v, omega) (per (m/s)^2, (rad/s)^2), the arm joints' rates and
+the task's slack (per (m/s)^2): the base moves before the arm stretches, the task holds unless a
+limit forbids it."""
+QP_POSTURE = 0.5
+"""k, 1/s: the arm's rates are drawn to k (q_nominal - q) (its start) in the task's null space."""
+QP_JOINT_DAMPER: dict[str, float] = {"influence": 0.3, "safety": 0.03, "gain": 1.0}
+"""Joint position limits as velocity dampers (rad or m from a limit, 1/s): inside ``influence``
+the rate towards the limit is at most gain (rho - safety) / (influence - safety)."""
+QP_OBSTACLE_DAMPER: dict[str, float] = {"influence": 0.3, "safety": 0.03, "gain": 1.0}
+"""Obstacles and self-collision pairs as velocity dampers (m, 1/s), as NEO has them."""
+QP_SOLVER = "daqp"
+"""The QP solver (:mod:`mobman.control.qp`)."""
 
 # -- computed torque (ComputedTorqueController; controller.Kp, Kzeta, Ki)
 KP = 1.0

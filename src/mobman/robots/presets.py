@@ -15,7 +15,8 @@ import numpy as np
 from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
 from mobman.robots.urdf_import import from_urdf
 
-__all__ = ["thesis_5dof", "li_ge_ming_2007", "tiago", "example_robot_data_file", "PRESETS", "get", "preset_defaults",
+__all__ = ["thesis_5dof", "li_ge_ming_2007", "tiago", "panda_base", "ARM_BASE", "example_robot_data_file", "PRESETS", "get",
+           "preset_defaults",
            "from_urdf"]
 
 _THESIS_RANGES: dict[str, str] = {
@@ -163,8 +164,35 @@ def tiago(*, head: tuple[float, float] = (0.0, 0.0)) -> RobotSpec:
                                                           "head_2_joint": float(head[1])}, name="tiago")
 
 
-PRESETS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007, "tiago": tiago}
-"""The presets by name; ``tiago`` needs the example-robot-data package (``mobman[robots]``)."""
+ARM_BASE: dict[str, Any] = {"wheel_radius": 0.12, "half_track": 0.3, "mass": 25.0, "yaw_inertia": 1.2,
+                            "com": (-0.05, 0.01, 0.2), "wheel_inertia": 0.015, "wheel_effort_limit": 6.0,
+                            "wheel_velocity_limit": 10.15}
+"""The differential-drive base the arms of example-robot-data are put on (tests/test_urdf_import.py's, with
+TIAGo's wheel motor limits of example-robot-data's tiago_no_hand.urdf: 6 N m, 10.15 rad/s)."""
+
+
+def panda_base() -> RobotSpec:
+    """Franka's Panda (``panda.urdf`` of example-robot-data, with its inertials) on :data:`ARM_BASE`,
+    mounted at (0.15, 0, 0.38) m in the base frame, the end effector at ``panda_hand`` (the fingers
+    locked at 0): the robot of RTB's holistic example ("Frankie"), on a base that rolls.
+
+    Returns
+    -------
+    RobotSpec
+        q = [x, y, theta, panda_joint1 .. panda_joint7].
+
+    Raises
+    ------
+    ModuleNotFoundError
+        If example-robot-data is not installed.
+    """
+    path = example_robot_data_file("panda_description", "urdf", "panda.urdf")
+    return from_urdf(path, ee_link="panda_hand", base=DiffDriveBase(**ARM_BASE), mount_xyz=(0.15, 0.0, 0.38),
+                     name="panda_base")
+
+
+PRESETS = {"thesis_5dof": thesis_5dof, "li_ge_ming_2007": li_ge_ming_2007, "tiago": tiago, "panda_base": panda_base}
+"""The presets by name; ``tiago`` and ``panda_base`` need the example-robot-data package (``mobman[robots]``)."""
 
 
 def preset_defaults(name: str) -> dict[str, float]:

@@ -146,6 +146,10 @@ class Scenario:
         plant, ctrl, reference, kwargs = (build_seed if controller == "seed" else build_improved)(self.config,
                                                                                                   self.source)
         cfg = self.config.plant
+        if cfg is not None and cfg.engine == "kinematic":
+            from mobman.plants.kinematic import KinematicPlant
+
+            plant = KinematicPlant(plant, bound=kwargs.get("bound", 1e6))
         if cfg is not None and cfg.engine == "mujoco":
             from mobman.plants.mujoco import MujocoPlant
 

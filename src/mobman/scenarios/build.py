@@ -135,6 +135,8 @@ def build_seed(cfg: ScenarioConfig, source: str):
     plant, reference, kwargs = _common(cfg, source)
     c = cfg.controller
     ref = cfg.reference
+    if c.kind == "whole_body_qp":
+        return plant, _whole_body_qp(cfg, plant, kwargs), reference, kwargs
     if c.kind in ("computed_torque", "zeta_adaptive"):
         if ref.zeta is None:
             raise ValueError(f"reference.zeta: missing ({c.kind} tracks zeta = [y, theta_b, theta_1..])")
@@ -168,6 +170,37 @@ def build_seed(cfg: ScenarioConfig, source: str):
         else:
             ctrl = KnownParameterController(ctrl_model, kin, K1=c.K1)
     return plant, ctrl, reference, kwargs
+
+
+def _whole_body_qp(cfg: ScenarioConfig, model, kwargs: Mapping[str, Any]):
+    """The [controller] table's whole-body QP (:class:`mobman.control.wholebody.WholeBodyQP`)."""
+    from mobman.control.wholebody import WholeBodyQP
+    from mobman.sim.interface import base_limits
+
+    c, ref = cfg.controller, cfg.reference
+    missing = [k for k in ("ee_x", "ee_y", "ee_z") if getattr(ref, k) is None]
+    if missing:
+        raise ValueError(f"reference.{missing[0]}: missing (whole_body_qp tracks the end effector's x, y, z)")
+    rate = kwargs.get("control_rate")
+    if rate is None:
+        raise ValueError("sim.control_rate: missing (whole_body_qp runs sampled: one QP per control step)")
+    iface = kwargs.get("interface")
+    if iface is None or iface.command != "velocity":
+        raise ValueError("interface.command: whole_body_qp sends velocity commands; expected 'velocity', got "
+                         f"{'torque' if iface is None else iface.command!r}")
+    n_arm = model.n_eta - 2
+    if c.q_nominal is not None and len(c.q_nominal) != n_arm:
+        raise ValueError(f"controller.q_nominal: expected {n_arm} numbers (the arm joints), got {len(c.q_nominal)}")
+    if c.accel is not None and not isinstance(c.accel, (int, float)) and len(c.accel) != n_arm:
+        raise ValueError(f"controller.accel: expected a number or {n_arm} numbers (the arm joints), "
+                         f"got {len(c.accel)}")
+    with _field_errors("controller"):
+        return WholeBodyQP(model, control_rate=float(rate), base=base_limits(model.robot, iface),
+                           task_share=c.task_share, weights=None if c.weights is None else dict(c.weights),
+                           posture=c.posture, q_nominal=c.q_nominal, accel=c.accel,
+                           joint_damper=None if c.joint_damper is None else dict(c.joint_damper),
+                           obstacle_damper=None if c.obstacle_damper is None else dict(c.obstacle_damper),
+                           solver=c.solver)
 
 
 def build_improved(cfg: ScenarioConfig, source: str):

@@ -33,13 +33,14 @@ from mobman.scenarios.values import (_ADAPTATION, _EXPR, _GAIN, _KGAIN, _NONNEG,
                                      Gain)
 from mobman.scenarios.improved_table import ImprovedConfig
 from mobman.scenarios.interface_table import InterfaceConfig
+from mobman.scenarios.qp_table import WholeBodyQpConfig
 from mobman.scenarios.sim_table import SimConfig, SimOptions
 from mobman.scenarios.verdict_table import VerdictConfig
 from mobman.scenarios.world import ActuatorsConfig, DisturbanceConfig, NoiseConfig, PlantConfig
 
 __all__ = ["ScenarioConfig", "RobotConfig", "ModelConfig", "ReferenceConfig", "InitialConfig",
            "SimOptions", "SimConfig", "BacksteppingAdaptiveConfig", "BacksteppingKnownConfig",
-           "ComputedTorqueConfig", "ZetaAdaptiveConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
+           "ComputedTorqueConfig", "ZetaAdaptiveConfig", "WholeBodyQpConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
            "ActuatorsConfig", "PlantConfig", "VerdictConfig", "InterfaceConfig", "CONTROLLER_KINDS"]
 
 
@@ -272,11 +273,12 @@ class ZetaAdaptiveConfig(Table):
 
 
 ControllerConfig = Union[BacksteppingAdaptiveConfig, BacksteppingKnownConfig, ComputedTorqueConfig,
-                         ZetaAdaptiveConfig]
+                         ZetaAdaptiveConfig, WholeBodyQpConfig]
 _CONTROLLERS: dict[str, type] = {"backstepping_adaptive": BacksteppingAdaptiveConfig,
                                  "backstepping_known": BacksteppingKnownConfig,
                                  "computed_torque": ComputedTorqueConfig,
-                                 "zeta_adaptive": ZetaAdaptiveConfig}
+                                 "zeta_adaptive": ZetaAdaptiveConfig,
+                                 "whole_body_qp": WholeBodyQpConfig}
 CONTROLLER_KINDS = tuple(_CONTROLLERS)
 """The kinds of the [controller] table."""
 

@@ -81,8 +81,9 @@ class PlantConfig(Table):
 
     Parameters
     ----------
-    engine : {"ode", "mujoco"}
-        Default "ode".
+    engine : {"ode", "mujoco", "kinematic"}
+        Default "ode". "kinematic": the velocity command integrated exactly, the base rolling, no
+        dynamics (:mod:`mobman.plants.kinematic`; needs ``[interface] command = "velocity"``).
     friction : float or 3 floats, optional
         Wheel-ground friction (one number: sliding, without torsional or rolling friction).
     timestep : float, optional
@@ -99,7 +100,7 @@ class PlantConfig(Table):
     """
 
     PATH: ClassVar[str] = "plant"
-    engine: str = _opt(S.string(choices=("ode", "mujoco")), "ode")
+    engine: str = _opt(S.string(choices=("ode", "mujoco", "kinematic")), "ode")
     friction: float | tuple[float, ...] | None = _opt(_FRICTION)
     timestep: float | None = _opt(S.number(gt=0, hi=0.1))
     cone: str | None = _opt(S.string(choices=("elliptic", "pyramidal")))
@@ -110,9 +111,9 @@ class PlantConfig(Table):
     caster_clearance: float | None = _opt(S.number(lo=0, hi=10))
 
     def _check(self, path: str, errors: list[str]) -> None:
-        if self.engine == "ode":
+        if self.engine != "mujoco":
             for k in self.mujoco_options():
-                errors.append(f"{path}.{k}: a MuJoCo option; expected engine = 'mujoco', got engine = 'ode'")
+                errors.append(f"{path}.{k}: a MuJoCo option; expected engine = 'mujoco', got engine = '{self.engine}'")
 
     def mujoco_options(self) -> dict[str, Any]:
         """The MuJoCo fields that are set, as :class:`~mobman.plants.mjcf.MjcfOptions` names them."""

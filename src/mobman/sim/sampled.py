@@ -376,7 +376,11 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
         return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     target = plant if engine else ode
     servo = None
-    if interface is not None and interface.command == "velocity":
+    if engine == "kinematic":   # it carries out the velocity command itself, no servo
+        if interface is None or interface.command != "velocity":
+            raise ValueError("plant.engine: 'kinematic' carries out velocity commands; expected "
+                             "[interface] command = 'velocity' (--set interface.command=velocity)")
+    elif interface is not None and interface.command == "velocity":
         from mobman.sim.interface import ServoPlant
 
         interface.check_rate(control_rate)
