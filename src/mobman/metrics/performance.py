@@ -164,7 +164,7 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
           otherwise): see :func:`slip_metrics`.
         - ``"verdict"``: ``{"result", "ee_tol", "after", "reasons", "checked"}``, the run's
           verdict with the scenario's [verdict] settings (:func:`mobman.metrics.verdict.verdict_of`).
-        - ``"control"``: ``{"step_mean_s", "step_p95_s", "steps"}``, the controller's wall time
+        - ``"control"``: ``{"step_mean_s", "step_p95_s", "step_first_s", "steps"}``, the controller's wall time
           per control step (a sampled run; absent in continuous time, where the controller is
           called inside the integrator's stages), and ``"interface"``: the command interface.
 

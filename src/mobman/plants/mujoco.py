@@ -321,6 +321,13 @@ class MujocoPlant:
     def record(self, k: int) -> None:
         """Record output sample k: tilt, slip, constraint violation, wheel loads, the site ee, base velocity."""
         mj, m, d = self._mj, self.m, self.d
+        # mj_step leaves the positions and velocities it derived (site_xpos, xmat, cvel) at the state
+        # before its integration: one timestep stale (an EE moving at 0.3 m/s read 0.3 mm behind at
+        # 1 ms). Derive them at the state now; the contacts stay the step's (the solver's warm start
+        # is untouched, so the run is the same).
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        mj.mj_comVel(m, d)
         rows = self._rows
         b, v = self._qb, self._vb
         w, x, y, z = d.qpos[b + 3:b + 7]

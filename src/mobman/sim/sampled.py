@@ -304,6 +304,26 @@ def _zeta_size(controller: Any, reference: Any, model: Any, x0: np.ndarray, effe
         return 0
 
 
+def control_timing(steps: np.ndarray) -> dict:
+    """The controller's wall time per call: the first (it loads and compiles what it needs) on its
+    own, the mean and 95th percentile over the others, s.
+
+    Parameters
+    ----------
+    steps : ndarray
+        The wall time of each call, s, in order.
+
+    Returns
+    -------
+    dict
+        ``step_mean_s``, ``step_p95_s``, ``step_first_s`` (None without calls), ``steps``.
+    """
+    rest = steps[1:] if steps.size > 1 else steps
+    return {"step_mean_s": float(rest.mean()) if rest.size else None,
+            "step_p95_s": float(np.percentile(rest, 95)) if rest.size else None,
+            "step_first_s": float(steps[0]) if steps.size else None, "steps": int(steps.size)}
+
+
 def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, control_rate: float, delay: float,
                      effects: Any, metadata: dict | None, progress: Callable[[float], None] | None, backend: str,
                      options: dict, interface: Any = None) -> Any:
@@ -422,9 +442,7 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
     res.metadata["interface"] = (interface.describe(getattr(model, "robot", None)) if interface is not None
                                  else {"command": "torque"})
     steps = np.asarray(timings, dtype=float)
-    res.metadata["control"] = {"step_mean_s": float(steps.mean()) if steps.size else None,
-                               "step_p95_s": float(np.percentile(steps, 95)) if steps.size else None,
-                               "steps": int(steps.size)}
+    res.metadata["control"] = control_timing(steps)
     if engine:
         res.metadata["plant"] = plant.describe()
         res.metadata["integrator"] = {"method": f"{engine} ({plant.integrator})", "timestep": plant.timestep,
