@@ -205,7 +205,7 @@ class WholeBodyQP:
             If the QP has no solution.
         """
         m, T = self.model, self.T
-        ne, na = m.n_eta, self.n_arm
+        ne = m.n_eta
         q = np.asarray(q, dtype=float)
         if t <= self._t_prev or self._prev is None:       # a new run: start from the measured velocity
             self._prev = np.linalg.solve(self.E, np.asarray(eta, dtype=float))

@@ -27,13 +27,35 @@ import numpy as np
 
 from mobman.numerics.status import Diverged
 
-__all__ = ["KinematicPlant", "GRID", "PIECE"]
+__all__ = ["KinematicPlant", "GRID", "PIECE", "grid_for"]
 
 GRID = 1e-4
-"""The plant's time grid, s: control periods and output steps are whole multiples of it."""
+"""The plant's default time grid, s: control periods and output steps are whole multiples of it."""
 PIECE = 1e-3
 """The longest quadrature piece of a ramped base command, s."""
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+
+
+def grid_for(control_rate: float | None, dt: float | None) -> float:
+    """The coarsest grid that holds both the control period and the output step: the larger of the
+    two when it is a whole multiple of the smaller, else :data:`GRID`.
+
+    Parameters
+    ----------
+    control_rate : float or None
+        Hz.
+    dt : float or None
+        The output step, s.
+
+    Returns
+    -------
+    float
+    """
+    if control_rate is None or dt is None:
+        return GRID
+    a, b = sorted((1.0 / float(control_rate), float(dt)))
+    n = b / a
+    return a if abs(n - round(n)) <= 1e-9 * n else GRID
 
 
 class KinematicPlant:
@@ -46,13 +68,18 @@ class KinematicPlant:
         The robot's model (H(q) and the base map).
     bound : float
         Largest magnitude of a state entry before the run counts as diverged.
+    timestep : float
+        The grid the run's control periods and output steps are whole multiples of, s (it
+        integrates exactly whatever the step: :func:`grid_for` gives the coarsest for a run).
     """
 
     engine = "kinematic"
     integrator = "exact"
-    timestep = GRID
 
-    def __init__(self, model: Any, *, bound: float = 1e6) -> None:
+    def __init__(self, model: Any, *, bound: float = 1e6, timestep: float = GRID) -> None:
+        if not (isinstance(timestep, (int, float)) and math.isfinite(timestep) and timestep > 0):
+            raise ValueError(f"plant.timestep: expected a positive number (s), got {timestep!r}")
+        self.timestep = float(timestep)
         self.model, self.robot = model, model.robot
         self.nq, self.ne = model.nq, model.n_eta
         self.bound = float(bound)

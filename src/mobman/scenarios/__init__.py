@@ -147,9 +147,10 @@ class Scenario:
                                                                                                   self.source)
         cfg = self.config.plant
         if cfg is not None and cfg.engine == "kinematic":
-            from mobman.plants.kinematic import KinematicPlant
+            from mobman.plants.kinematic import KinematicPlant, grid_for
 
-            plant = KinematicPlant(plant, bound=kwargs.get("bound", 1e6))
+            plant = KinematicPlant(plant, bound=kwargs.get("bound", 1e6),
+                                   timestep=grid_for(kwargs.get("control_rate"), kwargs.get("dt")))
         if cfg is not None and cfg.engine == "mujoco":
             from mobman.plants.mujoco import MujocoPlant
 

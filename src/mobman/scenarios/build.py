@@ -91,7 +91,7 @@ def _common(cfg: ScenarioConfig, source: str, sim_extra: Mapping[str, Any] | Non
         interface = cfg.interface.interface()
         engine = cfg.plant.engine if cfg.plant is not None else "ode"
         try:
-            if engine == "ode" or sim.get("control_rate") is not None:
+            if engine == "ode" or (engine == "mujoco" and sim.get("control_rate") is not None):
                 interface.check_rate(sim.get("control_rate"))
         except ValueError as exc:
             errors.append(str(exc))

@@ -441,6 +441,9 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
                                "hold": "zero-order" if servo is None else "velocity setpoint, first-order"}
     res.metadata["interface"] = (interface.describe(getattr(model, "robot", None)) if interface is not None
                                  else {"command": "torque"})
+    if engine == "kinematic":
+        res.metadata["interface"] = {"command": "velocity", "servo": None,
+                                     "hold": "first-order (eta_c + (t - t_k) eta_c_dot), carried out exactly"}
     steps = np.asarray(timings, dtype=float)
     res.metadata["control"] = control_timing(steps)
     if engine:
