@@ -9,6 +9,9 @@ from typing import Sequence
 
 import numpy as np
 
+# the transforms live in robots/kinematics.py (the collision model uses them too); importable from here
+from mobman.robots.kinematics import axis_rotations, base_transforms  # noqa: F401
+
 __all__ = ["Geometry", "Visual", "Body", "axis_rotations", "base_transforms"]
 
 
@@ -67,26 +70,3 @@ class Body:
 
     name: str
     visuals: tuple[Visual, ...]
-
-
-# ------------------------------------------------------------------ kinematics
-def axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
-    """Rotations by each of ``angles`` about the unit ``axis`` (Rodrigues), (F, 3, 3)."""
-    k = np.asarray(axis, dtype=float)
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * kx + (1 - c) * (kx @ kx)
-
-
-def base_transforms(q: np.ndarray) -> np.ndarray:
-    """mobman's base frame in the world for each row of q: (F, 4, 4).
-
-    The origin on the ground (z = 0) under the axle midpoint (x, y), rotated by theta
-    about the vertical.
-    """
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    out = np.repeat(np.eye(4)[None], len(q), axis=0)
-    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
-    out[:, 0, 3], out[:, 1, 3] = q[:, 0], q[:, 1]
-    return out

@@ -20,8 +20,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from mobman.sim.result import SimResult
-from mobman.robots._urdf_xml import pose as _pose, rpy_matrix as _rpy
-from mobman.viz.bodies import Body, Geometry, Visual, axis_rotations, base_transforms
+from mobman.robots.shapes import primitive_layout
+from mobman.robots.kinematics import axis_rotations, base_transforms, link_frames
+from mobman.viz.bodies import Body, Geometry, Visual
 
 __all__ = ["Geometry", "Visual", "Body", "Scene", "build_scene", "primitive_bodies", "base_transforms",
            "wheel_angles", "link_frames", "axis_rotations", "DEFAULT_FPS", "DEFAULT_MAX_TRIANGLES"]
@@ -144,27 +145,6 @@ def _pose7(t: np.ndarray) -> np.ndarray:
     return np.concatenate([t[..., :3, 3], q], axis=-1)
 
 
-def link_frames(robot: Any, q: np.ndarray) -> np.ndarray:
-    """World frames of the arm's links (after each joint's motion) per row of q: (F, n, 4, 4).
-
-    The same kinematics as :mod:`mobman.model.derive` (mount, then each link's joint origin
-    and its rotation about, or translation along, its axis), in numpy.
-    """
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    t = base_transforms(q) @ _pose(_rpy(robot.mount_rpy), robot.mount_xyz)[None]
-    out = []
-    for i, link in enumerate(robot.links):
-        t = t @ _pose(_rpy(link.origin_rpy), link.origin_xyz)[None]
-        m = np.repeat(np.eye(4)[None], len(q), axis=0)
-        if link.joint == "prismatic":
-            m[:, :3, 3] = q[:, 3 + i, None] * np.asarray(link.axis)[None]
-        else:
-            m[:, :3, :3] = axis_rotations(link.axis, q[:, 3 + i])
-        t = t @ m
-        out.append(t)
-    return np.stack(out, axis=1)
-
-
 def wheel_angles(result: SimResult, times: np.ndarray) -> np.ndarray:
     """Right and left wheel spin angles at ``times`` (rad, positive rolls forward), (F, 2).
 
@@ -190,10 +170,15 @@ def wheel_angles(result: SimResult, times: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ shapes
+_ROLE_COLORS = {"base": _BASE_COLOR, "wheel": _WHEEL_COLOR, "mark": _MARK_COLOR, "joint": _JOINT_COLOR,
+                "ee": _EE_COLOR}
+
+
 def primitive_bodies(robot: Any, q: np.ndarray, wheels: np.ndarray) -> tuple[list[Body], np.ndarray]:
     """A robot without meshes drawn from its description, and the poses per frame.
 
-    The base is a box over the axle, the wheels are discs of radius R at +-D with a white
+    The shapes are :func:`mobman.robots.shapes.primitive_layout`'s (the collision model's too):
+    the base is a box over the axle, the wheels are discs of radius R at +-D with a white
     mark that shows their spin, each link a cylinder from its joint to the next joint (or
     to the end effector), each joint a sphere (a box for a prismatic joint), the end
     effector a red sphere.
@@ -209,57 +194,24 @@ def primitive_bodies(robot: Any, q: np.ndarray, wheels: np.ndarray) -> tuple[lis
     -------
     (list of Body, (F, B, 4, 4) ndarray)
     """
-    b = robot.base
-    r, d = b.wheel_radius, b.half_track
     tb = base_transforms(q)
+    frames = link_frames(robot, q)
     n = len(q)
     bodies: list[Body] = []
     poses: list[np.ndarray] = []
-    length = max(2.4 * r, 1.1 * d)
-    body = Geometry.box((length, max(2 * d - 0.5 * r, 1.2 * d), 0.7 * r))
-    bodies.append(Body("base", (Visual(body, _pose(pos=(0.0, 0.0, r)), _BASE_COLOR),)))
-    poses.append(tb)
-    disc = Geometry.cylinder(r, 0.3 * r)
-    mark = Geometry.box((0.9 * r, 0.32 * r, 0.12 * r))
-    spin_axis = _pose(_rpy((math.pi / 2, 0.0, 0.0)))       # the cylinder's z along the axle (y)
-    for k, (side, sign) in enumerate((("wheel_right", -1.0), ("wheel_left", 1.0))):
-        vis = (Visual(disc, spin_axis, _WHEEL_COLOR),
-               Visual(mark, _pose(pos=(0.5 * r, sign * 0.16 * r, 0.0)), _MARK_COLOR))
-        bodies.append(Body(side, vis))
-        spin = np.repeat(np.eye(4)[None], n, axis=0)
-        spin[:, :3, :3] = axis_rotations((0.0, 1.0, 0.0), wheels[:, k])
-        poses.append(tb @ _pose(pos=(0.0, sign * d, r))[None] @ spin)
-    frames = link_frames(robot, q)
-    scale = max(r, 0.05 * _reach(robot))
-    for i, link in enumerate(robot.links):
-        nxt = np.asarray(robot.links[i + 1].origin_xyz if i + 1 < len(robot.links) else robot.ee_xyz)
-        vis: list[Visual] = []
-        joint_geom = (Geometry.box((0.5 * scale,) * 3) if link.joint == "prismatic"
-                      else Geometry.sphere(0.3 * scale))
-        vis.append(Visual(joint_geom, np.eye(4), _JOINT_COLOR))
-        seg = float(np.linalg.norm(nxt))
-        if seg > 1e-9:
-            vis.append(Visual(Geometry.cylinder(0.16 * scale, seg), _segment_pose(nxt),
-                              _LINK_COLORS[i % len(_LINK_COLORS)]))
-        if i + 1 == len(robot.links):
-            vis.append(Visual(Geometry.sphere(0.22 * scale), _pose(pos=nxt), _EE_COLOR))
-        bodies.append(Body(link.name, tuple(vis)))
-        poses.append(frames[:, i])
+    geoms = {"box": Geometry.box, "cylinder": Geometry.cylinder, "sphere": Geometry.sphere}
+    for body in primitive_layout(robot):
+        vis = tuple(Visual(geoms[s.kind](*((s.size,) if s.kind == "box" else s.size)), s.pose,
+                           _ROLE_COLORS.get(s.role, _LINK_COLORS[max(body.carrier, 0) % len(_LINK_COLORS)]))
+                    for s in body.shapes)
+        bodies.append(Body(body.name, vis))
+        t = (tb if body.carrier < 0 else frames[:, body.carrier]) @ body.offset[None]
+        if body.spin is not None:
+            spin = np.repeat(np.eye(4)[None], n, axis=0)
+            spin[:, :3, :3] = axis_rotations((0.0, 1.0, 0.0), wheels[:, body.spin])
+            t = t @ spin
+        poses.append(t)
     return bodies, np.stack(poses, axis=1)
-
-
-def _reach(robot: Any) -> float:
-    total = float(np.linalg.norm(robot.mount_xyz)) + float(np.linalg.norm(robot.ee_xyz))
-    return total + sum(float(np.linalg.norm(ln.origin_xyz)) for ln in robot.links)
-
-
-def _segment_pose(v: np.ndarray) -> np.ndarray:
-    """The pose of a z-axis cylinder spanning 0 -> v: centred at v/2, z along v."""
-    z = v / np.linalg.norm(v)
-    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(a, z)
-    x /= np.linalg.norm(x)
-    return _pose(np.column_stack([x, np.cross(z, x), z]), 0.5 * v)
 
 
 # ------------------------------------------------------------------ the scene
