@@ -7,28 +7,24 @@ and returns one :class:`~mobman.viz.scene.Body` per link that has a visual, with
 poses of every frame: forward kinematics over the whole tree, the chain joints at the
 run's q, the locked joints at their values, the wheels at their spin angle.
 
-:func:`find_urdf` says which URDF a run's robot came from (``RobotSpec.source``, written by
-:func:`mobman.urdf_import.import_urdf`): the file is looked for where it was given, then
-among example-robot-data's robots. A mesh is resolved from ``package://PKG/...`` against
-an ancestor folder of the URDF named PKG (or ``$ROS_PACKAGE_PATH``), ``file://`` and
-relative paths against the URDF's folder.
+:func:`find_urdf` (which URDF a run's robot came from), the mesh paths' resolution and the
+tree's kinematics are :mod:`mobman.robots.urdf_origin`'s (the collision model uses them too);
+``find_urdf`` and ``UrdfOrigin`` stay importable from here.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import os
-import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from mobman.robots._urdf_xml import UrdfJoint, UrdfTree, parse_urdf, pose, read_urdf, rpy_matrix
-from mobman.viz.bodies import Body, Geometry, Visual, axis_rotations, base_transforms
+from mobman.robots._urdf_xml import pose, rpy_matrix
+from mobman.robots.urdf_origin import UrdfOrigin, find_urdf, resolve_mesh, urdf_link_poses
+from mobman.viz.bodies import Body, Geometry, Visual
 
 __all__ = ["UrdfOrigin", "find_urdf", "urdf_bodies", "crease_normals", "MESH_SUFFIXES", "MAX_MESH_BYTES"]
 
@@ -41,88 +37,6 @@ MESH_SUFFIXES = (".stl", ".dae", ".obj")
 MAX_MESH_BYTES = 64 << 20
 
 _GREY = (0.7, 0.7, 0.72, 1.0)
-_SOURCE = re.compile(r"^imported from the URDF (?P<file>.+) \(ee_link (?P<ee>.+)\)$")
-
-
-@dataclass(frozen=True)
-class UrdfOrigin:
-    """Where a run's robot came from: the URDF and what its import was told.
-
-    Parameters
-    ----------
-    path : Path
-        The URDF file.
-    ee_link : str
-        The import's end-effector link.
-    lock : dict of str to float
-        The locked joints and their values (as the import recorded them).
-    wheel_radius : float or None
-        R when it was given to the import.
-    """
-
-    path: Path
-    ee_link: str
-    lock: Mapping[str, float]
-    wheel_radius: float | None = None
-
-
-def find_urdf(robot: Mapping[str, Any], urdf: str | Path | None = None) -> tuple[UrdfOrigin | None, str]:
-    """The URDF a run's robot was imported from, and a note saying how (or why none).
-
-    Parameters
-    ----------
-    robot : mapping
-        The run's robot (``metadata["robot"]``, a :meth:`RobotSpec.to_dict`).
-    urdf : str or Path, optional
-        The URDF file, when the caller knows it (``mobman report --urdf``).
-
-    Returns
-    -------
-    (UrdfOrigin or None, str)
-        None when the robot was not imported from a URDF, or its file is not found.
-    """
-    source = str(robot.get("source") or "")
-    lines = source.splitlines()
-    m = _SOURCE.match(lines[0]) if lines else None
-    if m is None:
-        if urdf is not None:
-            return None, "the robot was not imported from a URDF (RobotSpec.source says so), so --urdf is ignored"
-        return None, "the robot was not imported from a URDF"
-    lock: dict[str, float] = {}
-    radius = None
-    for line in lines[1:]:
-        if line.startswith("locked: "):
-            for item in line[len("locked: "):].split(", "):
-                name, _, value = item.partition(" = ")
-                try:
-                    lock[name] = float(value)
-                except ValueError:
-                    pass
-        elif line.startswith("wheels: ") and "(given)" in line:
-            rm = re.search(r"R = ([0-9.eE+-]+) m", line)
-            radius = float(rm.group(1)) if rm else None
-    if urdf is not None:
-        path = Path(urdf)
-        if not path.is_file():
-            raise FileNotFoundError(f"urdf: no such file {str(path)[:200]}")
-    else:
-        path = _locate(m.group("file"))
-        if path is None:
-            return None, (f"{m.group('file')} (the robot's URDF) was not found: give it with --urdf "
-                          "(or urdf= to write_report)")
-    return UrdfOrigin(path=path, ee_link=m.group("ee"), lock=lock, wheel_radius=radius), f"meshes from {path.name}"
-
-
-def _locate(name: str) -> Path | None:
-    p = Path(name)
-    if p.is_absolute() and p.is_file():
-        return p
-    try:
-        from mobman.robots import example_robot_data_file
-
-        return example_robot_data_file(p.name)
-    except (ModuleNotFoundError, FileNotFoundError, ValueError):
-        return None
 
 
 # ------------------------------------------------------------------ visuals
@@ -152,22 +66,6 @@ def _floats(text: str | None, n: int, default: float) -> tuple[float, ...]:
     except ValueError:
         vals = ()
     return vals if len(vals) == n and all(np.isfinite(vals)) else (default,) * n
-
-
-def _resolve(filename: str, urdf: Path) -> Path | None:
-    if filename.startswith("package://"):
-        pkg, _, rest = filename[len("package://"):].partition("/")
-        roots = [a for a in urdf.resolve().parents if a.name == pkg]
-        roots += [Path(d) / pkg for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
-        for r in roots:
-            if (r / rest).is_file():
-                return r / rest
-        return None
-    if filename.startswith("file://"):
-        filename = filename[len("file://"):]
-    p = Path(filename)
-    p = p if p.is_absolute() else urdf.parent / p
-    return p if p.is_file() else None
 
 
 def _load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -260,7 +158,7 @@ def _visuals(root: ET.Element, urdf: Path, links: Sequence[str], max_triangles: 
                 scale = _floats(g.get("scale"), 3, 1.0)
                 key = (fn, scale)
                 if key not in meshes:
-                    path = _resolve(fn, urdf)
+                    path = resolve_mesh(fn, urdf)
                     try:
                         if path is None:
                             raise ValueError("not found")
@@ -297,17 +195,6 @@ def _visuals(root: ET.Element, urdf: Path, links: Sequence[str], max_triangles: 
     return out
 
 
-# ------------------------------------------------------------------ kinematics
-def _motions(j: UrdfJoint, values: np.ndarray) -> np.ndarray:
-    """The joint's motion for each value, (F, 4, 4)."""
-    out = np.repeat(np.eye(4)[None], len(values), axis=0)
-    if j.type == "prismatic":
-        out[:, :3, 3] = values[:, None] * j.axis[None, :]
-    elif j.type in ("revolute", "continuous"):
-        out[:, :3, :3] = axis_rotations(j.axis, values)
-    return out
-
-
 def urdf_bodies(origin: UrdfOrigin, robot: Mapping[str, Any], q: np.ndarray, wheel_angles: np.ndarray, *,
                 max_triangles: int) -> tuple[list[Body], np.ndarray, list[str]]:
     """The URDF's links with visuals and their world poses per frame.
@@ -340,41 +227,9 @@ def urdf_bodies(origin: UrdfOrigin, robot: Mapping[str, Any], q: np.ndarray, whe
     import trimesh  # noqa: F401  (fail early, before any work, when the extra is missing)
     import fast_simplification  # noqa: F401
 
-    from mobman.robots.parts import DiffDriveBase
-    from mobman.robots.urdf_import import import_urdf
-
-    spec_links = [ln["name"] for ln in robot.get("links", [])]
-    kwargs: dict[str, Any] = {"ee_link": origin.ee_link, "lock": dict(origin.lock)}
-    if origin.wheel_radius is not None:
-        kwargs["wheel_radius"] = origin.wheel_radius
-    try:
-        imp = import_urdf(origin.path, **kwargs)
-    except ValueError:
-        b = robot.get("base", {})
-        imp = import_urdf(origin.path, ee_link=origin.ee_link, lock=dict(origin.lock),
-                          base=DiffDriveBase(**b), mount_xyz=tuple(robot.get("mount_xyz", (0, 0, 0))),
-                          mount_rpy=tuple(robot.get("mount_rpy", (0, 0, 0))))
-    if [ln.name for ln in imp.spec.links] != spec_links:
-        raise ValueError(f"urdf {origin.path.name}: its chain {[ln.name for ln in imp.spec.links]} is not the "
-                         f"run's robot's {spec_links}")
-    root_elem = read_urdf(origin.path)
-    _, links, joints = parse_urdf(root_elem)
-    tree = UrdfTree(links, joints)
+    fk = urdf_link_poses(origin, robot, q, wheel_angles)
+    tree, root_elem, world = fk.tree, fk.root, fk.world
     n_frames = len(q)
-    values: dict[str, np.ndarray] = {jn: np.full(n_frames, float(v)) for jn, v in imp.locked.items()}
-    for i, jn in enumerate(imp.chain):
-        values[jn] = np.asarray(q[:, 3 + i], dtype=float)
-    if imp.wheels is not None:
-        for k, jn in enumerate(imp.wheels):
-            values[jn] = imp.wheel_signs[k] * np.asarray(wheel_angles[:, k], dtype=float)
-    pos, rot = imp.base_pose
-    t_base_in_root = pose(np.asarray(rot), pos)
-    t_root = base_transforms(q) @ np.linalg.inv(t_base_in_root)[None]
-    world: dict[str, np.ndarray] = {tree.root: t_root}
-    for link in tree.order[1:]:
-        j = joints[tree.parent_joint[link]]
-        v = values.get(j.name, np.zeros(n_frames))
-        world[link] = world[j.parent] @ j.origin[None] @ _motions(j, v)
     notes: list[str] = []
     visuals = _visuals(root_elem, origin.path, tree.order, max_triangles, notes)
     bodies = [Body(name=link, visuals=tuple(visuals[link])) for link in tree.order if link in visuals]
