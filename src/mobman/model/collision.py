@@ -107,10 +107,15 @@ class CollisionModel:
         self.shapes, self.obstacles, self.skipped = tuple(shapes), tuple(obstacles), tuple(skipped)
         self._obstacle_geoms = [coal_shape(o.shape, o.size) for o in self.obstacles]
         self._obstacle_tfs = [_transform(o.pose()) for o in self.obstacles]
+        self._geoms = [s.geometry for s in shapes] + self._obstacle_geoms
+        import coal
+
+        self._coal = coal
         g, n_obs = len(self.shapes), len(self.obstacles)
         a = [i for k in range(n_obs) for i in range(g)] + [i for i, _ in self_pairs]
         b = [g + k for k in range(n_obs) for _ in range(g)] + [j for _, j in self_pairs]
         self._pa, self._pb = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+        self._pa_list, self._pb_list = list(a), list(b)
         self._kind = np.where(self._pb >= g, self._pb - g, -1)
         obs_names = [o.name or f"obstacle {k}" for k, o in enumerate(self.obstacles)]
         names = [s.name for s in self.shapes] + obs_names
@@ -202,6 +207,7 @@ class CollisionModel:
             else:
                 kx = self._kx[i]
                 m[:3, :3] = np.eye(3) + math.sin(v) * kx + (1.0 - math.cos(v)) * (kx @ kx)
+                m[:3, 3] = 0.0
             t = t @ origin @ m
             out[i + 1] = t
         return out
@@ -234,13 +240,8 @@ class CollisionModel:
         centers = np.einsum("gij,gj->gi", carriers[:, :3, :3], self._centers) + carriers[:, :3, 3]
         return frames, world, np.vstack([centers, self._obs_centers])
 
-    def _geom(self, k: int, world: np.ndarray, tfs: dict) -> tuple[Any, Any]:
-        g = len(self.shapes)
-        if k >= g:
-            return self._obstacle_geoms[k - g], self._obstacle_tfs[k - g]
-        if k not in tfs:
-            tfs[k] = _transform(world[k])
-        return self.shapes[k].geometry, tfs[k]
+    def _tfs_at(self, world: np.ndarray) -> "_Transforms":
+        return _Transforms(world, self._obstacle_tfs)
 
     # ------------------------------------------------------------------ distances
     def evaluate(self, q: Any, influence: float = 0.3) -> Distances:
@@ -270,18 +271,20 @@ class CollisionModel:
         lower = np.linalg.norm(centers[self._pa] - centers[self._pb], axis=1) - self._radii[self._pa] - \
             self._radii[self._pb]
         candidates = np.flatnonzero(lower < influence)
-        tfs: dict = {}
+        geoms, tfs = self._geoms, self._tfs_at(world)
+        pa, pb = self._pa_list, self._pb_list
+        req, distance, result = _request(), self._coal.distance, self._coal.DistanceResult
         rows, d, p1, p2, nrm = [], [], [], [], []
-        for p in candidates:
-            ga, ta = self._geom(int(self._pa[p]), world, tfs)
-            gb, tb = self._geom(int(self._pb[p]), world, tfs)
-            dist, x1, x2, n = _distance(ga, ta, gb, tb)
+        for p in candidates.tolist():
+            a, b = pa[p], pb[p]
+            res = result()
+            dist = distance(geoms[a], tfs[a], geoms[b], tfs[b], req, res)
             if dist < influence:
                 rows.append(p)
                 d.append(dist)
-                p1.append(x1)
-                p2.append(x2)
-                nrm.append(n)
+                p1.append(res.getNearestPoint1())
+                p2.append(res.getNearestPoint2())
+                nrm.append(res.normal)
         rows_a = np.asarray(rows, dtype=np.int64)
         m = len(rows_a)
         points = np.stack([np.asarray(p1).reshape(m, 3), np.asarray(p2).reshape(m, 3)], axis=1)
@@ -337,14 +340,13 @@ class CollisionModel:
             _, world, centers = self._placed(q)
             pa, pb = self._pa[obstacle_pairs], self._pb[obstacle_pairs]
             lower = np.linalg.norm(centers[pa] - centers[pb], axis=1) - self._radii[pa] - self._radii[pb]
-            tfs: dict = {}
-            for k in np.argsort(lower):
+            tfs = self._tfs_at(world)
+            for k in np.argsort(lower).tolist():
                 o = int(self._kind[obstacle_pairs[k]])
                 if lower[k] >= best[o]:
                     continue
-                ga, ta = self._geom(int(pa[k]), world, tfs)
-                gb, tb = self._geom(int(pb[k]), world, tfs)
-                best[o] = min(best[o], _distance(ga, ta, gb, tb)[0])
+                a, b = int(pa[k]), int(pb[k])
+                best[o] = min(best[o], _distance(self._geoms[a], tfs[a], self._geoms[b], tfs[b])[0])
         return best
 
 
@@ -354,17 +356,43 @@ def _transform(t: np.ndarray) -> Any:
     return coal.Transform3s(np.ascontiguousarray(t[:3, :3]), np.ascontiguousarray(t[:3, 3]))
 
 
+class _Transforms:
+    """The shapes' coal transforms at one configuration, made when first asked for (obstacles' fixed)."""
+
+    def __init__(self, world: np.ndarray, fixed: Sequence[Any]) -> None:
+        self._world, self._fixed, self._made = world, fixed, [None] * len(world)
+
+    def __getitem__(self, k: int) -> Any:
+        if k >= len(self._made):
+            return self._fixed[k - len(self._made)]
+        t = self._made[k]
+        if t is None:
+            t = self._made[k] = _transform(self._world[k])
+        return t
+
+
+#: GJK's tolerance (coal's default is 1e-6): distances good to about 1e-9 m, so that their
+#: differences over small steps of q are smooth (a finite-difference check, a damper's rate).
+GJK_TOLERANCE = 1e-9
+
 _REQUEST: list = []
+
+
+def _request() -> Any:
+    if not _REQUEST:
+        import coal
+
+        req = coal.DistanceRequest()
+        req.enable_signed_distance = True
+        req.gjk_tolerance = GJK_TOLERANCE
+        _REQUEST.append(req)
+    return _REQUEST[0]
 
 
 def _distance(g1: Any, t1: Any, g2: Any, t2: Any) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """coal's signed distance, witness points and the unit normal from shape 1 to shape 2."""
     import coal
 
-    if not _REQUEST:
-        req = coal.DistanceRequest()
-        req.enable_signed_distance = True
-        _REQUEST.append(req)
     res = coal.DistanceResult()
-    d = coal.distance(g1, t1, g2, t2, _REQUEST[0], res)
+    d = coal.distance(g1, t1, g2, t2, _request(), res)
     return float(d), res.getNearestPoint1(), res.getNearestPoint2(), res.normal
