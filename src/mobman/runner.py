@@ -72,10 +72,16 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
     meta = {"scenario": scenario.name, "scenario_data": scenario.data, "robot": plant.robot.to_dict(),
             "velocities": plant.model.velocities if hasattr(plant, "model") else plant.velocities, "controller_choice": controller, "versions": _versions(),
             "model_build_s": build_time}
+    if scenario.obstacles:
+        meta["obstacles"] = [o.to_dict() for o in scenario.obstacles]
     result = simulate(plant, ctrl, reference, metadata=meta, progress=progress, **kwargs)
     metrics = compute_metrics(result)
     metrics["model_build_s"] = build_time
     metrics["reference_check"] = feas
+    if scenario.obstacles:
+        from mobman.metrics.clearance import obstacle_metrics
+
+        metrics["obstacles"] = obstacle_metrics(plant.robot, scenario.obstacles, result.q)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

@@ -96,6 +96,18 @@ class Scenario:
         """
         return scenario_from_data(self.data, self.source, overrides)
 
+    @property
+    def obstacles(self) -> tuple:
+        """The scene's obstacles (``[[scene.obstacles]]``), for a controller and the metrics.
+
+        Returns
+        -------
+        tuple of Obstacle
+            Empty when the scenario has none; :meth:`mobman.model.collision.CollisionModel.build`
+            takes them.
+        """
+        return self.config.obstacles
+
     def robot(self):
         """The plant's RobotSpec.
 

@@ -33,6 +33,7 @@ from mobman.scenarios.values import (_ADAPTATION, _EXPR, _GAIN, _KGAIN, _NONNEG,
                                      Gain)
 from mobman.scenarios.improved_table import ImprovedConfig
 from mobman.scenarios.interface_table import InterfaceConfig
+from mobman.scenarios.scene_table import SceneConfig
 from mobman.scenarios.sim_table import SimConfig, SimOptions
 from mobman.scenarios.verdict_table import VerdictConfig
 from mobman.scenarios.world import ActuatorsConfig, DisturbanceConfig, NoiseConfig, PlantConfig
@@ -40,7 +41,7 @@ from mobman.scenarios.world import ActuatorsConfig, DisturbanceConfig, NoiseConf
 __all__ = ["ScenarioConfig", "RobotConfig", "ModelConfig", "ReferenceConfig", "InitialConfig",
            "SimOptions", "SimConfig", "BacksteppingAdaptiveConfig", "BacksteppingKnownConfig",
            "ComputedTorqueConfig", "ZetaAdaptiveConfig", "ControllerConfig", "ImprovedConfig", "DisturbanceConfig", "NoiseConfig",
-           "ActuatorsConfig", "PlantConfig", "VerdictConfig", "InterfaceConfig", "CONTROLLER_KINDS"]
+           "ActuatorsConfig", "PlantConfig", "VerdictConfig", "InterfaceConfig", "SceneConfig", "CONTROLLER_KINDS"]
 
 
 # ------------------------------------------------------------------------ robot, model, reference, initial
@@ -327,6 +328,8 @@ class ScenarioConfig(Table):
         The verdict's thresholds (default :mod:`mobman.verdict`'s).
     interface : InterfaceConfig, optional
         The command interface (default: torques).
+    scene : SceneConfig, optional
+        The obstacles (``[[scene.obstacles]]``; default: none).
 
     Raises
     ------
@@ -350,6 +353,12 @@ class ScenarioConfig(Table):
     plant: PlantConfig | None = _opt(PlantConfig.as_field())
     verdict: VerdictConfig | None = _opt(VerdictConfig.as_field())
     interface: InterfaceConfig | None = _opt(InterfaceConfig.as_field())
+    scene: SceneConfig | None = _opt(SceneConfig.as_field())
+
+    @property
+    def obstacles(self) -> tuple:
+        """The ``[[scene.obstacles]]`` as :class:`~mobman.model.obstacles.Obstacle` (empty without a [scene])."""
+        return tuple(self.scene.obstacles) if self.scene is not None else ()
 
     @property
     def has_improved(self) -> bool:

@@ -67,7 +67,8 @@ class Scene:
     path_t : (N,) ndarray
         The samples' times.
     obstacles : list of dict
-        ``{"kind": "box"|"sphere"|"cylinder", "size": [...], "xyz": [...]}``.
+        :meth:`mobman.model.obstacles.Obstacle.to_dict`: ``{"shape": "box"|"sphere"|"cylinder",
+        "position": [x, y, z], "size": r or [...], "rpy": [...]}`` (the run's ``metadata["obstacles"]``).
     """
 
     robot: str

@@ -160,13 +160,16 @@
       }
     });
     (scene.obstacles || []).forEach(function (o) {
-      var s = o.size || [0.2, 0.2, 0.2], geo;
-      if (o.kind === "sphere") geo = new T.SphereGeometry(s[0], 32, 16);
-      else if (o.kind === "cylinder") { geo = new T.CylinderGeometry(s[0], s[0], s[1], 40); geo.rotateX(Math.PI / 2); }
+      // Obstacle.to_dict(): shape, position, size (a sphere's radius as a number), rpy
+      var s = o.size === undefined ? [0.2, 0.2, 0.2] : [].concat(o.size), geo, kind = o.shape || o.kind;
+      if (kind === "sphere") geo = new T.SphereGeometry(s[0], 32, 16);
+      else if (kind === "cylinder") { geo = new T.CylinderGeometry(s[0], s[0], s[1], 40); geo.rotateX(Math.PI / 2); }
       else geo = new T.BoxGeometry(s[0], s[1], s[2]);
       var m = new T.Mesh(geo, new T.MeshPhongMaterial({ color: 0xc0392b, transparent: true, opacity: 0.45 }));
-      var p = o.xyz || [0, 0, 0];
+      var p = o.position || o.xyz || [0, 0, 0], r = o.rpy || [0, 0, 0];
       m.position.set(p[0], p[1], p[2]);
+      m.rotation.set(r[0], r[1], r[2], "ZYX");     // URDF's rpy: Rz(yaw) Ry(pitch) Rx(roll)
+      m.updateMatrixWorld(true);
       world.add(m);
       box.expandByObject(m);
     });
