@@ -167,15 +167,15 @@ def ee_errors(t: np.ndarray, ee: np.ndarray, ee_d: np.ndarray) -> tuple[float, f
 def _build_frankie(rtb: Any, ee: str) -> tuple[Any, Any, Any]:
     """RTB's Panda on two virtual base joints with the mount; and the EE link and tool."""
     import spatialmath as sm
-    from roboticstoolbox.robot.ET import ET
-    from roboticstoolbox.robot.ETS import ETS
+    from roboticstoolbox.ets.ET import ET
+    from roboticstoolbox.ets.ETS import ETS
     from roboticstoolbox.robot.Link import Link
     from roboticstoolbox.robot.Robot import Robot
 
     panda = rtb.models.Panda()
     b0 = Link(ETS(), name="base0", parent=None)
-    b1 = Link(ETS(ET.Rz()), name="base1", parent=b0, qlim=[-1e6, 1e6])
-    b2 = Link(ETS(ET.tx()), name="base_arm", parent=b1, qlim=[-1e6, 1e6])
+    b1 = Link(ETS(ET.Rz()), name="base1", parent=b0, qlim=[-1e6, 1e6], jindex=0)
+    b2 = Link(ETS(ET.tx()), name="base_arm", parent=b1, qlim=[-1e6, 1e6], jindex=1)
     links = [b0, b1, b2]
     new: dict[str, Any] = {}
     for link in panda.links:
@@ -185,7 +185,8 @@ def _build_frankie(rtb: Any, ee: str) -> tuple[Any, Any, Any]:
             parent = b2
         else:
             parent = new[link.parent.name]
-        nl = Link(ets, name=link.name, parent=parent, qlim=link.qlim)
+        jindex = None if link.jindex is None else link.jindex + 2
+        nl = Link(ets, name=link.name, parent=parent, qlim=link.qlim, jindex=jindex)
         new[link.name] = nl
         links.append(nl)
     hand = panda.grippers[0].links[0]              # panda_hand: link8 turned -pi/4
@@ -280,7 +281,7 @@ def run_peer(rate: float, kp: float, ee: str = "hand") -> dict[str, Any]:
         Q[n:, n:] = (1.0 / et) * np.eye(3)
         Aeq[:, :n] = r.jacobe(q, end=hand, tool=tool)[:3]
         beq = wTe[:3, :3].T @ v_w
-        Ain[:n, :n], bin_[:n] = r.joint_velocity_damper(ps, pi_, n)
+        Ain[:n, :n], bin_[:n] = r.joint_velocity_damper(q=q, ps=ps, pi=pi_, n=n)
         c = np.zeros(n + 3)
         c[2:n] = -r.jacobm(q, end=hand, start=arm_start).reshape(n - 2)
         bTe = r.fkine(q, end=hand, tool=tool, include_base=False).A
