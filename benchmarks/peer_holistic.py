@@ -220,7 +220,7 @@ def _check_against_bundled_frankie(robot: Any, hand: Any) -> float | None:
     return worst
 
 
-def run_peer(rate: float, kp: float, ee: str = "hand") -> dict[str, Any]:
+def run_peer(rate: float, kp: float, ee: str = "hand", orientation: str = "free") -> dict[str, Any]:
     """One run of RTB's holistic controller (in the RTB venv).
 
     Parameters
@@ -231,6 +231,10 @@ def run_peer(rate: float, kp: float, ee: str = "hand") -> dict[str, Any]:
         Position gain, 1/s.
     ee : {"hand", "tcp"}
         The tracked point: ``panda_hand`` or RTB's gripper tool point.
+    orientation : {"free", "tilt"}
+        ``"free"``: no angular rows. ``"tilt"``: the EE's z axis held on its start direction
+        (two angular rows, EE x and y, with their own slack of the same weight; the yaw about
+        it free), commanded 1.3 Kp (z x z_0) as the example's ``v[3:] *= 1.3``.
 
     Returns
     -------
@@ -249,12 +253,14 @@ def run_peer(rate: float, kp: float, ee: str = "hand") -> dict[str, Any]:
     arm_start = r.links[4]                             # panda_link1, as the example's links[4]
     base_link = r.links[2]
     Y, ps, pi_, k_eps = 0.01, 0.1, 0.9, 0.5
-    lb = -np.r_[r.qdlim, 10.0 * np.ones(3)]
-    ub = np.r_[r.qdlim, 10.0 * np.ones(3)]
-    Aeq = np.zeros((3, n + 3))
-    Aeq[:, n:] = np.eye(3)
-    Ain = np.zeros((n + 3, n + 3))
-    bin_ = np.zeros(n + 3)
+    m = 3 if orientation == "free" else 5              # task rows: position (+ two tilt rows)
+    lb = -np.r_[r.qdlim, 10.0 * np.ones(m)]
+    ub = np.r_[r.qdlim, 10.0 * np.ones(m)]
+    Aeq = np.zeros((m, n + m))
+    Aeq[:, n:] = np.eye(m)
+    Ain = np.zeros((n + m, n + m))
+    bin_ = np.zeros(n + m)
+    z0 = r.fkine(q, end=hand, tool=tool).A[:3, 2].copy()
     t_arr = np.arange(steps + 1) * dt
     pd_all, vd_all = reference(t_arr)
     Q_log = np.empty((steps + 1, 3 + 7))
@@ -275,14 +281,21 @@ def run_peer(rate: float, kp: float, ee: str = "hand") -> dict[str, Any]:
         err = pd_all[k] - p
         v_w = vd_all[k] + kp * err
         et = max(float(np.sum(np.abs(err))), 1e-9)
-        Q = np.eye(n + 3)
+        Q = np.eye(n + m)
         Q[:n, :n] *= Y
         Q[:2, :2] *= 1.0 / et
-        Q[n:, n:] = (1.0 / et) * np.eye(3)
-        Aeq[:, :n] = r.jacobe(q, end=hand, tool=tool)[:3]
-        beq = wTe[:3, :3].T @ v_w
+        Q[n:, n:] = (1.0 / et) * np.eye(m)
+        Je = r.jacobe(q, end=hand, tool=tool)
+        Re = wTe[:3, :3]
+        if m == 3:
+            Aeq[:, :n] = Je[:3]
+            beq = Re.T @ v_w
+        else:
+            Aeq[:, :n] = Je[:5]
+            w_e = Re.T @ (1.3 * kp * np.cross(Re[:, 2], z0))
+            beq = np.r_[Re.T @ v_w, w_e[:2]]
         Ain[:n, :n], bin_[:n] = r.joint_velocity_damper(q=q, ps=ps, pi=pi_, n=n)
-        c = np.zeros(n + 3)
+        c = np.zeros(n + m)
         c[2:n] = -r.jacobm(q, end=hand, start=arm_start).reshape(n - 2)
         bTe = r.fkine(q, end=hand, tool=tool, include_base=False).A
         c[0] = -k_eps * math.atan2(bTe[1, 3], bTe[0, 3])
@@ -316,6 +329,7 @@ def run_peer(rate: float, kp: float, ee: str = "hand") -> dict[str, Any]:
             "base_omega": int(np.sum(np.abs(qd_log[:, 0]) > BASE_LIMITS[1] * (1 + LIMIT_TOL))),
             "joint_range": int(np.sum(range_over > LIMIT_TOL)), "qp_failed": fails}
     metrics = {"tool": "RTB holistic", "plant": "peer (q += qd dt)", "rate": rate, "kp": kp, "ee": ee,
+               "orientation": orientation,
                "ee_max_after_5": emax, "ee_rms_after_5": erms,
                "step_mean_s": float(step_s.mean()), "step_p95_s": float(np.percentile(step_s, 95)),
                "qp_mean_s": float(qp_s.mean()), "qp_p95_s": float(np.percentile(qp_s, 95)),
@@ -345,7 +359,7 @@ def _worker(spec: str) -> int:
     runs = []
     for rate in cfg["rates"]:
         for kp in cfg["kps"]:
-            runs.append(run_peer(float(rate), float(kp), cfg["ee"]))
+            runs.append(run_peer(float(rate), float(kp), cfg["ee"], cfg.get("orientation", "free")))
             m = runs[-1]["metrics"]
             print(f"peer {rate:g} Hz Kp {kp:g}: EE max {m['ee_max_after_5'] * 1e3:.3f} mm, "
                   f"step {m['step_mean_s'] * 1e3:.3f} ms", file=sys.stderr, flush=True)
@@ -377,8 +391,8 @@ def _recompute_pinocchio(rows: list[dict[str, Any]], arrays: dict[str, dict[str,
         row["fkine_vs_pinocchio_max_m"] = float(np.max(np.linalg.norm(p - a["ee"], axis=1)))
 
 
-def peer_rows(rates: list[float], kps: list[float], out: Path, python: str, ee: str = "hand"
-              ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+def peer_rows(rates: list[float], kps: list[float], out: Path, python: str, ee: str = "hand",
+              orientation: str = "free") -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run the peer in ``python`` and save its arrays and rows into ``out``.
 
     Parameters
@@ -393,6 +407,8 @@ def peer_rows(rates: list[float], kps: list[float], out: Path, python: str, ee: 
         The RTB venv's python.
     ee : {"hand", "tcp"}
         The tracked point.
+    orientation : {"free", "tilt"}
+        The orientation task (:func:`run_peer`).
 
     Returns
     -------
@@ -410,7 +426,7 @@ def peer_rows(rates: list[float], kps: list[float], out: Path, python: str, ee: 
     """
     from mobman._io import atomic_write_bytes, atomic_write_text
 
-    spec = json.dumps({"rates": rates, "kps": kps, "ee": ee})
+    spec = json.dumps({"rates": rates, "kps": kps, "ee": ee, "orientation": orientation})
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     env.setdefault("OMP_NUM_THREADS", "1")
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -586,6 +602,8 @@ def main(argv: list[str] | None = None) -> int:
                          f"{DEFAULT_PEER_PYTHON})")
     ap.add_argument("--ee", choices=("hand", "tcp"), default="hand",
                     help="the tracked point: panda_hand (mobman's, default) or RTB's gripper tool point")
+    ap.add_argument("--orientation", choices=("free", "tilt"), default="free",
+                    help="the peer's orientation task: free (default) or the tool axis held on its start direction")
     ap.add_argument("--no-mobman", action="store_true", help="the peer only")
     args = ap.parse_args(argv)
     if any(not (r > 0 and math.isfinite(r)) for r in args.rates) or any(not math.isfinite(k) or k < 0
@@ -600,7 +618,7 @@ def main(argv: list[str] | None = None) -> int:
 
     out: Path = args.out
     try:
-        rows, info = peer_rows(args.rates, args.kp, out, args.peer_python, args.ee)
+        rows, info = peer_rows(args.rates, args.kp, out, args.peer_python, args.ee, args.orientation)
     except SystemExit as exc:
         return int(exc.code or 2)
     mrows = [] if args.no_mobman else mobman_rows(args.rates, out)
@@ -608,7 +626,7 @@ def main(argv: list[str] | None = None) -> int:
     print(table)
     v = info["versions"]
     head = (f"RTB {v['roboticstoolbox-python']}, qpsolvers {v['qpsolvers']}, quadprog {v['quadprog']}, "
-            f"numpy {v['numpy']}; EE {args.ee}; built robot vs RTB's bundled Frankie xacro: "
+            f"numpy {v['numpy']}; EE {args.ee}, orientation {args.orientation}; built robot vs RTB's bundled Frankie xacro: "
             f"{info['vs_bundled_frankie_max_m']} m")
     print(head)
     atomic_write_text(out / "results.md", head + "\n\n" + table + "\n")
