@@ -480,11 +480,19 @@ def _mobman_row(run_dir: Path, rate: float, plant: str, ee: Any) -> dict[str, An
     rates = np.abs(np.diff(arm, axis=0)) / np.diff(t)[:, None]     # finite differences of the saved q
     viol = {"joint_range": int(np.sum((arm < lo - LIMIT_TOL) | (arm > hi + LIMIT_TOL))),
             "joint_rate": int(np.sum(rates > vmax * (1 + 1e-6)))}
+    try:
+        from mobman.control import defaults as D
+
+        kp = float(D.QP_TASK_SHARE) * rate       # mobman's task gain K = task_share / T
+    except (ImportError, AttributeError):
+        kp = None
     if base_vel.ndim == 2 and base_vel.shape[1] >= 2:
         viol["base_v"] = int(np.sum(np.abs(base_vel[:, 0]) > BASE_LIMITS[0] * (1 + 1e-6)))
         viol["base_omega"] = int(np.sum(np.abs(base_vel[:, 1]) > BASE_LIMITS[1] * (1 + 1e-6)))
-    return {"tool": "mobman whole_body_qp", "plant": plant, "rate": rate, "kp": ctrl.get("kp"),
+    own = ((metrics.get("ee_error") or {}).get("max_after") or {}).get("5")
+    return {"tool": "mobman whole_body_qp", "plant": plant, "rate": rate, "kp": kp,
             "ee_max_after_5": emax, "ee_rms_after_5": erms, "ee_max_after_5_pinocchio": emax,
+            "ee_max_after_5_metrics_json": own, "max_rate_ratio": float((rates / vmax).max()),
             "step_mean_s": ctrl.get("step_mean_s"), "step_p95_s": ctrl.get("step_p95_s"),
             "qp_mean_s": ctrl.get("qp_mean_s"), "violations": viol, "n_violations": int(sum(viol.values())),
             "verdict": (metrics.get("verdict") or {}).get("result"), "run_dir": str(run_dir)}
@@ -567,10 +575,14 @@ def table_markdown(rows: list[dict[str, Any]]) -> str:
             lines.append(f"| {r['tool']} | {r['plant']} | {r['rate']:g} Hz | | failed: {r['error']} | | | | | |")
             continue
         kp = "scenario" if r.get("kp") is None else f"{r['kp']:g}"
+        if r["tool"].startswith("mobman") and r.get("kp") is not None:
+            kp = f"{r['kp']:g} (0.5/T)"
         emax = r.get("ee_max_after_5_pinocchio", r["ee_max_after_5"])
         erms = r.get("ee_rms_after_5_pinocchio", r["ee_rms_after_5"])
         v = r["violations"]
         vtxt = "none" if not r["n_violations"] else ", ".join(f"{k} {n}" for k, n in v.items() if n)
+        if v.get("joint_rate") and r.get("max_rate_ratio") is not None:
+            vtxt += f" (up to {r['max_rate_ratio']:.4f} x qdlim)"
         lines.append(f"| {r['tool']} | {r['plant']} | {r['rate']:g} Hz | {kp} | {_mm(emax)} | {_mm(erms)} | "
                      f"{_ms(r.get('step_mean_s'))} | {_ms(r.get('step_p95_s'))} | {_ms(r.get('qp_mean_s'))} | "
                      f"{vtxt} |")
@@ -624,6 +636,11 @@ def main(argv: list[str] | None = None) -> int:
     mrows = [] if args.no_mobman else mobman_rows(args.rates, out)
     table = table_markdown(rows + mrows)
     print(table)
+    for r in mrows:
+        own, mine = r.get("ee_max_after_5_metrics_json"), r.get("ee_max_after_5_pinocchio")
+        if own is not None and mine is not None and abs(own - mine) > 0.1 * max(own, mine) + 1e-9:
+            print(f"note: mobman on {r['plant']} at {r['rate']:g} Hz: EE max after 5 s {mine * 1e3:.4f} mm "
+                  f"recomputed from q, {own * 1e3:.4f} mm in its metrics.json (its own EE)")
     v = info["versions"]
     head = (f"RTB {v['roboticstoolbox-python']}, qpsolvers {v['qpsolvers']}, quadprog {v['quadprog']}, "
             f"numpy {v['numpy']}; EE {args.ee}, orientation {args.orientation}; built robot vs RTB's bundled Frankie xacro: "
