@@ -80,7 +80,29 @@ line, exit 2.
 Peer table measured (RTB 1.5.0, qpsolvers 4.13.0, quadprog 0.1.14, numpy 2.4.6, EE
 ``panda_hand``; this machine, 2 shared cores, so the wall times are indicative):
 
-PEER_TABLE_PLACEHOLDER
+| tool | plant | rate | Kp | EE max after 5 s | RMS | step mean | p95 | QP mean | violations |
+|---|---|---|---|---|---|---|---|---|---|
+| RTB holistic | peer (q += qd dt) | 100 Hz | 1.5 | 6.537 mm | 4.581 mm | 0.910 ms | 1.367 ms | 0.049 ms | none |
+| RTB holistic | peer (q += qd dt) | 100 Hz | 5 | 4.551 mm | 2.616 mm | 0.892 ms | 1.099 ms | 0.047 ms | none |
+| RTB holistic | peer (q += qd dt) | 100 Hz | 10 | 3.305 mm | 1.716 mm | 0.917 ms | 1.220 ms | 0.049 ms | none |
+| RTB holistic | peer (q += qd dt) | 1000 Hz | 1.5 | 6.934 mm | 4.757 mm | 1.013 ms | 1.463 ms | 0.057 ms | none |
+| RTB holistic | peer (q += qd dt) | 1000 Hz | 5 | 4.786 mm | 2.719 mm | 0.906 ms | 1.355 ms | 0.049 ms | none |
+| RTB holistic | peer (q += qd dt) | 1000 Hz | 10 | 3.494 mm | 1.788 mm | 1.031 ms | 1.509 ms | 0.058 ms | none |
+
+The EE figures are Pinocchio's (RTB's fkine agrees to 2e-14 m). With ``--ee tcp`` at 100 Hz:
+6.23 / 4.34 / 3.16 mm; with ``--orientation tilt``: 6.27 / 4.58 / 3.37 mm. No joint rate
+exceeds qdlim (the largest ratio is 1.0, reached in the first step), no joint leaves its range,
+the base stays under 0.57 m/s and 0.59 rad/s, and quadprog never failed.
+
+Against the figures measured before (RTB 1.5.0, quadprog, 100 Hz: 3.6 / 1.06 / 0.53 mm for
+Kp 1.5 / 5 / 10, 0.64-0.81 ms a step, QP 0.03-0.04 ms) these differ: the error here is larger
+and does not fall as 1/Kp (theirs does, about 5.4 mm/s / Kp). Here the residual is set by the
+QP's trade-off, not by the gain: the base's weight Y/et and the slack's 1/et both grow as
+et shrinks, so the slack settles near Y times the base's speed, about 4 mm/s (the base runs
+at 0.4-0.55 m/s), whatever Kp. The earlier script is not at hand, so which of its choices
+differed (the weights, the task's rows, the EE point) cannot be said; the two departures
+above are stated, and ``--ee`` and ``--orientation`` do not close the gap. The step times are
+about 15-40 % longer here and the QP 0.05 ms, on 2 cores shared with other work.
 """
 
 from __future__ import annotations
@@ -548,7 +570,7 @@ def mobman_rows(rates: list[float], out: Path) -> list[dict[str, Any]]:
 
 # ------------------------------------------------------------------------------------ table
 def _mm(x: float | None) -> str:
-    return "n/a" if x is None else f"{x * 1e3:.3f} mm"
+    return "n/a" if x is None else f"{x * 1e3:.4g} mm"
 
 
 def _ms(x: float | None) -> str:
