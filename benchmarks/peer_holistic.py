@@ -91,15 +91,17 @@ Peer table measured (RTB 1.5.0, qpsolvers 4.13.0, quadprog 0.1.14, numpy 2.4.6, 
 
 The EE figures are Pinocchio's (RTB's fkine agrees to 2e-14 m). With ``--ee tcp`` at 100 Hz:
 6.23 / 4.34 / 3.16 mm; with ``--orientation tilt``: 6.27 / 4.58 / 3.37 mm. No joint rate
-exceeds qdlim (the largest ratio is 1.0, reached in the first step), no joint leaves its range,
-the base stays under 0.57 m/s and 0.59 rad/s, and quadprog never failed.
+exceeds qdlim (the largest ratio is 1.0, at the bound, in the start's transient), no joint
+leaves its range, the base stays under 0.84 m/s and 0.81 rad/s (Kp 10's start), and quadprog
+never failed.
 
 Against the figures measured before (RTB 1.5.0, quadprog, 100 Hz: 3.6 / 1.06 / 0.53 mm for
 Kp 1.5 / 5 / 10, 0.64-0.81 ms a step, QP 0.03-0.04 ms) these differ: the error here is larger
-and does not fall as 1/Kp (theirs does, about 5.4 mm/s / Kp). Here the residual is set by the
-QP's trade-off, not by the gain: the base's weight Y/et and the slack's 1/et both grow as
-et shrinks, so the slack settles near Y times the base's speed, about 4 mm/s (the base runs
-at 0.4-0.55 m/s), whatever Kp. The earlier script is not at hand, so which of its choices
+and does not fall as 1/Kp (theirs does, about 5.4 mm/s / Kp). The residual here looks set
+by the QP's trade-off rather than by the gain: the base's weight Y/et and the slack's 1/et
+both grow as et shrinks, which leaves a slack of the order of Y times the base's speed
+(0.01 x 0.4 m/s, 4 mm/s) whatever Kp (a reading of the optimality conditions, not measured:
+the slack is not saved). The earlier script is not at hand, so which of its choices
 differed (the weights, the task's rows, the EE point) cannot be said; the two departures
 above are stated, and ``--ee`` and ``--orientation`` do not close the gap. The step times are
 about 15-40 % longer here and the QP 0.05 ms, on 2 cores shared with other work.
