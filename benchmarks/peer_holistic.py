@@ -271,7 +271,7 @@ def run_peer(rate: float, kp: float, ee: str = "hand", orientation: str = "free"
     r, hand, tool = _build_frankie(rtb, ee)
     n = r.n                                            # 9: omega, v, 7 arm joints
     dt = 1.0 / rate
-    steps = int(round(T_FINAL * rate))
+    steps = round(T_FINAL * rate)
     q = r.qr.copy()
     r._T = np.eye(4)
     arm_start = r.links[4]                             # panda_link1, as the example's links[4]
@@ -455,7 +455,8 @@ def peer_rows(rates: list[float], kps: list[float], out: Path, python: str, ee: 
     env.setdefault("OMP_NUM_THREADS", "1")
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     proc = subprocess.run([python, str(Path(__file__).resolve()), "--worker", spec], stdout=subprocess.PIPE,
-                          stderr=None if os.environ.get("PEER_VERBOSE") else subprocess.PIPE, text=True, env=env)
+                          stderr=None if os.environ.get("PEER_VERBOSE") else subprocess.PIPE, text=True, env=env,
+                          check=False)
     if proc.returncode == 2:
         line = (proc.stderr or "").strip().splitlines()
         print(line[-1] if line else f"peer_holistic: the peer python {python} failed (exit 2)", file=sys.stderr)
@@ -560,7 +561,7 @@ def mobman_rows(rates: list[float], out: Path) -> list[dict[str, Any]]:
             run_dir = out / "mobman" / f"{plant}_R{rate:g}"
             cmd = [sys.executable, "-m", "mobman", "run", "panda-base-circle", "--set", f"sim.control_rate={rate:g}",
                    "--plant", plant, "--out", str(run_dir), "--quiet"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
             if proc.returncode not in (0, 3) or not (run_dir / "result.npz").is_file():
                 msg = (proc.stderr.strip().splitlines() or ["no output"])[-1]
                 print(f"note: mobman on {plant} at {rate:g} Hz failed: {msg}", file=sys.stderr)

@@ -13,12 +13,12 @@ import numpy as np
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "peer_holistic.py"
 sys.path.insert(0, str(SCRIPT.parent))
-import peer_holistic as ph  # noqa: E402
+import peer_holistic as ph
 
 
 def _run(*args: str, tmp_path: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(SCRIPT), "--out", str(tmp_path / "out"), *args],
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60, check=False)
 
 
 def test_missing_peer_python_is_one_line_and_exit_2(tmp_path):
