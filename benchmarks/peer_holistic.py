@@ -103,8 +103,10 @@ both grow as et shrinks, which leaves a slack of the order of Y times the base's
 (0.01 x 0.4 m/s, 4 mm/s) whatever Kp (a reading of the optimality conditions, not measured:
 the slack is not saved). The earlier script is not at hand, so which of its choices
 differed (the weights, the task's rows, the EE point) cannot be said; the two departures
-above are stated, and ``--ee`` and ``--orientation`` do not close the gap. The step times are
-about 15-40 % longer here and the QP 0.05 ms, on 2 cores shared with other work.
+above are stated, and ``--ee`` and ``--orientation`` do not close the gap. The step times
+agree: the table's 0.9-1.0 ms (QP 0.05 ms) were taken while other work shared the 2 cores; a
+rerun of 100 Hz, Kp 1.5 on a quieter machine gave 0.749 ms a step (p95 0.854 ms) and 0.038 ms
+for the QP, the same EE figures.
 """
 
 from __future__ import annotations
