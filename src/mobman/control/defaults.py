@@ -19,7 +19,7 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "sampled_share", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
            "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_WEIGHTS",
-           "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER"]
+           "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER", "QP_RATE_MARGIN"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -73,6 +73,8 @@ QP_JOINT_DAMPER: dict[str, float] = {"influence": 0.3, "safety": 0.03, "gain": 1
 the rate towards the limit is at most gain (rho - safety) / (influence - safety)."""
 QP_OBSTACLE_DAMPER: dict[str, float] = {"influence": 0.3, "safety": 0.03, "gain": 1.0}
 """Obstacles and self-collision pairs as velocity dampers (m, 1/s), as NEO has them."""
+QP_RATE_MARGIN = 0.02
+"""The share of each rate and speed limit the QP leaves to the servo's overshoot."""
 QP_SOLVER = "daqp"
 """The QP solver (:mod:`mobman.control.qp`)."""
 

@@ -79,6 +79,8 @@ class WholeBodyQP:
         Obstacles and self-collision pairs (:mod:`mobman.model.collision`).
     solver : str
         One of :data:`mobman.control.qp.SOLVERS`.
+    rate_margin : float
+        The share of every speed and rate limit left unused, in [0, 0.5).
 
     Raises
     ------
@@ -91,12 +93,14 @@ class WholeBodyQP:
     def __init__(self, model: Any, *, control_rate: float, base: dict, task_share: float = D.QP_TASK_SHARE,
                  weights: dict | None = None, posture: float = D.QP_POSTURE, q_nominal: Any = None,
                  accel: Any = None, joint_damper: dict | None = None, obstacle_damper: dict | None = None,
-                 collision: Any = None, solver: str = D.QP_SOLVER) -> None:
+                 collision: Any = None, solver: str = D.QP_SOLVER, rate_margin: float = D.QP_RATE_MARGIN) -> None:
         errors = []
         if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
             errors.append(f"controller.control_rate: expected a positive rate (Hz), got {control_rate!r}")
         if not (isinstance(task_share, (int, float)) and 0 < task_share <= 1):
             errors.append(f"controller.task_share: expected a number in (0, 1], got {task_share!r}")
+        if not (isinstance(rate_margin, (int, float)) and 0 <= rate_margin < 0.5):
+            errors.append(f"controller.rate_margin: expected a number in [0, 0.5), got {rate_margin!r}")
         if not (isinstance(posture, (int, float)) and math.isfinite(posture) and posture >= 0):
             errors.append(f"controller.posture: expected a non-negative number (1/s), got {posture!r}")
         w = {**D.QP_WEIGHTS, **(weights or {})}
@@ -136,13 +140,16 @@ class WholeBodyQP:
         self.weights, self.posture = w, float(posture)
         self.q_nominal = None if q_nominal is None else np.asarray(q_nominal, dtype=float)
         self.joint_damper, self.obstacle_damper = dampers["joint_damper"], dampers["obstacle_damper"]
-        self.base = {k: float(base[k]) for k in ("speed", "reverse", "turn", "accel", "turn_accel")}
+        keep = 1.0 - float(rate_margin)
+        self.rate_margin = float(rate_margin)
+        self.base = {k: float(base[k]) * (keep if k in ("speed", "reverse", "turn") else 1.0)
+                     for k in ("speed", "reverse", "turn", "accel", "turn_accel")}
         self.n_arm = n_arm
         ne = model.n_eta
         robot = model.robot
         self.accel = acc
-        self.rates = np.asarray(robot.velocity_limits(), dtype=float)[2:]
-        self.wheel_rate = float(np.asarray(robot.velocity_limits(), dtype=float)[0])
+        self.rates = keep * np.asarray(robot.velocity_limits(), dtype=float)[2:]
+        self.wheel_rate = keep * float(np.asarray(robot.velocity_limits(), dtype=float)[0])
         self.range = np.ascontiguousarray(robot.position_limits(), dtype=float)
         b = self.base
         self._speed = np.vstack(([-b["reverse"], b["speed"]], [-b["turn"], b["turn"]],
@@ -174,7 +181,9 @@ class WholeBodyQP:
                 "accel": [None if not math.isfinite(a) else float(a) for a in self.accel],
                 "joint_damper": dict(self.joint_damper), "obstacle_damper": dict(self.obstacle_damper),
                 "base": {k: (None if not math.isfinite(v) else v) for k, v in self.base.items()},
-                "solver": self.solver, "obstacles": 0 if self.collision is None else len(self.collision.obstacles)}
+                "solver": self.solver, "rate_margin": self.rate_margin,
+                "obstacles": 0 if self.collision is None else len(self.collision.obstacles),
+                "collision_pairs": 0 if self.collision is None else len(self.collision.pairs)}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
         """The command at t: eta_c held over the period (no torque level: tau_bar = 0)."""

@@ -194,8 +194,14 @@ def _whole_body_qp(cfg: ScenarioConfig, model, kwargs: Mapping[str, Any]):
     if c.accel is not None and not isinstance(c.accel, (int, float)) and len(c.accel) != n_arm:
         raise ValueError(f"controller.accel: expected a number or {n_arm} numbers (the arm joints), "
                          f"got {len(c.accel)}")
+    collision = None
+    if cfg.obstacles or c.self_collision:
+        from mobman.model.collision import CollisionModel
+
+        collision = CollisionModel.build(model.robot, model, cfg.obstacles, self_collision=c.self_collision)
     with _field_errors("controller"):
         return WholeBodyQP(model, control_rate=float(rate), base=base_limits(model.robot, iface),
+                           collision=collision, rate_margin=c.rate_margin,
                            task_share=c.task_share, weights=None if c.weights is None else dict(c.weights),
                            posture=c.posture, q_nominal=c.q_nominal, accel=c.accel,
                            joint_damper=None if c.joint_damper is None else dict(c.joint_damper),

@@ -36,6 +36,12 @@ class WholeBodyQpConfig(Table):
     joint_damper, obstacle_damper : table, optional
         ``influence``, ``safety``, ``gain`` of the velocity dampers.
     solver : {"daqp", "proxqp", "quadprog", "osqp"}
+    self_collision : bool
+        Keep the robot's own links apart too, where its geometry allows (default true; the
+        obstacles of ``[[scene.obstacles]]`` are always avoided).
+    rate_margin : float
+        The share of each rate limit the QP leaves unused, in [0, 0.5) (default 0.02): the servo of
+        a dynamic plant overshoots a setpoint at the limit by about that much.
     """
 
     PATH: ClassVar[str] = "controller"
@@ -50,3 +56,5 @@ class WholeBodyQpConfig(Table):
     obstacle_damper: Mapping[str, float] | None = _opt(
         S.numbers_table("a table of numbers (influence, safety, gain)"))
     solver: str = _opt(S.string(choices=SOLVERS), D.QP_SOLVER)
+    self_collision: bool = _opt(S.boolean(), True)
+    rate_margin: float = _opt(S.number(lo=0, hi=0.49), D.QP_RATE_MARGIN)
