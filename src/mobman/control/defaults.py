@@ -18,7 +18,7 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "sampled_share", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
-           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_WEIGHTS",
+           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_TASK_MAX", "QP_WEIGHTS",
            "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER", "QP_RATE_MARGIN"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -61,7 +61,12 @@ ANTI_WINDUP = True
 # -- the whole-body QP (WholeBodyQP; [controller] kind = "whole_body_qp")
 QP_TASK_SHARE = 0.5
 """K T of the end-effector task: the share of the position error the next period removes
-(1: dead-beat on the kinematic plant; docs/theory.md section 15)."""
+(1: dead-beat on the kinematic plant; docs/theory.md section 15), up to K = QP_TASK_MAX."""
+QP_TASK_MAX = 50.0
+"""The task gain's ceiling K <= QP_TASK_MAX (1/s): a quarter of the default servo's bandwidth
+(0.2 x 1 kHz), so the outer loop stays slower than the loop that carries it out. Without it,
+K = 0.5 / T = 500/s at 1 kHz drives panda-base-circle's wheels into their 6 N m limit on the
+ideal plant and the start's 0.1 m takes 5 s to close (chattering; 50/s: see theory.md section 15)."""
 QP_WEIGHTS: dict[str, float] = {"base": 0.1, "arm": 1.0, "slack": 1e4}
 """The cost's weights: the base's (v, omega) (per (m/s)^2, (rad/s)^2), the arm joints' rates and
 the task's slack (per (m/s)^2): the base moves before the arm stretches, the task holds unless a

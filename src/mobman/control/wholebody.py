@@ -14,8 +14,9 @@ rates; a slack s on the task):
 
 where eta = E [v, omega, q_dot_arm] (E maps (v, omega) to the model's base velocities), J_t =
 (d p_EE / dq) H(q) is the task Jacobian on the rolling manifold, p_dot_d + (T/2) p_ddot_d is
-the reference's mean velocity over the period to second order, and K = task_share / T: the
-next period removes task_share of the position error (1 is dead-beat on the kinematic plant).
+the reference's mean velocity over the period to second order, and K = min(task_share / T,
+task_max): the next period removes task_share of the position error (1 is dead-beat on the
+kinematic plant), the loop no faster than task_max (a quarter of the default servo's bandwidth).
 The solution x = [v, omega, q_dot_arm] is the command's mean over the period. It is sent as a
 ramp from the last one: eta_c = E (x - d/2), eta_c_dot = E d / T with d = x - x(k-1), so the
 setpoint moves continuously (for a constant acceleration) with its rate as the servo's
@@ -65,6 +66,8 @@ class WholeBodyQP:
         ``turn_accel`` (rad/s^2); inf: none (:func:`mobman.sim.interface.base_limits`).
     task_share : float
         K T, in (0, 1].
+    task_max : float
+        The largest K, 1/s: K = min(task_share / T, task_max).
     weights : mapping, optional
         ``base``, ``arm``, ``slack`` (default :data:`~mobman.control.defaults.QP_WEIGHTS`).
     posture : float
@@ -93,12 +96,15 @@ class WholeBodyQP:
     def __init__(self, model: Any, *, control_rate: float, base: dict, task_share: float = D.QP_TASK_SHARE,
                  weights: dict | None = None, posture: float = D.QP_POSTURE, q_nominal: Any = None,
                  accel: Any = None, joint_damper: dict | None = None, obstacle_damper: dict | None = None,
-                 collision: Any = None, solver: str = D.QP_SOLVER, rate_margin: float = D.QP_RATE_MARGIN) -> None:
+                 collision: Any = None, solver: str = D.QP_SOLVER, rate_margin: float = D.QP_RATE_MARGIN,
+                 task_max: float = D.QP_TASK_MAX) -> None:
         errors = []
         if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
             errors.append(f"controller.control_rate: expected a positive rate (Hz), got {control_rate!r}")
         if not (isinstance(task_share, (int, float)) and 0 < task_share <= 1):
             errors.append(f"controller.task_share: expected a number in (0, 1], got {task_share!r}")
+        if not (isinstance(task_max, (int, float)) and task_max > 0):
+            errors.append(f"controller.task_max: expected a positive number (1/s), got {task_max!r}")
         if not (isinstance(rate_margin, (int, float)) and 0 <= rate_margin < 0.5):
             errors.append(f"controller.rate_margin: expected a number in [0, 0.5), got {rate_margin!r}")
         if not (isinstance(posture, (int, float)) and math.isfinite(posture) and posture >= 0):
@@ -136,7 +142,7 @@ class WholeBodyQP:
         self.model, self.solver, self.collision = model, solver, collision
         self.T = 1.0 / float(control_rate)
         self.task_share = float(task_share)
-        self.K = self.task_share / self.T
+        self.K = min(self.task_share / self.T, float(task_max))
         self.weights, self.posture = w, float(posture)
         self.q_nominal = None if q_nominal is None else np.asarray(q_nominal, dtype=float)
         self.joint_damper, self.obstacle_damper = dampers["joint_damper"], dampers["obstacle_damper"]

@@ -25,6 +25,8 @@ class WholeBodyQpConfig(Table):
     kind : "whole_body_qp"
     task_share : float
         K T of the end-effector task, in (0, 1] (default 0.5).
+    task_max : float
+        The task gain's ceiling, 1/s (default 50): K = min(task_share / T, task_max).
     weights : table, optional
         ``base``, ``arm``, ``slack`` (default :data:`mobman.control.defaults.QP_WEIGHTS`).
     posture : float
@@ -47,6 +49,7 @@ class WholeBodyQpConfig(Table):
     PATH: ClassVar[str] = "controller"
     kind: str = _opt(S.string(choices=("whole_body_qp",)), "whole_body_qp")
     task_share: float = _opt(S.number(gt=0, hi=1), D.QP_TASK_SHARE)
+    task_max: float = _opt(S.number(gt=0), D.QP_TASK_MAX)
     weights: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (base, arm, slack)"))
     posture: float = _opt(S.number(lo=0), D.QP_POSTURE)
     q_nominal: tuple[float, ...] | None = _opt(S.array(S.number(), min_len=1))
