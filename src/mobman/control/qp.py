@@ -58,7 +58,7 @@ def require(solver: str) -> None:
 
 
 def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray,
-          ub: np.ndarray, *, solver: str = "daqp", warm: Any = None) -> tuple[np.ndarray, Any]:
+          ub: np.ndarray, *, solver: str = "daqp", warm: Any = None, **options: Any) -> tuple[np.ndarray, Any]:
     """Solve min 1/2 y^T P y + c^T y s.t. lo <= A y <= hi, lb <= y <= ub.
 
     Parameters
@@ -76,6 +76,8 @@ def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.nd
         One of :data:`SOLVERS`.
     warm : Any, optional
         What the last call returned as its second value (DAQP: the active set), to warm-start.
+    **options
+        The solver's own settings (e.g. OSQP's ``eps_abs``), passed on.
 
     Returns
     -------
@@ -98,7 +100,7 @@ def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.nd
         sense[n:][lo == hi] = 5
         if warm is not None and warm.size == sense.size:
             sense[(warm != 0) & (sense == 0)] = 1
-        x, _, flag, info = daqp.solve(P, c, A, bu, bl, sense)
+        x, _, flag, info = daqp.solve(P, c, A, bu, bl, sense, **options)
         if flag < 1:
             raise QpFailed(f"QP: DAQP exit flag {flag} ({'infeasible' if flag == -1 else 'no solution'})")
         lam = np.asarray(info.get("lam", np.zeros(sense.size)), dtype=float)
@@ -113,7 +115,7 @@ def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.nd
     h = np.concatenate((hi[up], -lo[down]))
     y = qpsolvers.solve_qp(P, c, G if G.size else None, h if h.size else None,
                            A[eq] if eq.any() else None, hi[eq] if eq.any() else None,
-                           np.maximum(lb, -_BIG), np.minimum(ub, _BIG), solver=solver)
+                           np.maximum(lb, -_BIG), np.minimum(ub, _BIG), solver=solver, **options)
     if y is None:
         raise QpFailed(f"QP: {solver} found no solution")
     return np.asarray(y, dtype=float), None

@@ -29,7 +29,10 @@ rate limit then crosses it).
 A joint's velocity damper: within ``influence`` of a limit (rho the distance to it) its rate
 towards the limit is at most gain (rho - safety) / (influence - safety), with the gain capped at
 (influence - safety) / T so that one held period cannot cross the safety distance. Where the
-acceleration bound and a damper cannot both hold, the damper wins (the joint stays in range).
+acceleration bound and a damper cannot both hold, the damper wins (the joint stays in range);
+where the acceleration bounds and an obstacle's damper leave no solution, the step is solved
+again without the arm's acceleration bounds (counted in ``relaxed``): clearance before
+smoothness. The base's stay: its servo enforces them whatever the command.
 
 :class:`WholeBodyQP` is a controller (velocity interface, kinematic plant) and a kinematic level
 (``command``) for a torque controller.
@@ -174,6 +177,8 @@ class WholeBodyQP:
         self._t_prev = -math.inf
         self._warm = None
         self.solve_times: list[float] = []
+        self.relaxed = 0
+        """Steps solved without the acceleration limits (a damper needed more than they allow)."""
 
     # ------------------------------------------------------------------ the controller
     def initial_state(self) -> np.ndarray:
@@ -237,7 +242,7 @@ class WholeBodyQP:
         w = self.weights
         c = np.zeros(n)
         c[2:ne] = -w["arm"] * self.posture * (self._q_nom - q[3:])
-        lb, ub = self._bounds(q)
+        lb, ub, lb0, ub0 = self._bounds(q)
         A = self._A_task
         A[:, :ne] = JE
         rows, lo, hi = [A], [v_task], [v_task]
@@ -260,27 +265,33 @@ class WholeBodyQP:
                 hi.append(np.full(dist.d.size, np.inf))
         Aall = np.vstack(rows) if len(rows) > 1 else A
         c0 = time.perf_counter()
-        y, self._warm = qp.solve(self.P, c, Aall, np.concatenate(lo), np.concatenate(hi), lb, ub,
-                                 solver=self.solver, warm=self._warm)
+        lo_, hi_ = np.concatenate(lo), np.concatenate(hi)
+        try:
+            y, self._warm = qp.solve(self.P, c, Aall, lo_, hi_, lb, ub, solver=self.solver, warm=self._warm)
+        except qp.QpFailed:       # a damper the acceleration limits cannot obey in time: safety first
+            y, self._warm = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
+            self.relaxed += 1
         self.solve_times.append(time.perf_counter() - c0)
         x = y[:ne]
         step = x - self._prev
         self._prev = x.copy()
         return self.E @ (x - 0.5 * step), self.E @ (step / T)
 
-    def _bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The bounds on y (:func:`qp_bounds`)."""
+    def _bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The bounds on y with and without the arm's acceleration limits (:func:`qp_bounds`)."""
         n = self.n_arm + 5
-        lb, ub = np.empty(n), np.empty(n)
+        lb, ub, lb0, ub0 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
         jd = self.joint_damper
         qp_bounds(q, self._prev, self._speed, self._acc, self.range, jd["influence"], jd["safety"],
-                  min(jd["gain"], (jd["influence"] - jd["safety"]) / self.T), lb, ub)
-        return lb, ub
+                  min(jd["gain"], (jd["influence"] - jd["safety"]) / self.T), lb, ub, lb0, ub0)
+        lb0[:2], ub0[:2] = lb[:2], ub[:2]          # the base's acceleration stays (its servo enforces it)
+        return lb, ub, lb0, ub0
 
 
 @jit
 def qp_bounds(q: np.ndarray, prev: np.ndarray, speed: np.ndarray, acc: np.ndarray, rng: np.ndarray,
-              influence: float, safety: float, gain: float, lb: np.ndarray, ub: np.ndarray) -> None:
+              influence: float, safety: float, gain: float, lb: np.ndarray, ub: np.ndarray, lb0: np.ndarray,
+              ub0: np.ndarray) -> None:
     """The bounds on y = [v, omega, q_dot_arm, s] (the module docstring's limits).
 
     Parameters
@@ -299,6 +310,8 @@ def qp_bounds(q: np.ndarray, prev: np.ndarray, speed: np.ndarray, acc: np.ndarra
         The joint dampers' (gain capped at (influence - safety) / T).
     lb, ub : (n_x + 3,) ndarray
         Output; the slack is free.
+    lb0, ub0 : (n_x + 3,) ndarray
+        Output: the same without the acceleration limits (the QP's fallback).
     """
     nx = prev.size
     scale = gain / (influence - safety)
@@ -314,9 +327,11 @@ def qp_bounds(q: np.ndarray, prev: np.ndarray, speed: np.ndarray, acc: np.ndarra
             rho = rng[j, 1] - q[3 + j]
             if rho < influence:
                 hi = min(hi, max(scale * (rho - safety), speed[i, 0]))
+        lb0[i], ub0[i] = lo, hi
         al, au = max(lo, prev[i] - acc[i]), min(hi, prev[i] + acc[i])
         if al <= au:                                              # else the range (damper) wins
             lo, hi = al, au
         lb[i], ub[i] = lo, hi
     for i in range(nx, lb.size):
         lb[i], ub[i] = -np.inf, np.inf
+        lb0[i], ub0[i] = -np.inf, np.inf
