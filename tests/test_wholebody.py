@@ -161,14 +161,14 @@ def test_qp_solvers_agree_on_the_same_problem():
     finally:
         qp.solve = real
     args = captured["args"]
-    ref_y, _ = real(*args, solver="daqp")
+    ref_y = real(*args, solver="daqp")
     for s in ("proxqp", "quadprog", "osqp"):
         try:
             qp.require(s)
         except ValueError:
             continue
         opts = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 200000, "polish": True} if s == "osqp" else {}
-        y, _ = real(*args, solver=s, **opts)
+        y = real(*args, solver=s, **opts)
         tol = {"osqp": 1e-5, "proxqp": 1e-5}.get(s, 1e-8)
         assert np.abs(y - ref_y).max() < tol * max(1.0, np.abs(ref_y).max()), s
 

@@ -9,7 +9,9 @@ with equality rows written as lo = hi. :func:`solve` hands it to one of:
 - ``"daqp"`` (the default): DAQP, a dual active-set solver for small dense problems, called
   directly. Measured on the whole-body QP of ``panda-base-circle`` (15 variables, 3
   equality rows, 4 general rows and the bounds; ``python benchmarks/qp_solvers.py``), it
-  is the fastest of the four by a wide margin, and it warm-starts from the last active set;
+  is the fastest of the four by a factor of 4.6 (10 us a solve against quadprog's 46 us, ProxQP's
+  51 us and OSQP's 648 us) and exact to round-off; warm-starting it from the last step's active
+  set gained nothing (12 us), so it starts cold;
 - ``"proxqp"``, ``"quadprog"``, ``"osqp"``: the same problem through qpsolvers (its overhead
   included), for comparison and as fallbacks.
 
@@ -58,7 +60,7 @@ def require(solver: str) -> None:
 
 
 def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray,
-          ub: np.ndarray, *, solver: str = "daqp", warm: Any = None, **options: Any) -> tuple[np.ndarray, Any]:
+          ub: np.ndarray, *, solver: str = "daqp", **options: Any) -> np.ndarray:
     """Solve min 1/2 y^T P y + c^T y s.t. lo <= A y <= hi, lb <= y <= ub.
 
     Parameters
@@ -74,16 +76,12 @@ def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.nd
         Bounds on y (+-inf: none).
     solver : str
         One of :data:`SOLVERS`.
-    warm : Any, optional
-        What the last call returned as its second value (DAQP: the active set), to warm-start.
     **options
         The solver's own settings (e.g. OSQP's ``eps_abs``), passed on.
 
     Returns
     -------
     y : (n,) ndarray
-    warm : Any
-        The warm start for the next call.
 
     Raises
     ------
@@ -98,13 +96,10 @@ def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.nd
         bl = np.maximum(np.concatenate((lb, lo)), -_BIG)
         sense = np.zeros(bu.size, dtype=np.intc)
         sense[n:][lo == hi] = 5
-        if warm is not None and warm.size == sense.size:
-            sense[(warm != 0) & (sense == 0)] = 1
-        x, _, flag, info = daqp.solve(P, c, A, bu, bl, sense, **options)
+        x, _, flag, _ = daqp.solve(P, c, A, bu, bl, sense, **options)
         if flag < 1:
             raise QpFailed(f"QP: DAQP exit flag {flag} ({'infeasible' if flag == -1 else 'no solution'})")
-        lam = np.asarray(info.get("lam", np.zeros(sense.size)), dtype=float)
-        return np.asarray(x, dtype=float), (lam != 0).astype(np.intc)
+        return np.asarray(x, dtype=float)
     import qpsolvers
 
     eq = lo == hi
@@ -118,4 +113,4 @@ def solve(P: np.ndarray, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.nd
                            np.maximum(lb, -_BIG), np.minimum(ub, _BIG), solver=solver, **options)
     if y is None:
         raise QpFailed(f"QP: {solver} found no solution")
-    return np.asarray(y, dtype=float), None
+    return np.asarray(y, dtype=float)

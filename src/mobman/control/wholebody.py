@@ -175,7 +175,6 @@ class WholeBodyQP:
         self._A_task[:, ne:] = -np.eye(3)
         self._prev: np.ndarray | None = None
         self._t_prev = -math.inf
-        self._warm = None
         self.solve_times: list[float] = []
         self.relaxed = 0
         """Steps solved without the acceleration limits (a damper needed more than they allow)."""
@@ -229,7 +228,6 @@ class WholeBodyQP:
         q = np.asarray(q, dtype=float)
         if t <= self._t_prev or self._prev is None:       # a new run: start from the measured velocity
             self._prev = np.linalg.solve(self.E, np.asarray(eta, dtype=float))
-            self._warm = None
             self._q_nom = q[3:].copy() if self.q_nominal is None else self.q_nominal
         self._t_prev = t
         basis, jacobian, position = self._kin                # the generated functions (q checked here)
@@ -267,9 +265,9 @@ class WholeBodyQP:
         c0 = time.perf_counter()
         lo_, hi_ = np.concatenate(lo), np.concatenate(hi)
         try:
-            y, self._warm = qp.solve(self.P, c, Aall, lo_, hi_, lb, ub, solver=self.solver, warm=self._warm)
+            y = qp.solve(self.P, c, Aall, lo_, hi_, lb, ub, solver=self.solver)
         except qp.QpFailed:       # a damper the acceleration limits cannot obey in time: safety first
-            y, self._warm = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
+            y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
             self.relaxed += 1
         self.solve_times.append(time.perf_counter() - c0)
         x = y[:ne]
