@@ -4,7 +4,7 @@ The QPs are the controller's own: every control step of ``panda-base-circle`` (1
 the kinematic plant: 2001 problems of 12 variables, 3 equality rows, 2 wheel rows and the
 bounds) is captured as it is solved, then each problem is solved again by each solver of
 :data:`mobman.control.qp.SOLVERS` in one run: DAQP directly (as the controller calls it), ProxQP,
-Reported per solver: the mean and 95th percentile wall time of a solve, and the largest
+quadprog and OSQP through qpsolvers. Reported per solver: the mean and 95th percentile wall time of a solve, and the largest
 difference of its solution from DAQP's (OSQP at its default tolerances).
 
     python benchmarks/qp_solvers.py [--scenario panda-base-circle] [--repeat 3]
