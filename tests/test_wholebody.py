@@ -227,3 +227,24 @@ def test_bad_qp_input_is_one_line_and_exit_2(tmp_path, capsys, sets, words):
     assert main(args) == 2, sets
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and words in err, err
+
+
+@needs_erd
+def test_the_qp_is_the_kinematic_level_of_the_adaptive_torque_controller():
+    """AdaptiveController on the QP's command (its ramp's rate as eta_c_dot), torques at 500 Hz
+    on the ideal plant, estimates from zero: the hand closes on the circle inside the URDF's
+    effort limits."""
+    from mobman.control import AdaptiveController
+    from mobman.scenarios import load_scenario
+    from mobman.sim import simulate
+
+    plant, qpc, ref, kw = load_scenario("panda-base-circle", {"sim.control_rate": 500.0,
+                                                              "sim.t_final": 2.0}).build()
+    kw = {k: v for k, v in kw.items() if k != "interface"}
+    ctrl = AdaptiveController(plant, qpc, K1=100.0 * plant.reduced_mass(np.asarray(kw["q0"])), Gamma=10.0)
+    r = simulate(plant, ctrl, ref, backend="reference", **kw)
+    assert r.success, r.message
+    e = np.linalg.norm(r.ee - r.ee_d, axis=1)
+    assert e[0] > 0.09 and e[-1] < 5e-3, (e[0], e[-1])
+    effort = np.asarray(plant.robot.effort_limits())
+    assert np.all(np.abs(r.tau).max(axis=0) <= effort + 1e-9)
