@@ -29,6 +29,10 @@ A joint's velocity damper: within ``influence`` of a limit (rho the distance to 
 towards the limit is at most gain (rho - safety) / (influence - safety), with the gain capped at
 (influence - safety) / T so that one held period cannot cross the safety distance. Where the
 acceleration bound and a damper cannot both hold, the damper wins (the joint stays in range).
+The same for the obstacle and self-collision dampers: when a step's QP is infeasible it is
+solved again without the acceleration bounds (the speed and rate limits kept), counted in
+``relaxed`` (a pair approached too fast to stop within the acceleration limits: the base at
+1 m/s into a 0.3 m influence distance needs 3.7 m/s^2).
 
 :class:`WholeBodyQP` is a controller (velocity interface, kinematic plant) and a kinematic level
 (``command``) for a torque controller.
@@ -168,6 +172,8 @@ class WholeBodyQP:
         self._t_prev = -math.inf
         self._warm = None
         self.solve_times: list[float] = []
+        self.relaxed = 0
+        """Steps solved without the acceleration bounds (an obstacle damper won over them)."""
 
     # ------------------------------------------------------------------ the controller
     def initial_state(self) -> np.ndarray:
@@ -183,7 +189,8 @@ class WholeBodyQP:
                 "base": {k: (None if not math.isfinite(v) else v) for k, v in self.base.items()},
                 "solver": self.solver, "rate_margin": self.rate_margin,
                 "obstacles": 0 if self.collision is None else len(self.collision.obstacles),
-                "collision_pairs": 0 if self.collision is None else len(self.collision.pairs)}
+                "collision_pairs": 0 if self.collision is None else len(self.collision.pairs),
+                "relaxed_steps": self.relaxed}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
         """The command at t: eta_c held over the period (no torque level: tau_bar = 0)."""
@@ -219,6 +226,7 @@ class WholeBodyQP:
         if t <= self._t_prev or self._prev is None:       # a new run: start from the measured velocity
             self._prev = np.linalg.solve(self.E, np.asarray(eta, dtype=float))
             self._warm = None
+            self.relaxed = 0
             self._q_nom = q[3:].copy() if self.q_nominal is None else self.q_nominal
         self._t_prev = t
         basis, jacobian, position = self._kin                # the generated functions (q checked here)
@@ -253,21 +261,30 @@ class WholeBodyQP:
                 lo.append(-gain * (dist.d - od["safety"]) / (od["influence"] - od["safety"]))
                 hi.append(np.full(dist.d.size, np.inf))
         Aall = np.vstack(rows) if len(rows) > 1 else A
+        lo, hi = np.concatenate(lo), np.concatenate(hi)
         c0 = time.perf_counter()
-        y, self._warm = qp.solve(self.P, c, Aall, np.concatenate(lo), np.concatenate(hi), lb, ub,
-                                 solver=self.solver, warm=self._warm)
+        try:
+            y, self._warm = qp.solve(self.P, c, Aall, lo, hi, lb, ub, solver=self.solver, warm=self._warm)
+        except qp.QpFailed:
+            # an obstacle's damper and the acceleration bounds cannot both hold (a joint or the
+            # base moving towards a pair too fast to stop within one period): the damper wins,
+            # as a joint-limit damper does in qp_bounds; the speed and rate limits are kept
+            lb, ub = self._bounds(q, accel=False)
+            y, self._warm = qp.solve(self.P, c, Aall, lo, hi, lb, ub, solver=self.solver, warm=None)
+            self.relaxed += 1
         self.solve_times.append(time.perf_counter() - c0)
         x = y[:ne]
         step = x - self._prev
         self._prev = x.copy()
         return self.E @ (x - 0.5 * step), self.E @ (step / T)
 
-    def _bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The bounds on y (:func:`qp_bounds`)."""
+    def _bounds(self, q: np.ndarray, accel: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds on y (:func:`qp_bounds`); ``accel=False``: without the acceleration bounds."""
         n = self.n_arm + 5
         lb, ub = np.empty(n), np.empty(n)
         jd = self.joint_damper
-        qp_bounds(q, self._prev, self._speed, self._acc, self.range, jd["influence"], jd["safety"],
+        acc = self._acc if accel else np.full_like(self._acc, np.inf)
+        qp_bounds(q, self._prev, self._speed, acc, self.range, jd["influence"], jd["safety"],
                   min(jd["gain"], (jd["influence"] - jd["safety"]) / self.T), lb, ub)
         return lb, ub
 
