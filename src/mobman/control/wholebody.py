@@ -31,8 +31,10 @@ towards the limit is at most gain (rho - safety) / (influence - safety), with th
 (influence - safety) / T so that one held period cannot cross the safety distance. Where the
 acceleration bound and a damper cannot both hold, the damper wins (the joint stays in range);
 where the acceleration bounds and an obstacle's damper leave no solution, the step is solved
-again without the arm's acceleration bounds (counted in ``relaxed``): clearance before
-smoothness. The base's stay: its servo enforces them whatever the command.
+again without the arm's acceleration bounds, and if that fails without the base's too (a pair
+approached faster than it can stop: the base at 1 m/s into a 0.3 m influence distance needs
+3.7 m/s^2); counted in ``relaxed``: clearance before smoothness. The speed and rate limits
+always hold.
 
 :class:`WholeBodyQP` is a controller (velocity interface, kinematic plant) and a kinematic level
 (``command``) for a torque controller.
@@ -193,7 +195,8 @@ class WholeBodyQP:
                 "base": {k: (None if not math.isfinite(v) else v) for k, v in self.base.items()},
                 "solver": self.solver, "rate_margin": self.rate_margin,
                 "obstacles": 0 if self.collision is None else len(self.collision.obstacles),
-                "collision_pairs": 0 if self.collision is None else len(self.collision.pairs)}
+                "collision_pairs": 0 if self.collision is None else len(self.collision.pairs),
+                "relaxed_steps": self.relaxed}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
         """The command at t: eta_c held over the period (no torque level: tau_bar = 0)."""
@@ -228,6 +231,7 @@ class WholeBodyQP:
         q = np.asarray(q, dtype=float)
         if t <= self._t_prev or self._prev is None:       # a new run: start from the measured velocity
             self._prev = np.linalg.solve(self.E, np.asarray(eta, dtype=float))
+            self.relaxed = 0
             self._q_nom = q[3:].copy() if self.q_nominal is None else self.q_nominal
         self._t_prev = t
         basis, jacobian, position = self._kin                # the generated functions (q checked here)
@@ -267,8 +271,12 @@ class WholeBodyQP:
         try:
             y = qp.solve(self.P, c, Aall, lo_, hi_, lb, ub, solver=self.solver)
         except qp.QpFailed:       # a damper the acceleration limits cannot obey in time: safety first
-            y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
             self.relaxed += 1
+            try:
+                y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
+            except qp.QpFailed:   # the base too: it moves towards a pair faster than it can stop
+                lb0[:2], ub0[:2] = self._speed[:2, 0], self._speed[:2, 1]
+                y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
         self.solve_times.append(time.perf_counter() - c0)
         x = y[:ne]
         step = x - self._prev
