@@ -510,12 +510,13 @@ def _mobman_row(run_dir: Path, rate: float, plant: str, ee: Any) -> dict[str, An
     try:
         from mobman.control import defaults as D
 
-        kp = float(D.QP_TASK_SHARE) * rate       # mobman's task gain K = task_share / T
+        kp = min(float(D.QP_TASK_SHARE) * rate, float(D.QP_TASK_MAX))  # K = min(task_share / T, task_max)
     except (ImportError, AttributeError):
         kp = None
-    if base_vel.ndim == 2 and base_vel.shape[1] >= 2:
-        viol["base_v"] = int(np.sum(np.abs(base_vel[:, 0]) > BASE_LIMITS[0] * (1 + 1e-6)))
-        viol["base_omega"] = int(np.sum(np.abs(base_vel[:, 1]) > BASE_LIMITS[1] * (1 + 1e-6)))
+    if base_vel.ndim == 2 and base_vel.shape[1] >= 2:       # (x_dot, y_dot) of the axle midpoint; omega from theta
+        viol["base_v"] = int(np.sum(np.hypot(base_vel[:, 0], base_vel[:, 1]) > BASE_LIMITS[0] * (1 + 1e-6)))
+        omega = np.abs(np.diff(q[:, 2])) / np.diff(t)
+        viol["base_omega"] = int(np.sum(omega > BASE_LIMITS[1] * (1 + 1e-6)))
     own = ((metrics.get("ee_error") or {}).get("max_after") or {}).get("5")
     return {"tool": "mobman whole_body_qp", "plant": plant, "rate": rate, "kp": kp,
             "ee_max_after_5": emax, "ee_rms_after_5": erms, "ee_max_after_5_pinocchio": emax,
@@ -603,7 +604,7 @@ def table_markdown(rows: list[dict[str, Any]]) -> str:
             continue
         kp = "scenario" if r.get("kp") is None else f"{r['kp']:g}"
         if r["tool"].startswith("mobman") and r.get("kp") is not None:
-            kp = f"{r['kp']:g} (0.5/T)"
+            kp = f"K = {r['kp']:g}"
         emax = r.get("ee_max_after_5_pinocchio", r["ee_max_after_5"])
         erms = r.get("ee_rms_after_5_pinocchio", r["ee_rms_after_5"])
         v = r["violations"]

@@ -18,8 +18,8 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "sampled_share", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
-           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_TASK_MAX", "QP_WEIGHTS",
-           "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER", "QP_RATE_MARGIN"]
+           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_TASK_MAX", "QP_TASK_SPEED", "QP_WEIGHTS",
+           "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER", "QP_RATE_MARGIN", "QP_ACCEL_TIME"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
 ROWS: tuple[str, ...] = ("x_dot", "y_dot", "x", "y", "z")
@@ -67,6 +67,9 @@ QP_TASK_MAX = 50.0
 (0.2 x 1 kHz), so the outer loop stays slower than the loop that carries it out. Without it,
 K = 0.5 / T = 500/s at 1 kHz drives panda-base-circle's wheels into their 6 N m limit on the
 ideal plant and the start's 0.1 m takes 5 s to close (chattering; 50/s: see theory.md section 15)."""
+QP_TASK_SPEED = 0.5
+"""The task feedback's largest speed, m/s: a goal metres away is approached at 0.5 m/s, not at
+K times its distance (which put every joint at its rate limit in the first period)."""
 QP_WEIGHTS: dict[str, float] = {"base": 0.1, "arm": 1.0, "slack": 1e4}
 """The cost's weights: the base's (v, omega) (per (m/s)^2, (rad/s)^2), the arm joints' rates and
 the task's slack (per (m/s)^2): the base moves before the arm stretches, the task holds unless a
@@ -78,6 +81,12 @@ QP_JOINT_DAMPER: dict[str, float] = {"influence": 0.3, "safety": 0.03, "gain": 1
 the rate towards the limit is at most gain (rho - safety) / (influence - safety)."""
 QP_OBSTACLE_DAMPER: dict[str, float] = {"influence": 0.3, "safety": 0.03, "gain": 1.0}
 """Obstacles and self-collision pairs as velocity dampers (m, 1/s), as NEO has them."""
+QP_ACCEL_TIME = 0.2
+"""Without ``accel``, a joint's acceleration limit is its rate limit / QP_ACCEL_TIME (s): from rest
+to full rate in 0.2 s (the Panda's 2.175 rad/s -> 10.9 rad/s^2; Franka documents 15). A joint
+without a rate limit gets none. Without any, the first period jumps to the rate limits and the
+servo's effort limits then clip a coupled demand: on TIAGo its light wrist reached 20 times its
+rate limit on the ideal plant."""
 QP_RATE_MARGIN = 0.02
 """The share of each rate and speed limit the QP leaves to the servo's overshoot."""
 QP_SOLVER = "daqp"

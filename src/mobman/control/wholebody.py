@@ -6,6 +6,7 @@ rates; a slack s on the task):
 
     minimize   1/2 (w_b |(v, omega)|^2 + w_a |q_dot_arm - k (q_nom - q_arm)|^2 + w_s |s|^2)
     subject to J_t(q) eta - s = p_dot_d + (T/2) p_ddot_d + K (p_d - p)        (the task)
+               (the feedback K (p_d - p) at most task_speed long)
                base: -reverse <= v <= speed, |omega| <= turn, |dv| <= accel T, |domega| <= turn_accel T
                wheels: |w_R|, |w_L| <= their rate limit
                arm: |q_dot_i| <= rate_i, |q_dot_i - q_dot_i(k-1)| <= accel_i T,
@@ -73,6 +74,9 @@ class WholeBodyQP:
         K T, in (0, 1].
     task_max : float
         The largest K, 1/s: K = min(task_share / T, task_max).
+    task_speed : float
+        The feedback's largest speed, m/s: a far goal is approached at it (the reference's own
+        velocity is fed forward in full).
     weights : mapping, optional
         ``base``, ``arm``, ``slack`` (default :data:`~mobman.control.defaults.QP_WEIGHTS`).
     posture : float
@@ -80,7 +84,8 @@ class WholeBodyQP:
     q_nominal : (n_arm,) ndarray, optional
         The arm's nominal configuration (default: where the run starts).
     accel : float or (n_arm,) ndarray, optional
-        The arm joints' acceleration limits (rad/s^2, m/s^2; None: none).
+        The arm joints' acceleration limits (rad/s^2, m/s^2; None: each joint's rate limit /
+        :data:`~mobman.control.defaults.QP_ACCEL_TIME`, none without a rate limit).
     joint_damper, obstacle_damper : mapping, optional
         ``influence``, ``safety``, ``gain`` (defaults in :mod:`mobman.control.defaults`).
     collision : CollisionModel, optional
@@ -102,12 +107,14 @@ class WholeBodyQP:
                  weights: dict | None = None, posture: float = D.QP_POSTURE, q_nominal: Any = None,
                  accel: Any = None, joint_damper: dict | None = None, obstacle_damper: dict | None = None,
                  collision: Any = None, solver: str = D.QP_SOLVER, rate_margin: float = D.QP_RATE_MARGIN,
-                 task_max: float = D.QP_TASK_MAX) -> None:
+                 task_max: float = D.QP_TASK_MAX, task_speed: float = D.QP_TASK_SPEED) -> None:
         errors = []
         if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
             errors.append(f"controller.control_rate: expected a positive rate (Hz), got {control_rate!r}")
         if not (isinstance(task_share, (int, float)) and 0 < task_share <= 1):
             errors.append(f"controller.task_share: expected a number in (0, 1], got {task_share!r}")
+        if not (isinstance(task_speed, (int, float)) and task_speed > 0):
+            errors.append(f"controller.task_speed: expected a positive number (m/s), got {task_speed!r}")
         if not (isinstance(task_max, (int, float)) and task_max > 0):
             errors.append(f"controller.task_max: expected a positive number (1/s), got {task_max!r}")
         if not (isinstance(rate_margin, (int, float)) and 0 <= rate_margin < 0.5):
@@ -132,9 +139,11 @@ class WholeBodyQP:
                 errors.append(f"controller.{name}: expected 0 <= safety < influence and gain > 0, got {d}")
             dampers[name] = d
         n_arm = model.n_eta - 2
-        acc = np.full(n_arm, np.inf) if accel is None else np.broadcast_to(np.asarray(accel, dtype=float),
-                                                                              (n_arm,)).copy() \
-            if np.size(accel) in (1, n_arm) else None
+        if accel is None:                   # from rest to the rate limit in QP_ACCEL_TIME
+            acc = np.asarray(model.robot.velocity_limits(), dtype=float)[2:] / D.QP_ACCEL_TIME
+        else:
+            acc = (np.broadcast_to(np.asarray(accel, dtype=float), (n_arm,)).copy()
+                   if np.size(accel) in (1, n_arm) else None)
         if acc is None or np.any(np.isnan(acc)) or np.any(acc <= 0):
             errors.append(f"controller.accel: expected a positive number or {n_arm} of them (the arm joints), "
                           f"got {np.asarray(accel).tolist()!r:.80}")
@@ -148,6 +157,7 @@ class WholeBodyQP:
         self.T = 1.0 / float(control_rate)
         self.task_share = float(task_share)
         self.K = min(self.task_share / self.T, float(task_max))
+        self.task_speed = float(task_speed)
         self.weights, self.posture = w, float(posture)
         self.q_nominal = None if q_nominal is None else np.asarray(q_nominal, dtype=float)
         self.joint_damper, self.obstacle_damper = dampers["joint_damper"], dampers["obstacle_damper"]
@@ -189,7 +199,7 @@ class WholeBodyQP:
     def describe(self) -> dict:
         """The options, JSON-ready."""
         return {"type": "WholeBodyQP", "control_rate": 1.0 / self.T, "task_share": self.task_share,
-                "K": self.K, "weights": dict(self.weights), "posture": self.posture,
+                "K": self.K, "task_speed": self.task_speed, "weights": dict(self.weights), "posture": self.posture,
                 "accel": [None if not math.isfinite(a) else float(a) for a in self.accel],
                 "joint_damper": dict(self.joint_damper), "obstacle_damper": dict(self.obstacle_damper),
                 "base": {k: (None if not math.isfinite(v) else v) for k, v in self.base.items()},
@@ -239,7 +249,11 @@ class WholeBodyQP:
             raise ValueError(f"q: expected {m.nq} finite numbers, got {q!r:.80}")
         H = basis(q)
         JE = jacobian(q) @ H @ self.E
-        v_task = ref.ee_vel + 0.5 * T * ref.ee_acc + self.K * (ref.ee - position(q))
+        fb = self.K * (ref.ee - position(q))                 # the feedback, at most task_speed
+        size = math.sqrt(float(fb @ fb))
+        if size > self.task_speed:
+            fb *= self.task_speed / size
+        v_task = ref.ee_vel + 0.5 * T * ref.ee_acc + fb
         n = ne + 3
         w = self.weights
         c = np.zeros(n)

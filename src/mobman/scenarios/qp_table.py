@@ -27,6 +27,8 @@ class WholeBodyQpConfig(Table):
         K T of the end-effector task, in (0, 1] (default 0.5).
     task_max : float
         The task gain's ceiling, 1/s (default 50): K = min(task_share / T, task_max).
+    task_speed : float
+        The task feedback's largest speed, m/s (default 0.5).
     weights : table, optional
         ``base``, ``arm``, ``slack`` (default :data:`mobman.control.defaults.QP_WEIGHTS`).
     posture : float
@@ -34,7 +36,8 @@ class WholeBodyQpConfig(Table):
     q_nominal : array, optional
         The arm's nominal configuration (default: the start).
     accel : float or array, optional
-        The arm joints' acceleration limits (rad/s^2 or m/s^2; default: none).
+        The arm joints' acceleration limits (rad/s^2 or m/s^2; default: each joint's rate limit /
+        0.2 s).
     joint_damper, obstacle_damper : table, optional
         ``influence``, ``safety``, ``gain`` of the velocity dampers.
     solver : {"daqp", "proxqp", "quadprog", "osqp"}
@@ -50,6 +53,7 @@ class WholeBodyQpConfig(Table):
     kind: str = _opt(S.string(choices=("whole_body_qp",)), "whole_body_qp")
     task_share: float = _opt(S.number(gt=0, hi=1), D.QP_TASK_SHARE)
     task_max: float = _opt(S.number(gt=0), D.QP_TASK_MAX)
+    task_speed: float = _opt(S.number(gt=0), D.QP_TASK_SPEED)
     weights: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (base, arm, slack)"))
     posture: float = _opt(S.number(lo=0), D.QP_POSTURE)
     q_nominal: tuple[float, ...] | None = _opt(S.array(S.number(), min_len=1))

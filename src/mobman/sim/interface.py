@@ -18,8 +18,8 @@ carries the setpoints out on any plant, every 1 / servo_rate s:
    actuator-space inertia M_a = A^-1 Mbar(q) A^-T (A = H^T B, the model's nominal
    parameters): tau = M_a (a + w e + w^2 / 4 integral(e)), e = w_s - w_a. Every actuator's
    loop is then critically damped, both poles at w / 2 (:func:`servo_step_response` is its
-   step response). Clipped to the effort limits; an actuator's integral stops growing at its
-   limit. (Loops on the diagonal of M_a alone are unstable on a differential drive: a wheel's
+   step response). Inside the effort limits by :func:`limit_effort`: the integral's part kept,
+   the acceleration's part scaled as a whole; the integrals stop growing while it is scaled. (Loops on the diagonal of M_a alone are unstable on a differential drive: a wheel's
    torque moves the whole base, and on the thesis robot the loop's largest mode is 22.6 times
    the diagonal's, past what a tick holds at w = 0.2 servo_rate. A real drive's rotor inertia
    behind its gear decouples its joint; the model has none.)
@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["COMMANDS", "SERVO_RATE", "SERVO_SHARE", "TIMEOUT", "TIAGO_BASE", "Interface", "ServoPlant",
-           "base_limits", "servo_step_response"]
+           "base_limits", "limit_effort", "servo_step_response"]
 
 COMMANDS = ("torque", "velocity")
 """The command interfaces."""
@@ -181,6 +181,37 @@ def servo_step_response(t: np.ndarray, w: float) -> np.ndarray:
     return 1.0 - np.exp(-a * t) * (1.0 - a * t)
 
 
+def limit_effort(hold: np.ndarray, motion: np.ndarray, effort: np.ndarray) -> tuple[np.ndarray, float]:
+    """The servo's torques inside the effort limits: the integral's part ``hold`` (what holds the
+    robot up) kept, the acceleration's part ``motion`` scaled by the largest s in [0, 1] that keeps
+    every actuator inside its limit, then clipped.
+
+    Scaling the coupled demand as a whole keeps its direction: clipping each actuator alone breaks
+    the decoupling M_a makes, and the actuators left unclipped then get another joint's share (on
+    TIAGo a light wrist joint reached 20 times its rate limit while the shoulder was clipped).
+
+    Parameters
+    ----------
+    hold, motion : (n,) ndarray
+        N m (N).
+    effort : (n,) ndarray
+        The limits (inf: none).
+
+    Returns
+    -------
+    tau : (n,) ndarray
+    s : float
+    """
+    raw = hold + motion
+    if np.all(np.abs(raw) <= effort):
+        return raw, 1.0
+    room = effort - np.sign(motion) * hold
+    moving = np.abs(motion) > 0
+    s = float(np.clip(np.min(np.where(moving, np.maximum(room, 0.0) / np.where(moving, np.abs(motion), 1.0),
+                                      np.inf)), 0.0, 1.0))
+    return np.clip(hold + s * motion, -effort, effort), s
+
+
 class ServoPlant:
     """A plant behind the velocity interface: :class:`~mobman.sim.sampled.SampledPlant`'s
     protocol, with ``command(t, eta_c, eta_c_dot)`` in place of ``hold`` (module docstring).
@@ -298,9 +329,11 @@ class ServoPlant:
             rate_s = np.clip(A.T @ eta_s, -self.rates, self.rates)
             acc = A.T @ (self._cmd_dot if t - self._t_cmd <= self.lim["timeout"] else np.zeros(ne))
             e = rate_s - A.T @ eta
-            raw = mass @ (acc + w * e + 0.25 * w * w * self._integral)
-            tau = np.clip(raw, -self.effort, self.effort)
-            free = (tau == raw) | (np.sign(e) != np.sign(raw))       # the integral stops growing at a limit
+            hold = mass @ (0.25 * w * w * self._integral)
+            motion = mass @ (acc + w * e)
+            tau, scale = limit_effort(hold, motion, self.effort)
+            raw = hold + motion
+            free = (scale == 1.0) & ((tau == raw) | (np.sign(e) != np.sign(raw)))   # no wind-up at a limit
             self._integral = self._integral + np.where(free, h * e, 0.0)
             self._tau = tau
             self.inner.hold(tau)
