@@ -30,7 +30,8 @@ Judged from ``result.npz`` (t, q, base_vel) and ``metrics.json`` only
   convex hulls, as tests/test_collision.py does), at every saved sample (pairs whose bounding
   spheres cannot beat the running minimum are skipped: the minimum is exact);
 - the joint ranges (the URDF's), the joint rates (finite differences of the saved q against the
-  URDF's velocity limits) and the base's speed and turning rate (``base_vel`` against the
+  URDF's velocity limits) and the base's speed and turning rate (``base_vel`` along the heading
+  and the finite differences of theta, against the
   scenario's [interface] limits), with a relative slack of 1e-6 (rates) and 1e-9 (ranges);
 - a failure's reason: ``collision`` (a recomputed distance < 0), ``limit`` (a range or rate
   exceeded), ``failed`` (the run stopped: its message), else ``local minimum`` (the EE error at
@@ -313,6 +314,8 @@ def judge(run_dir: Path, data: dict[str, Any], truth: PinocchioRobot) -> dict[st
         return row
     with np.load(npz) as a:
         t, q, base_vel = np.asarray(a["t"], float), np.asarray(a["q"], float), np.asarray(a["base_vel"], float)
+        v_fwd = base_vel[:, 0] * np.cos(q[:, 2]) + base_vel[:, 1] * np.sin(q[:, 2])
+        omega = np.abs(np.diff(q[:, 2])) / np.diff(t)
     goal = np.array([float(data["reference"][k]) for k in ("ee_x", "ee_y", "ee_z")])
     p = truth.ee(q[-1:])[0]
     e_final = float(np.linalg.norm(p - goal))
@@ -322,9 +325,10 @@ def judge(run_dir: Path, data: dict[str, Any], truth: PinocchioRobot) -> dict[st
     iface = data.get("interface", {})
     viol = {"joint_range": int(np.sum((arm < truth.lower - RANGE_TOL) | (arm > truth.upper + RANGE_TOL))),
             "joint_rate": int(np.sum(rates > truth.rate * (1 + RATE_TOL))),
-            "base_v": int(np.sum((base_vel[:, 0] > iface.get("speed", np.inf) * (1 + RATE_TOL))
-                                 | (base_vel[:, 0] < -iface.get("reverse", np.inf) * (1 + RATE_TOL)))),
-            "base_omega": int(np.sum(np.abs(base_vel[:, 1]) > iface.get("turn", np.inf) * (1 + RATE_TOL)))}
+            # base_vel is the axle midpoint's (x_dot, y_dot): v along the heading, omega from theta
+            "base_v": int(np.sum((v_fwd > iface.get("speed", np.inf) * (1 + RATE_TOL))
+                                 | (v_fwd < -iface.get("reverse", np.inf) * (1 + RATE_TOL)))),
+            "base_omega": int(np.sum(omega > iface.get("turn", np.inf) * (1 + RATE_TOL)))}
     row.update(ee_final=e_final, ee_final_at=p.tolist(), goal=goal.tolist(), t_end=float(t[-1]),
                base_final=q[-1, :3].tolist(), min_distance=dmin,
                min_distance_metrics=[o.get("min_distance") for o in metrics.get("obstacles", [])],
