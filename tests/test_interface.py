@@ -134,6 +134,22 @@ def test_effort_limit_holds_and_the_integral_does_not_wind_up():
     assert abs(vs[-1] - 1.0) < 1e-3
 
 
+def test_limit_effort_keeps_the_hold_and_scales_the_demand_as_a_whole():
+    """Past a limit, the integral's part stays and the acceleration's part is scaled by the
+    largest share that fits: inside every limit, one actuator at its limit, the demand's
+    direction kept; inside the limits, the demand unchanged."""
+    from mobman.sim.interface import limit_effort
+
+    hold, motion, effort = np.array([0.0, 5.0, -1.0]), np.array([10.0, 2.0, -3.0]), np.array([4.0, 6.0, 50.0])
+    tau, s = limit_effort(hold, motion, effort)
+    assert np.all(np.abs(tau) <= effort + 1e-12)
+    np.testing.assert_allclose(tau - hold, s * motion, rtol=0, atol=1e-12)
+    assert s == pytest.approx(min(4.0 / 10.0, 1.0 / 2.0))
+    assert np.any(np.isclose(np.abs(tau), effort))
+    tau, s = limit_effort(hold, 0.1 * motion, effort)
+    assert s == 1.0 and np.array_equal(tau, hold + 0.1 * motion)
+
+
 def test_base_speed_acceleration_and_timeout_hold():
     """The base's (v, omega) setpoint stays within its speed and acceleration limits; with no
     command for longer than the timeout it goes to zero."""
