@@ -132,6 +132,16 @@ def test_tiago_self_pairs_follow_the_rule(tiago):
     assert len(no_self.pairs) == len(cm.shapes) * len(OBSTACLES) and not no_self.skipped
 
 
+def test_min_gap_leaves_out_the_self_pairs_that_start_inside_it(tiago):
+    """min_gap (the QP passes its safety distance): the self pairs nearer than it at the
+    reference q are skipped, named with their distance; the rest of the pairs stay."""
+    _, robot, cm = tiago
+    gapped = CollisionModel.build(robot, None, OBSTACLES, min_gap=0.03)
+    extra = [(a, b) for a, b, r in gapped.skipped if "inside the gap" in r]
+    assert ("arm_5_link_0", "arm_tool_link_0") in extra
+    assert set(gapped.pairs) == set(cm.pairs) - {p for p in cm.pairs if p in extra or p[::-1] in extra}
+
+
 def check_gradient(cm, q, h=1e-5, tol=2e-4):
     got = cm.evaluate(q, influence=np.inf)
     fd = np.zeros_like(got.J)

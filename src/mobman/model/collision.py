@@ -136,7 +136,7 @@ class CollisionModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def build(cls, robot_spec: Any, model: Any, obstacles: Sequence[Obstacle] = (), *,
-              self_collision: bool = True, urdf: Any = None) -> "CollisionModel":
+              self_collision: bool = True, urdf: Any = None, min_gap: float = 0.0) -> "CollisionModel":
         """The collision model of a robot among obstacles.
 
         Parameters
@@ -149,6 +149,10 @@ class CollisionModel:
             Measure the robot's self pairs too (see the module's rule).
         urdf : str or Path, optional
             The robot's URDF when it is not where its import found it.
+        min_gap : float
+            Self pairs nearer than this at the reference configuration are left out too (m; a
+            controller passes its safety distance: a pair that starts inside it, such as TIAGo's
+            wrist shapes 5 mm apart at any q, would leave its damper no solution).
 
         Returns
         -------
@@ -186,6 +190,9 @@ class CollisionModel:
                                   _transform(world[j]))[0]
                     if d <= 0.0:
                         skipped.append((shapes[i].name, shapes[j].name, f"in contact at the reference q ({d:.3g} m)"))
+                    elif d < min_gap:
+                        skipped.append((shapes[i].name, shapes[j].name,
+                                        f"{d:.3g} m apart at the reference q, inside the gap {min_gap:g} m"))
                     else:
                         pairs.append((i, j) if ci < cj else (j, i))
         return cls(robot_spec, shapes, obstacles, pairs, skipped, note)

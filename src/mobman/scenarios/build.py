@@ -174,6 +174,7 @@ def build_seed(cfg: ScenarioConfig, source: str):
 
 def _whole_body_qp(cfg: ScenarioConfig, model, kwargs: Mapping[str, Any]):
     """The [controller] table's whole-body QP (:class:`mobman.control.wholebody.WholeBodyQP`)."""
+    from mobman.control import defaults as D
     from mobman.control.wholebody import WholeBodyQP
     from mobman.sim.interface import base_limits
 
@@ -198,7 +199,9 @@ def _whole_body_qp(cfg: ScenarioConfig, model, kwargs: Mapping[str, Any]):
     if cfg.obstacles or c.self_collision:
         from mobman.model.collision import CollisionModel
 
-        collision = CollisionModel.build(model.robot, model, cfg.obstacles, self_collision=c.self_collision)
+        od = {**D.QP_OBSTACLE_DAMPER, **(dict(c.obstacle_damper) if c.obstacle_damper is not None else {})}
+        collision = CollisionModel.build(model.robot, model, cfg.obstacles, self_collision=c.self_collision,
+                                         min_gap=float(od.get("safety", 0.0)))
     with _field_errors("controller"):
         return WholeBodyQP(model, control_rate=float(rate), base=base_limits(model.robot, iface),
                            collision=collision, rate_margin=c.rate_margin,
