@@ -317,7 +317,7 @@ class ScenarioConfig(Table):
     model : ModelConfig, optional
     reference : ReferenceConfig
     initial : InitialConfig
-    controller : BacksteppingAdaptiveConfig, BacksteppingKnownConfig, ComputedTorqueConfig or ZetaAdaptiveConfig
+    controller : BacksteppingAdaptiveConfig, BacksteppingKnownConfig, ComputedTorqueConfig, ZetaAdaptiveConfig or WholeBodyQpConfig
         The seed's controller, by its ``kind``.
     sim : SimConfig
     disturbance : DisturbanceConfig, optional
