@@ -289,7 +289,7 @@ class WholeBodyQP:
             try:
                 y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
             except qp.QpFailed:   # the base too: it moves towards a pair faster than it can stop
-                lb0[:2], ub0[:2] = self._speed[:2, 0], self._speed[:2, 1]
+                lb0[:2], ub0[:2] = self._base_free
                 y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
         self.solve_times.append(time.perf_counter() - c0)
         x = y[:ne]
@@ -304,6 +304,7 @@ class WholeBodyQP:
         jd = self.joint_damper
         qp_bounds(q, self._prev, self._speed, self._acc, self.range, jd["influence"], jd["safety"],
                   min(jd["gain"], (jd["influence"] - jd["safety"]) / self.T), lb, ub, lb0, ub0)
+        self._base_free = lb0[:2].copy(), ub0[:2].copy()   # the last resort's (no acceleration bound)
         lb0[:2], ub0[:2] = lb[:2], ub[:2]          # the base's acceleration stays (its servo enforces it)
         return lb, ub, lb0, ub0
 
