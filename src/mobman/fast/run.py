@@ -146,6 +146,9 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
     clock = time.perf_counter
     t_start = clock()
     out_of_time = False
+    from mobman.sim.hooks import sample_hook
+
+    sample = sample_hook(progress)
     with np.errstate(all="ignore"):
         if method is Integrator.RK4:
             sub = a["substeps"]
@@ -171,6 +174,8 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                         break
                     if progress is not None and (kend - 1) % 50 == 0:
                         progress(grid[kend])
+                        if sample is not None:
+                            sample(float(grid[kend]), xs[kend])
                     k = kend
         elif method is Integrator.ROS34PW2:
             n_ok, out_of_time, t_reached = stiff_drive.drive(
@@ -205,6 +210,8 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                     if progress is not None:
                         for i in range(int(S[4])):
                             progress(float(prog[i]))
+                        if sample is not None and S[4] > 0:
+                            sample(float(grid[int(S[3]) - 1]), xs[int(S[3]) - 1])
                     S[4] = 0.0
                     if info[1] != 0 or int(S[3]) >= n:
                         break

@@ -18,14 +18,14 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from mobman.robots._urdf_xml import UrdfJoint, UrdfTree, parse_urdf, pose, read_urdf
 from mobman.robots.kinematics import axis_rotations, base_transforms
 
-__all__ = ["UrdfOrigin", "UrdfPoses", "find_urdf", "resolve_mesh", "urdf_link_poses"]
+__all__ = ["UrdfOrigin", "UrdfPoses", "find_urdf", "resolve_mesh", "urdf_link_poses", "urdf_poser"]
 
 _SOURCE = re.compile(r"^imported from the URDF (?P<file>.+) \(ee_link (?P<ee>.+)\)$")
 
@@ -214,6 +214,44 @@ def urdf_link_poses(origin: UrdfOrigin, robot: Mapping[str, Any], q: np.ndarray,
     root_elem = read_urdf(origin.path)
     _, links, joints = parse_urdf(root_elem)
     tree = UrdfTree(links, joints)
+    return UrdfPoses(imp=imp, root=root_elem, tree=tree, world=_tree_poses(imp, tree, joints, q, wheel_angles))
+
+
+def urdf_poser(origin: UrdfOrigin, robot: Mapping[str, Any]
+               ) -> tuple[UrdfPoses, Callable[[np.ndarray, np.ndarray], dict[str, np.ndarray]]]:
+    """The URDF read once, and a function of its links' world poses at any configurations.
+
+    Parameters
+    ----------
+    origin : UrdfOrigin
+        The URDF and its import's arguments (:func:`find_urdf`).
+    robot : mapping
+        The run's robot (``RobotSpec.to_dict()``).
+
+    Returns
+    -------
+    (UrdfPoses, callable)
+        The tree at the robot's zero configuration, and ``poses(q (F, nq), wheel_angles (F, 2))
+        -> {link: (F, 4, 4)}`` (what :func:`urdf_link_poses` computes, without reading the
+        URDF again: ``mobman run --view`` poses each streamed sample).
+
+    Raises
+    ------
+    ValueError
+        As :func:`urdf_link_poses`.
+    """
+    n = 3 + len(robot.get("links", []))
+    fk = urdf_link_poses(origin, robot, np.zeros((1, n)), np.zeros((1, 2)))
+    joints = parse_urdf(fk.root)[2]
+
+    def poses(q: np.ndarray, wheel_angles: np.ndarray) -> dict[str, np.ndarray]:
+        return _tree_poses(fk.imp, fk.tree, joints, np.atleast_2d(q), np.atleast_2d(wheel_angles))
+
+    return fk, poses
+
+
+def _tree_poses(imp: Any, tree: UrdfTree, joints: Mapping[str, Any], q: np.ndarray,
+                wheel_angles: np.ndarray) -> dict[str, np.ndarray]:
     n_frames = len(q)
     values: dict[str, np.ndarray] = {jn: np.full(n_frames, float(v)) for jn, v in imp.locked.items()}
     for i, jn in enumerate(imp.chain):
@@ -229,4 +267,4 @@ def urdf_link_poses(origin: UrdfOrigin, robot: Mapping[str, Any], q: np.ndarray,
         j = joints[tree.parent_joint[link]]
         v = values.get(j.name, np.zeros(n_frames))
         world[link] = world[j.parent] @ j.origin[None] @ _motions(j, v)
-    return UrdfPoses(imp=imp, root=root_elem, tree=tree, world=world)
+    return world

@@ -226,6 +226,9 @@ def check_arguments(plant: Model, controller: Controller, *, q0: Any, eta0: Any,
         raise ValueError(f"metadata: expected a dict or None, got {type(metadata).__name__}")
     if progress is not None and not callable(progress):
         raise ValueError(f"progress: expected a callable or None, got {_short(progress)}")
+    from mobman.sim.hooks import sample_hook
+
+    sample_hook(progress)             # a progress.sample that is not callable: fail before the run
     if effects is not None and not isinstance(effects, Effects):
         raise ValueError(f"effects: expected an Effects or None, got {type(effects).__name__}")
     nq, ne = plant.nq, plant.n_eta

@@ -11,6 +11,7 @@ import numpy as np
 
 from mobman.numerics.status import Diverged, numeric_failure
 from mobman.sim.arguments import MIN_STEP, Integrator
+from mobman.sim.hooks import sample_hook
 
 
 class _Stop(Exception):
@@ -59,6 +60,7 @@ def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress, check
     xs = np.empty((grid.size, x0.size))
     xs[0] = x0
     x = x0.copy()
+    sample = sample_hook(progress)
     for k in range(grid.size - 1):
         h = (grid[k + 1] - grid[k]) / substeps
         t = grid[k]
@@ -78,6 +80,8 @@ def _rk4(rhs, x0: np.ndarray, grid: np.ndarray, substeps: int, progress, check
         xs[k + 1] = x
         if progress is not None and k % 50 == 0:
             progress(grid[k + 1])
+            if sample is not None:
+                sample(float(grid[k + 1]), xs[k + 1])
     return xs, grid.size, ""
 
 
@@ -106,6 +110,7 @@ def _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check, min_ste
         return xs[:1], 1, exc.message(float(grid[0]))
     cap = max_step
     n_acc = 0                      # accepted steps since the last (re)start
+    sample = sample_hook(progress)
     while k < grid.size:
         t_old, y_old = solver.t, solver.y.copy()
         try:
@@ -122,6 +127,8 @@ def _scipy(rhs, x0, grid, method, rtol, atol, max_step, progress, check, min_ste
                     k += 1
                 if progress is not None:
                     progress(float(t_new))
+                    if sample is not None:
+                        sample(float(grid[k - 1]), xs[k - 1])
             h, smallest = t_new - t_old, min_step * max(1.0, abs(t_new))
             if n_acc > 0 and t_new != t_end and h < smallest:
                 return xs[:k], k, (f"failed at t = {t_new:.6g} s: step size {h:.3g} s below the smallest "

@@ -125,7 +125,9 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
     max_wall_time : float, optional
         Wall-clock budget, s (checked every control period).
     progress : callable, optional
-        Called with the time reached, about every 1 % of the run.
+        Called with the time reached, about every 1 % of the run; its ``sample(t, x)``, if it
+        has one, with the latest output sample's time and state [q, eta, z]
+        (:mod:`mobman.sim.hooks`).
     describe_error : callable, optional
         The words of a failed run for an exception of the sampler (default ``str``).
     timings : list, optional
@@ -158,6 +160,9 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
     commands = getattr(plant, "command", None)
     t_start = clock()
     every = max(1, N // 100)
+    from mobman.sim.hooks import sample_hook
+
+    hook = sample_hook(progress)
     calls = 0
     Wz = np.zeros(3)
     t = 0.0
@@ -230,6 +235,8 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
                 k += 1
             if progress is not None and k % every == 0:
                 progress(t)
+                if hook is not None:
+                    hook(float(grid[k - 1]), xs[k - 1])
     except Diverged as exc:
         return xs[:k], U[:k], k, str(exc), calls
     except PlantStop as exc:

@@ -151,7 +151,10 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
     effects : Effects, optional
         Disturbance torques, sensor noise and actuator saturation.
     progress : callable, optional
-        Called with the simulated time as the run advances (for progress bars).
+        Called with the simulated time as the run advances (for progress bars), about every
+        1 % of the run. A progress object with a ``sample(t, x)`` method also gets the latest
+        output sample's time and state [q, eta, z] at those points, on every path
+        (:mod:`mobman.sim.hooks`; ``mobman run --view`` streams them).
     backend : {"auto", "fast", "reference"}
         "auto" (default) uses the compiled fast path (:mod:`mobman.fast`) where it
         supports the controller, integrator and options, and this Python path otherwise;

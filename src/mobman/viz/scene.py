@@ -15,7 +15,7 @@ import base64
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -25,7 +25,8 @@ from mobman.robots.kinematics import axis_rotations, base_transforms, link_frame
 from mobman.viz.bodies import Body, Geometry, Visual
 
 __all__ = ["Geometry", "Visual", "Body", "Scene", "build_scene", "primitive_bodies", "base_transforms",
-           "wheel_angles", "link_frames", "axis_rotations", "DEFAULT_FPS", "DEFAULT_MAX_TRIANGLES"]
+           "wheel_angles", "link_frames", "axis_rotations", "live_scene", "pose7", "DEFAULT_FPS",
+           "DEFAULT_MAX_TRIANGLES"]
 
 log = logging.getLogger(__name__)
 
@@ -106,10 +107,10 @@ class Scene:
                 geoms.append(g)
             return index[id(g)]
 
-        bodies = [{"name": b.name, "visuals": [{"geometry": gid(v.geometry), "pose": _pose7(v.pose).tolist(),
+        bodies = [{"name": b.name, "visuals": [{"geometry": gid(v.geometry), "pose": pose7(v.pose).tolist(),
                                                  "color": [round(c, 4) for c in v.color]} for v in b.visuals]}
                   for b in self.bodies]
-        poses = _pose7(self.poses.reshape(-1, 4, 4)).reshape(len(self.t), len(self.bodies), 7)
+        poses = pose7(self.poses.reshape(-1, 4, 4)).reshape(len(self.t), len(self.bodies), 7)
         return {"format": 1, "robot": self.robot, "kind": self.kind, "note": self.note,
                 "geometries": [_geometry_payload(g) for g in geoms], "bodies": bodies,
                 "n_frames": int(len(self.t)), "t": _b64(self.t), "poses": _b64(poses),
@@ -130,8 +131,18 @@ def _geometry_payload(g: Geometry) -> dict[str, Any]:
     return {"kind": g.kind, "size": list(g.size)}
 
 
-def _pose7(t: np.ndarray) -> np.ndarray:
-    """4x4 poses (..., 4, 4) as (..., 7): position and unit quaternion (x, y, z, w)."""
+def pose7(t: np.ndarray) -> np.ndarray:
+    """4x4 poses as position and unit quaternion, as the viewer reads them.
+
+    Parameters
+    ----------
+    t : (..., 4, 4) ndarray
+
+    Returns
+    -------
+    (..., 7) ndarray
+        x, y, z, then the quaternion x, y, z, w.
+    """
     t = np.asarray(t, dtype=float)
     r = t[..., :3, :3]
     w = np.sqrt(np.maximum(0.0, 1.0 + r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2])) / 2
@@ -273,6 +284,78 @@ def build_scene(result: SimResult, *, urdf: Any = None, fps: float = DEFAULT_FPS
     obstacles = [o for o in (meta.get("obstacles") or []) if isinstance(o, Mapping)]
     return Scene(robot=robot.name, kind=kind, note=note, bodies=bodies, t=times, poses=poses, paths=paths,
                  path_t=t, obstacles=[dict(o) for o in obstacles])
+
+
+def live_scene(metadata: Mapping[str, Any], q0: np.ndarray, *, ref_t: np.ndarray, ref_ee: np.ndarray,
+               urdf: Any = None, max_triangles: int = DEFAULT_MAX_TRIANGLES, meshes: bool = True
+               ) -> tuple[Scene, Callable[[np.ndarray, np.ndarray], np.ndarray]]:
+    """The 3D scene of a run before it runs, and how to pose the robot at its samples.
+
+    What ``mobman run --view`` serves while the run computes: the robot at its initial
+    configuration (the URDF's meshes or the shapes of :func:`primitive_bodies`, as
+    :func:`build_scene` chooses), the reference path and the obstacles; no end-effector or
+    base path yet (the page draws them from the streamed samples).
+
+    Parameters
+    ----------
+    metadata : mapping
+        The run's metadata as :func:`mobman.runner.run_scenario` writes it (``robot``, and
+        ``obstacles`` if any).
+    q0 : (nq,) ndarray
+        The initial configuration.
+    ref_t, ref_ee : (N,) and (N, 3) ndarray
+        The reference's times and end-effector points (NaN where it prescribes none).
+    urdf : str or Path, optional
+        The robot's URDF, when it is not where its import found it.
+    max_triangles : int
+        Triangle budget of the robot's meshes (at least 1,000).
+    meshes : bool
+        False: shapes from the robot description even for a URDF robot.
+
+    Returns
+    -------
+    (Scene, callable)
+        The scene (two frames at t = 0), and ``poses(q (F, nq), wheels (F, 2)) -> (F, B, 7)``:
+        the scene's bodies at those configurations and wheel angles, as :func:`pose7` gives them.
+
+    Raises
+    ------
+    ValueError
+        If the metadata has no robot, or an argument is out of range.
+    """
+    from mobman.robots.spec import RobotSpec
+
+    if not (isinstance(max_triangles, int) and max_triangles >= 1000):
+        raise ValueError(f"max_triangles: expected an integer of at least 1000, got {max_triangles!r}")
+    if "robot" not in metadata:
+        raise ValueError("metadata: no robot (expected run_scenario's metadata)")
+    robot = RobotSpec.from_dict(metadata["robot"])
+    q = np.repeat(np.asarray(q0, dtype=float)[None], 2, axis=0)
+    wheels = np.zeros((2, 2))
+    kind, note, bodies, poses = "shapes", "shapes from the robot description (meshes turned off)", [], None
+    poser: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    if meshes:
+        kind, note, bodies, poses = _mesh_bodies(metadata["robot"], urdf, q, wheels, max_triangles)
+        if poses is not None:
+            from mobman.robots.urdf_origin import find_urdf, urdf_poser
+
+            _, world = urdf_poser(find_urdf(metadata["robot"], urdf)[0], metadata["robot"])
+            names = [b.name for b in bodies]
+
+            def poser(qs: np.ndarray, ws: np.ndarray) -> np.ndarray:
+                w = world(qs, ws)
+                return pose7(np.stack([w[n] for n in names], axis=1))
+    if poses is None:
+        bodies, poses = primitive_bodies(robot, q, wheels)
+        kind = "shapes"
+
+        def poser(qs: np.ndarray, ws: np.ndarray) -> np.ndarray:
+            return pose7(primitive_bodies(robot, np.atleast_2d(qs), np.atleast_2d(ws))[1])
+    obstacles = [dict(o) for o in (metadata.get("obstacles") or []) if isinstance(o, Mapping)]
+    scene = Scene(robot=robot.name, kind=kind, note=note, bodies=bodies, t=np.zeros(2), poses=poses,
+                  paths={"ee_d": np.asarray(ref_ee, dtype=float).reshape(-1, 3)},
+                  path_t=np.asarray(ref_t, dtype=float), obstacles=obstacles)
+    return scene, poser
 
 
 def _mesh_bodies(robot: Mapping[str, Any], urdf: Any, q: np.ndarray, wheels: np.ndarray,

@@ -47,12 +47,13 @@ def _asset(name: str) -> str:
     return text
 
 
-def _scene_json(scene: Scene) -> str:
+def _scene_json(scene: Scene, live: dict | None = None) -> str:
     # "<" escaped so that no text of the scene (a link name) can end the script element
-    return json.dumps(scene.payload(), separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
+    payload = scene.payload() if live is None else {**scene.payload(), "live": live}
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
 
 
-def viewer_section(scene: Scene, *, heading: str = "3D view") -> str:
+def viewer_section(scene: Scene, *, heading: str = "3D view", live: dict | None = None) -> str:
     """The 3D view of ``scene`` as an HTML fragment with its scripts inline.
 
     Parameters
@@ -61,6 +62,9 @@ def viewer_section(scene: Scene, *, heading: str = "3D view") -> str:
         What to draw (:func:`mobman.viz.scene.build_scene`).
     heading : str
         The section's heading.
+    live : dict, optional
+        ``{"events": URL, "t_final": s}``: the view follows a run as it computes
+        (``mobman run --view``, :mod:`mobman.viz.live`).
 
     Returns
     -------
@@ -72,6 +76,9 @@ def viewer_section(scene: Scene, *, heading: str = "3D view") -> str:
     e = lambda x: html.escape(str(x), quote=True)  # noqa: E731
     how = ("the URDF's visual meshes" if scene.kind == "meshes" else "shapes from the robot description")
     note = f" ({e(scene.note)})" if scene.note else ""
+    if live is not None:
+        note += ("; <b class=\"viewer-live\">live</b>: the robot follows the run as it computes, and the page "
+                 "becomes the run's report when it ends")
     return (f'<h2 id="view3d">{e(heading)}</h2>\n'
             f"<p class=\"sub\">{e(scene.robot)}, drawn from {how}{note}. Drag to orbit, right-drag or "
             "shift-drag to pan, wheel to zoom; move the pointer over a time plot below to move the robot there.</p>\n"
@@ -86,11 +93,11 @@ def viewer_section(scene: Scene, *, heading: str = "3D view") -> str:
             '<input type="range" class="viewer-time" aria-label="time">'
             '<span class="viewer-clock"></span>'
             '<button type="button" class="viewer-home">Reset view</button></div></div>\n'
-            f'<script type="application/json" id="mobman-scene">{_scene_json(scene)}</script>\n'
+            f'<script type="application/json" id="mobman-scene">{_scene_json(scene, live)}</script>\n'
             f"<script>{_asset('three.min.js')}</script>\n<script>{_asset('viewer.js')}</script>\n")
 
 
-def viewer_page(scene: Scene, *, title: str | None = None) -> str:
+def viewer_page(scene: Scene, *, title: str | None = None, live: dict | None = None) -> str:
     """The 3D view alone as one HTML page (what :mod:`mobman.viz.animate3d` films).
 
     Parameters
@@ -99,6 +106,8 @@ def viewer_page(scene: Scene, *, title: str | None = None) -> str:
         What to draw.
     title : str, optional
         The page's title (default: the robot's name).
+    live : dict, optional
+        As :func:`viewer_section` takes it.
 
     Returns
     -------
@@ -108,4 +117,4 @@ def viewer_page(scene: Scene, *, title: str | None = None) -> str:
     t = html.escape(title or f"mobman 3D view: {scene.robot}", quote=True)
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             f"<title>{t}</title>\n<style>body {{ font-family: sans-serif; margin: 0 8px; background: #fafafa; }}"
-            f"{VIEWER_CSS}</style>\n</head>\n<body>\n{viewer_section(scene)}</body>\n</html>\n")
+            f"{VIEWER_CSS}</style>\n</head>\n<body>\n{viewer_section(scene, live=live)}</body>\n</html>\n")

@@ -54,7 +54,8 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
         Largest step, evaluation budget, smallest relative step.
     progress : callable, optional
         Called with the time of each step that reached a grid point (at most about 100
-        times).
+        times); its ``sample(t, x)``, if it has one, with the latest grid sample after them
+        (:mod:`mobman.sim.hooks`).
     max_wall_time : float, optional
         Wall-clock limit (s), read about every :data:`WALL_CHUNK` calls.
     t_start : float, optional
@@ -85,6 +86,9 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
         kernel(rhs, grid, rtol, atol_v, bound, P, W, xs, info, S, y, f, J, n, prog, lim)
         return int(S[3]), False, 0.0
     step = max(1, n // 100) if progress is not None else n
+    from mobman.sim.hooks import sample_hook
+
+    sample = sample_hook(progress)
     while True:
         if max_wall_time is not None:
             if clock() - t0 > max_wall_time:
@@ -94,6 +98,8 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
         if progress is not None:
             for i in range(int(S[4])):
                 progress(float(prog[i]))
+            if sample is not None and S[4] > 0:
+                sample(float(grid[int(S[3]) - 1]), xs[int(S[3]) - 1])
         S[4] = 0.0
         if info[1] != 0 or int(S[3]) >= n:
             return int(S[3]), False, 0.0
