@@ -36,7 +36,7 @@ def _versions() -> dict[str, str]:
 
 def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, controller: str = "seed",
                  formats: tuple[str, ...] = ("png",), figures: bool = True,
-                 progress=None) -> tuple[SimResult, dict]:
+                 progress=None, live=None) -> tuple[SimResult, dict]:
     """Simulate ``scenario``; if ``out_dir`` is given write result, metrics and figures there.
 
     Parameters
@@ -52,6 +52,10 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
         Write figures.
     progress : callable, optional
         Passed to :func:`~mobman.sim.simulate` (called with the simulated time).
+    live : LiveFeed, optional
+        :class:`mobman.viz.live.LiveFeed`: its ``begin`` is called with the built scenario
+        before the run, and it is the run's progress (it passes the time on to ``progress``
+        and keeps the samples; ``mobman run --view``). The caller calls its ``finish``.
 
     Returns
     -------
@@ -74,6 +78,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *, contr
             "model_build_s": build_time}
     if scenario.obstacles:
         meta["obstacles"] = [o.to_dict() for o in scenario.obstacles]
+    if live is not None:
+        live.begin(meta, getattr(plant, "model", plant), reference, kwargs["q0"], kwargs["t_final"])
+        progress = live
     result = simulate(plant, ctrl, reference, metadata=meta, progress=progress, **kwargs)
     metrics = compute_metrics(result)
     metrics["model_build_s"] = build_time

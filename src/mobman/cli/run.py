@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import Any, Callable
 
 __all__ = ["add_run_commands", "arg_type", "set_option"]
@@ -59,8 +60,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     formats = ("png", "pdf") if args.pdf else ("png",)
     out = args.out or f"out/{scn.name}"
     t_final = float(scn.data.get("sim", {}).get("t_final", 1.0))
+    if args.view:
+        return _run_with_view(args, scn, out, formats, t_final)
     with progress_bar(t_final, f"run {scn.name}", unit="s", quiet=args.quiet) as bar:
         result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats, progress=bar.to)
+    return _summary(args, result, metrics, out)
+
+
+def _summary(args: argparse.Namespace, result: Any, metrics: dict, out: str) -> int:
+    """Print the run's one-line JSON summary (write the report if asked); the exit code."""
     from mobman.metrics.verdict import describe_reason
 
     ee = metrics.get("ee_error") or {}
@@ -74,10 +82,91 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         summary["report"] = str(write_report(out, quiet=args.quiet))
     if not args.quiet:
-        print(json.dumps(summary))
+        print(json.dumps(summary), flush=True)
     if not result.success:
         return 3
     return 3 if args.strict and verdict.get("result") != "tracking" else 0
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 65535], got {text!r}")
+    return v
+
+
+def _seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
+    return v
+
+
+def browser_available() -> bool:
+    """True if :mod:`webbrowser` would open a graphical browser (never a text browser that takes
+    the terminal: on Linux and the BSDs only with a display or ``$BROWSER``)."""
+    import os
+    import sys
+    import webbrowser
+
+    if sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")) and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or os.environ.get("BROWSER")):
+        return False
+    try:
+        webbrowser.get()
+    except webbrowser.Error:
+        return False
+    return True
+
+
+def _run_with_view(args: argparse.Namespace, scn: Any, out: str, formats: tuple[str, ...], t_final: float) -> int:
+    """``mobman run --view``: the run served live (:mod:`mobman.viz.live`), then its report."""
+    import sys
+    import threading
+    import webbrowser
+
+    from mobman.cli.common import CLIError
+    from mobman.progress import progress_bar
+    from mobman.runner import run_scenario
+    from mobman.viz.live import LiveFeed
+    from mobman.viz.serve import ReportServer
+
+    def announce(feed: LiveFeed) -> None:
+        print(f"live view of {scn.name} at {server.url} (Ctrl-C stops it after the run)", file=sys.stderr,
+              flush=True)
+        if not args.no_browser and browser_available():
+            webbrowser.open(server.url)
+
+    with progress_bar(t_final, f"run {scn.name}", unit="s", quiet=args.quiet) as bar:
+        feed = LiveFeed(progress=bar.to, on_begin=announce)
+        try:
+            server = ReportServer(out, port=args.port, live=feed)
+        except OSError as exc:
+            raise CLIError(f"--port {args.port}: {exc.strerror or exc}") from None
+        with server:
+            server.start()
+            try:
+                result, metrics = run_scenario(scn, out, controller=args.controller, formats=formats, live=feed)
+                bar.close()
+                code = _summary(args, result, metrics, out)
+            except BaseException as exc:
+                feed.finish(error=str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
+                raise
+            feed.finish()
+            if not feed.started:    # the run stopped before it began: nothing to show
+                return code
+            print(f"run finished: its report at {server.url} (Ctrl-C to stop)", file=sys.stderr, flush=True)
+            try:
+                threading.Event().wait(args.serve_for)
+            except KeyboardInterrupt:
+                pass
+    return code
 
 
 def add_run_commands(sub) -> None:
@@ -102,6 +191,14 @@ def add_run_commands(sub) -> None:
     run.add_argument("--strict", action="store_true",
                      help="exit 3 unless the verdict is 'tracking' (the [verdict] table's ee_tol and after; "
                           "e.g. --set verdict.ee_tol=0.002)")
+    run.add_argument("--view", action="store_true",
+                     help="follow the run in a live 3D view: serve it on http://127.0.0.1:PORT/ (this machine "
+                          "only; the address is printed on stderr, and opened in a browser if there is one), "
+                          "the robot moving as the run computes; after the run, its report, until Ctrl-C")
+    run.add_argument("--port", type=_port, default=0, help="with --view: TCP port (default 0: a free one)")
+    run.add_argument("--no-browser", action="store_true", help="with --view: only print the address")
+    run.add_argument("--serve-for", type=_seconds, default=None, metavar="SECONDS",
+                     help="with --view: stop serving this many seconds after the run (default: at Ctrl-C)")
     run.add_argument("--max-wall-time", type=float, metavar="SECONDS",
                      help="stop the integration after this wall time (status failed, exit 3; "
                           "the scenario's sim.max_wall_time otherwise, default no limit)")

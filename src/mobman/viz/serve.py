@@ -61,6 +61,8 @@ class ReportServer:
         self._thread: threading.Thread | None = None
         self._tmp = tempfile.TemporaryDirectory(prefix="mobman-view-")
         self._page = Path(self._tmp.name) / "report.html"
+        npz = self.folder / "result.npz"
+        self._before = npz.stat().st_mtime if live is not None and npz.is_file() else None
         if live is None:
             self._build()
         server = self
@@ -119,8 +121,9 @@ class ReportServer:
         live = self.live
         if live is not None and not live.done:
             return live.page() or _WAITING
-        if live is not None and live.error and not (self.folder / "result.npz").is_file():
-            return _message_page(f"mobman run: {live.error}")
+        npz = self.folder / "result.npz"
+        if live is not None and (not npz.is_file() or npz.stat().st_mtime == self._before):
+            return _message_page(f"mobman run: {live.error or 'the run wrote no result'}")
         with self._lock:
             if (self.folder / "result.npz").stat().st_mtime != self._stamp:
                 self._build()

@@ -7,7 +7,14 @@
  * the pointer over a plot moves the robot, and the plots' cursors follow the robot's time.
  *
  * window.mobman.viewer: ready (a Promise resolved once the scene is drawn), setTime(s),
- * time(), play(), pause(), stats() -> {meshes, triangles, frames, kind}, setSize(w, h).
+ * time(), play(), pause(), stats() -> {meshes, triangles, frames, kind}, setSize(w, h),
+ * samples() (the run's samples the view holds) and live (true while it follows a run).
+ *
+ * Live (`mobman run --view`: the scene carries live = {events, t_final}): the scene is the
+ * run's start; the samples arrive as Server-Sent Events from live.events (event "samples":
+ * {i0, n, t, poses, ee, base}), are appended to the timeline and the trails, and the robot
+ * shows the latest while the run computes (until the scrubber is moved back; back at the end,
+ * it follows again). Event "done": the page reloads (the server then serves the run's report).
  */
 (function () {
   "use strict";
@@ -16,7 +23,8 @@
   var api = {
     ready: new Promise(function (res, rej) { resolveReady = res; rejectReady = rej; }),
     setTime: function () {}, time: function () { return 0; }, play: function () {}, pause: function () {},
-    stats: function () { return { meshes: 0, triangles: 0, frames: 0, kind: "none" }; }
+    stats: function () { return { meshes: 0, triangles: 0, frames: 0, kind: "none" }; },
+    samples: function () { return 0; }, live: false
   };
   mobman.viewer = api;
 
@@ -121,7 +129,9 @@
     var poses = decode(scene.poses, Float32Array);
     var frameT = decode(scene.t, Float32Array);
     var nF = scene.n_frames, nB = scene.bodies.length;
-    var t0 = frameT[0], t1 = frameT[nF - 1];
+    var live = scene.live || null;
+    if (live) nF = 1;                    // the run's start; the streamed frames follow
+    var t0 = frameT[0], t1 = live ? live.t_final : frameT[nF - 1];
     function placeAt(i) {
       for (var b = 0; b < nB; b++) {
         var p = (i * nB + b) * 7;
@@ -148,6 +158,28 @@
     line("ee", 0x1f77b4, { opacity: 0.25 });
     var trail = line("ee", 0x1f77b4);
     var baseTrail = line("base", 0x2ca02c);
+    var nPath = pathT.length;
+    if (live) {                          // growing trails, on the streamed frames' times
+      trail = growingLine(0x1f77b4);
+      baseTrail = growingLine(0x2ca02c);
+      pathT = new Float32Array(256);
+      nPath = 0;
+    }
+    function growingLine(color) {
+      var geo = new T.BufferGeometry();
+      geo.setAttribute("position", new T.BufferAttribute(new Float32Array(3 * 256), 3));
+      geo.setDrawRange(0, 0);
+      var ln = new T.Line(geo, new T.LineBasicMaterial({ color: color, transparent: true, opacity: 1 }));
+      ln.frustumCulled = false;
+      world.add(ln);
+      return ln;
+    }
+    function grown(a, need) {            // a typed array with room for need entries
+      if (a.length >= need) return a;
+      var b = new a.constructor(Math.max(need, 2 * a.length));
+      b.set(a);
+      return b;
+    }
     placeAt(0);
     var box = new T.Box3().setFromObject(robot);
     // framed on the robot, the reference and the base path: the end effector's own trace is
@@ -209,14 +241,24 @@
     var qa = new T.Quaternion(), qb = new T.Quaternion();
 
     function samplesBefore(t) {          // path samples with time <= t
-      var lo = 0, hi = pathT.length;
+      var lo = 0, hi = nPath;
       while (lo < hi) { var mid = (lo + hi) >> 1; if (pathT[mid] <= t) lo = mid + 1; else hi = mid; }
       return Math.max(lo, 1);
     }
+    function frameAt(t) {                // [i, j, a]: between frames i and j, a of the way
+      if (nF < 2) return [0, 0, 0];
+      if (!live) {                       // the report's frames are evenly spaced
+        var f = (t - t0) / (t1 - t0) * (nF - 1), i = Math.min(Math.floor(f), nF - 1);
+        return [i, Math.min(i + 1, nF - 1), f - i];
+      }
+      if (t >= frameT[nF - 1]) return [nF - 1, nF - 1, 0];
+      var lo = 0, hi = nF - 1;           // frameT[lo] <= t < frameT[hi]
+      while (hi - lo > 1) { var mid = (lo + hi) >> 1; if (frameT[mid] <= t) lo = mid; else hi = mid; }
+      return [lo, hi, (t - frameT[lo]) / Math.max(frameT[hi] - frameT[lo], 1e-12)];
+    }
     function apply(t) {
       current = Math.min(Math.max(t, t0), t1);
-      var f = nF > 1 ? (current - t0) / (t1 - t0) * (nF - 1) : 0;
-      var i = Math.min(Math.floor(f), nF - 1), j = Math.min(i + 1, nF - 1), a = f - i;
+      var fa = frameAt(current), i = fa[0], j = fa[1], a = fa[2];
       for (var b = 0; b < nB; b++) {
         var p = (i * nB + b) * 7, r = (j * nB + b) * 7, g = groups[b];
         g.position.set(poses[p] + a * (poses[r] - poses[p]), poses[p + 1] + a * (poses[r + 1] - poses[p + 1]),
@@ -229,7 +271,8 @@
       if (trail) trail.geometry.setDrawRange(0, n);
       if (baseTrail) baseTrail.geometry.setDrawRange(0, n);
       slider.value = current;
-      label.textContent = "t = " + current.toFixed(2) + " s / " + t1.toFixed(2) + " s";
+      label.textContent = "t = " + current.toFixed(2) + " s / " + t1.toFixed(2) + " s" +
+        (api.live ? " (computed: " + frameT[nF - 1].toFixed(2) + " s)" : "");
       document.dispatchEvent(new CustomEvent("mobman-time", { detail: current }));
     }
     function draw() {
@@ -262,7 +305,13 @@
     function pause() { playing = false; playBtn.textContent = "Play"; }
     playBtn.addEventListener("click", function () { if (playing) pause(); else play(); });
     speedSel.addEventListener("change", function () { speed = parseFloat(speedSel.value) || 1; });
-    slider.addEventListener("input", function () { pause(); setTime(parseFloat(slider.value)); });
+    var follow = true;                   // live: show the latest frame as it arrives
+    slider.addEventListener("input", function () {
+      pause();
+      var v = parseFloat(slider.value);
+      follow = !live || v >= frameT[nF - 1] - 0.01 * (t1 - t0);
+      setTime(v);
+    });
     root.querySelector(".viewer-home").addEventListener("click", homeView);
 
     function resize() {
@@ -303,6 +352,37 @@
     api.pause = pause;
     api.stats = stats;
     api.setSize = setSize;
+    api.samples = function () { return live ? nF : nPath; };
+    if (live) {
+      api.live = true;
+      var source = new EventSource(live.events);
+      source.addEventListener("samples", function (ev) {
+        var d = JSON.parse(ev.data), n = d.n, i0 = d.i0;
+        var p = decode(d.poses, Float32Array), ee = decode(d.ee, Float32Array), bs = decode(d.base, Float32Array);
+        poses = grown(poses, (i0 + n) * nB * 7);
+        frameT = grown(frameT, i0 + n);
+        pathT = grown(pathT, i0 + n);
+        poses.set(p, i0 * nB * 7);
+        [[trail, ee], [baseTrail, bs]].forEach(function (lp) {
+          var attr = lp[0].geometry.attributes.position, arr = grown(attr.array, 3 * (i0 + n));
+          arr.set(lp[1], 3 * i0);
+          if (arr !== attr.array) lp[0].geometry.setAttribute("position", new T.BufferAttribute(arr, 3));
+          else attr.needsUpdate = true;
+        });
+        for (var k = 0; k < n; k++) { frameT[i0 + k] = d.t[k]; pathT[i0 + k] = d.t[k]; }
+        nF = Math.max(nF, i0 + n);
+        nPath = nF;
+        if (follow && !playing) setTime(frameT[nF - 1]);
+        else apply(current);
+        draw();
+      });
+      source.addEventListener("done", function () {
+        source.close();
+        api.live = false;
+        label.textContent = "the run ended: loading its report ...";
+        location.reload();
+      });
+    }
     if (document.readyState === "loading")       // the figures come after the view
       document.addEventListener("DOMContentLoaded", function () { linkPlots(setTime, pause); });
     else linkPlots(setTime, pause);
