@@ -238,9 +238,12 @@ def test_live_page_in_headless_chromium(tmp_path):
         assert page.evaluate("window.mobman.viewer.live") is True
         seen = [page.evaluate("window.mobman.viewer.samples()")]
         deadline = time.monotonic() + 30
-        while feed.done is False and time.monotonic() < deadline:
-            time.sleep(0.3)
-            seen.append(page.evaluate("window.mobman.viewer.samples()"))
+        while time.monotonic() < deadline:
+            time.sleep(0.25)
+            n = page.evaluate("window.mobman && window.mobman.viewer.live ? window.mobman.viewer.samples() : -1")
+            if n == -1 or feed.done:      # the run ended: the page reloads
+                break
+            seen.append(n)
         assert max(seen) > min(seen) and len(set(seen)) >= 3, seen
         thread.join(60)
         # the page reloads into the report
