@@ -260,3 +260,21 @@ def test_live_page_in_headless_chromium(tmp_path):
         stats = page.evaluate("window.mobman.viewer.ready")
         assert stats["frames"] > 2
         assert page.errors == [], page.errors
+
+
+@pytest.mark.parametrize("name", ["case1", "tiago-reach"])
+def test_live_scene_poser_agrees_with_the_scene(name):
+    """The poses of the streamed samples are the scene's: meshes (TIAGo's URDF) or shapes."""
+    from mobman.viz.scene import live_scene, pose7
+
+    scn = load_scenario(name)
+    plant, ctrl, ref, kw = scn.build("seed")
+    meta = {"robot": plant.robot.to_dict(), "velocities": getattr(plant, "velocities", "wheels")}
+    q0 = np.asarray(kw["q0"], dtype=float)
+    scene, poser = live_scene(meta, q0, ref_t=np.array([0.0, 1.0]), ref_ee=np.zeros((2, 3)))
+    if name == "tiago-reach" and scene.kind != "meshes":
+        pytest.skip(f"TIAGo's meshes not available: {scene.note}")
+    np.testing.assert_allclose(poser(q0[None], np.zeros((1, 2)))[0], pose7(scene.poses[0]), atol=1e-9)
+    q1 = q0 + 0.1
+    p1 = poser(np.stack([q0, q1]), np.array([[0.0, 0.0], [0.5, -0.5]]))
+    assert p1.shape == (2, len(scene.bodies), 7) and not np.allclose(p1[0], p1[1])

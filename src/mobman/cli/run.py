@@ -109,8 +109,15 @@ def _seconds(text: str) -> float:
 
 
 def browser_available() -> bool:
-    """True if :mod:`webbrowser` would open a graphical browser (never a text browser that takes
-    the terminal: on Linux and the BSDs only with a display or ``$BROWSER``)."""
+    """Whether ``mobman run --view`` should open a browser.
+
+    Returns
+    -------
+    bool
+        True if :mod:`webbrowser` has a browser to open, and it is not a text browser that
+        would take the terminal: on Linux and the BSDs only with a display (``$DISPLAY``,
+        ``$WAYLAND_DISPLAY``) or ``$BROWSER`` set. Headless CI: False.
+    """
     import os
     import sys
     import webbrowser

@@ -19,7 +19,6 @@ as ``mobman view`` does.
 from __future__ import annotations
 
 import base64
-import json
 import math
 import threading
 import time
@@ -139,7 +138,13 @@ class LiveFeed:
             self._on_begin(self)
 
     def __call__(self, t: float) -> None:
-        """The run's progress: passed on to ``progress``."""
+        """The run's progress: passed on to ``progress``.
+
+        Parameters
+        ----------
+        t : float
+            The simulated time reached, s.
+        """
         if self._progress is not None:
             self._progress(t)
 
@@ -194,6 +199,13 @@ class LiveFeed:
 
     def wait(self, n: int, timeout: float) -> bool:
         """Wait until more than ``n`` samples were kept, or the run ended, or ``timeout`` s.
+
+        Parameters
+        ----------
+        n : int
+            Samples the caller has.
+        timeout : float
+            Seconds to wait at most.
 
         Returns
         -------

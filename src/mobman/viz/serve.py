@@ -170,7 +170,13 @@ class ReportServer:
             return
 
     def start(self) -> threading.Thread:
-        """Serve on a background thread (until :meth:`close`); the thread."""
+        """Serve on a background thread, until :meth:`close`.
+
+        Returns
+        -------
+        threading.Thread
+            The serving thread (a daemon; started once).
+        """
         if self._thread is None:
             self._thread = threading.Thread(target=self.serve, name="mobman-view", daemon=True)
             self._thread.start()
