@@ -38,7 +38,8 @@ LIBRARY: tuple[str, ...] = ("numerics/jit.py", "numerics/linalg.py", "numerics/s
                             "control/damping.py", "control/laws.py", "control/computed_torque.py",
                             "fast/kernels.py", "sim/integrators/core.py", "sim/integrators/steps.py",
                             "sim/integrators/tableaus.py", "sim/integrators/runge_kutta.py",
-                            "sim/integrators/rosenbrock.py", "sim/effects.py", "plants/ode.py", "plants/mujoco.py")
+                            "sim/integrators/rosenbrock.py", "sim/effects.py", "plants/ode.py", "plants/mujoco.py",
+                            "control/wholebody.py")
 """The package's files with compiled functions, and what they call (paths inside the package)."""
 
 _ROOT = Path(__file__).resolve().parents[1]          # the package folder, mobman/
