@@ -3,8 +3,10 @@
 All in one run, on one machine, medians over repeats:
 
 (a) one closed-loop right-hand-side call on the fast path for case 1 with the seed
-    controller (thesis robot), called from Python and, in a compiled loop, from compiled
-    code (``rhs_us``, ``rhs_compiled_us``);
+    controller (thesis robot), called from Python (the compiled entry,
+    :meth:`mobman.fast.FastLoop.rhs_entry`; ``rhs_dispatcher_us`` through numba's dispatcher)
+    and, in a compiled loop, from compiled code (``rhs_us``, ``rhs_compiled_us``; their ratios
+    to (b) ``rhs_vs_pinocchio``, ``rhs_compiled_vs_pinocchio``);
 (b) Pinocchio's ``crba`` + ``nonLinearEffects`` from Python on the exported URDF of the same
     robot (``pinocchio_crba_nle_us``): the dynamics alone, the floor a Python user gets from
     the best rigid-body library;
@@ -34,7 +36,7 @@ import numpy as np
 
 __all__ = ["run_bench", "format_table", "scaling_robot", "scaling_case", "general_robot", "TARGETS"]
 
-TARGETS = {"rhs_vs_pinocchio": 0.5, "fast_case1_s": 0.020, "speedup": 100.0, "scaling_exponent": 2.0}
+TARGETS = {"rhs_vs_pinocchio": 0.45, "rhs_compiled_vs_pinocchio": 0.3, "fast_case1_s": 0.020, "speedup": 100.0, "scaling_exponent": 2.0}
 
 
 def _median_per_call(fn: Callable[[], Any], number: int, repeats: int) -> float:
@@ -183,20 +185,24 @@ def _pinocchio_us(robot, number: int, repeats: int) -> float | None:
     return _median_per_call(call, number, repeats) * 1e6
 
 
-def _rhs_timings(loop, x: np.ndarray, t: float, number: int, repeats: int) -> tuple[float, float]:
-    """(from Python, inside compiled code) microseconds per RHS call."""
+def _rhs_timings(loop, x: np.ndarray, t: float, number: int, repeats: int) -> tuple[float, float, float]:
+    """(from Python, inside compiled code, from Python through numba's dispatcher) microseconds
+    per RHS call; from Python is the compiled entry (:meth:`FastLoop.rhs_entry`), the
+    dispatcher's figure is the same call with numba's type resolution on every call."""
     from mobman.fast import kernels
 
     W = loop.work()
     out = np.empty(loop.nx)
     P = loop.P
     x = np.ascontiguousarray(x, dtype=float)
-    rhs, buf = loop.module.rhs_packed, loop.packed()
-    py = _median_per_call(lambda: rhs(t, x, buf), number, repeats) * 1e6
+    t = float(t)
+    entry, rhs, buf = loop.rhs_entry(), loop.module.rhs_packed, loop.packed()
+    py = _median_per_call(lambda: entry(t, x, buf), number, repeats) * 1e6
+    disp = _median_per_call(lambda: rhs(t, x, buf), number, repeats) * 1e6
     n_inner = max(number, 20000)
     kernels.bench_rhs(loop.rhs_c, 10, t, x, P, W, out)
     comp = _median_time(lambda: kernels.bench_rhs(loop.rhs_c, n_inner, t, x, P, W, out), repeats) / n_inner * 1e6
-    return py, comp
+    return py, comp, disp
 
 
 def _loop_with_compile(plant, ctrl, ref):
@@ -281,7 +287,8 @@ def run_bench(*, repeats: int = 7, number: int = 20000, baseline_repeats: int = 
     res["fast_case1_integration_s"] = statistics.median([sim().wall_time for _ in range(repeats)])
     k = r0.t.size // 2
     x_mid = np.concatenate([r0.q[k], r0.eta[k], r0.p_hat[k]])
-    res["rhs_us"], res["rhs_compiled_us"] = _rhs_timings(loop, x_mid, float(r0.t[k]), number, repeats)
+    res["rhs_us"], res["rhs_compiled_us"], res["rhs_dispatcher_us"] = _rhs_timings(loop, x_mid, float(r0.t[k]),
+                                                                                   number, repeats)
     # -------------------------------------------------------------- (b) Pinocchio
     say("Pinocchio crba + nonLinearEffects ...")
     res["pinocchio_crba_nle_us"] = _pinocchio_us(plant.robot, number, repeats)
@@ -318,7 +325,7 @@ def run_bench(*, repeats: int = 7, number: int = 20000, baseline_repeats: int = 
             rr = run()
             kk = rr.t.size // 2
             xm = np.concatenate([rr.q[kk], rr.eta[kk], rr.p_hat[kk]])
-            py, cu = _rhs_timings(lp, xm, float(rr.t[kk]), max(2000, number // 4), repeats)
+            py, cu, _ = _rhs_timings(lp, xm, float(rr.t[kk]), max(2000, number // 4), repeats)
             rows.append({"links": n, "nq": p_.nq, "n_params": c_.n_state, "rhs_us": py, "rhs_compiled_us": cu,
                          "case_s": _median_time(run, max(3, repeats // 2)), "nfev": rr.nfev, "status": rr.status,
                          "compile_s": comp if comp is not None else wall,
@@ -338,10 +345,13 @@ def run_bench(*, repeats: int = 7, number: int = 20000, baseline_repeats: int = 
             p_, c_, r_, kw_ = robot_case(spec)
             lp, wall, comp = _loop_with_compile(p_, c_, r_)
             x0 = np.concatenate([kw_["q0"], kw_["eta0"] + 0.1, c_.initial_state() + 0.1])
-            py, cu = _rhs_timings(lp, x0, 0.5, max(2000, number // 4), repeats)
+            py, cu, disp = _rhs_timings(lp, x0, 0.5, max(2000, number // 4), repeats)
             pin_us = _pinocchio_us(spec, max(2000, number // 4), repeats)
             rows.append({"robot": name, "nq": p_.nq, "n_params": c_.n_state, "rhs_us": py, "rhs_compiled_us": cu,
-                         "pinocchio_us": pin_us, "compile_s": comp if comp is not None else wall})
+                         "rhs_dispatcher_us": disp, "pinocchio_us": pin_us,
+                         "rhs_vs_pinocchio": py / pin_us if pin_us else None,
+                         "rhs_compiled_vs_pinocchio": cu / pin_us if pin_us else None,
+                         "compile_s": comp if comp is not None else wall})
         res["robots"] = rows
     if cold:
         say("cold generation + compilation (fresh cache, fresh process) ...")
@@ -366,7 +376,11 @@ def format_table(res: dict) -> str:
     lines.append(f"{'(a) fast RHS, case 1, from Python':44s} {f(res['rhs_us'], ' us'):>12s}   "
                  + (f"{res['rhs_us'] / pin:.2f} x Pinocchio (target <= {TARGETS['rhs_vs_pinocchio']})" if pin else ""))
     lines.append(f"{'(a) fast RHS, case 1, inside compiled code':44s} {f(res['rhs_compiled_us'], ' us'):>12s}   "
-                 + (f"{res['rhs_compiled_us'] / pin:.2f} x Pinocchio" if pin else ""))
+                 + (f"{res['rhs_compiled_us'] / pin:.2f} x Pinocchio (target <= {TARGETS['rhs_compiled_vs_pinocchio']})"
+                    if pin else ""))
+    if "rhs_dispatcher_us" in res:
+        lines.append(f"{'    from Python through numba dispatcher':44s} {f(res['rhs_dispatcher_us'], ' us'):>12s}   "
+                     + (f"{res['rhs_dispatcher_us'] / pin:.2f} x Pinocchio (type checks on every call)" if pin else ""))
     lines.append(f"{'(b) Pinocchio crba + nonLinearEffects':44s} {f(pin, ' us'):>12s}")
     lines.append(f"{'(d) case 1 end to end, fast path':44s} {f(res['fast_case1_s'] * 1e3, ' ms'):>12s}   "
                  f"target <= {TARGETS['fast_case1_s'] * 1e3:.0f} ms; {res['fast_case1_nfev']} RHS calls, "
@@ -397,12 +411,13 @@ def format_table(res: dict) -> str:
     if res.get("robots"):
         lines += ["", "robots (case-1-like task, minimal parameter set; Pinocchio crba + nonLinearEffects on the same robot):",
                   f"{'robot':16s} {'nq':>3s} {'params':>6s} {'RHS py':>9s} {'RHS comp':>9s} {'Pinocchio':>10s} "
-                  f"{'py / Pin':>8s} {'compile':>8s}"]
+                  f"{'py / Pin':>8s} {'comp/Pin':>8s} {'compile':>8s}"]
         for r in res["robots"]:
             pin_us = r["pinocchio_us"]
             ratio = f"{r['rhs_us'] / pin_us:8.2f}" if pin_us else f"{'n/a':>8s}"
+            ratio_c = f"{r['rhs_compiled_us'] / pin_us:8.2f}" if pin_us else f"{'n/a':>8s}"
             lines.append(f"{r['robot'][:16]:16s} {r['nq']:3d} {r['n_params']:6d} {r['rhs_us']:7.2f}us "
-                         f"{r['rhs_compiled_us']:7.2f}us {f(pin_us, 'us'):>10s} {ratio} {r['compile_s']:7.1f}s")
+                         f"{r['rhs_compiled_us']:7.2f}us {f(pin_us, 'us'):>10s} {ratio} {ratio_c} {r['compile_s']:7.1f}s")
     return "\n".join(lines)
 
 

@@ -115,12 +115,13 @@ def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.nda
     u = work[m * m + 3 * m:m * m + 3 * m + n]
     scratch = work[m * m + 3 * m + n:]
     d2 = damping * damping
-    for a in range(m):
-        for b in range(m):
+    for a in range(m):           # the lower triangle, mirrored: the same bits (a product commutes), 40 % fewer
+        for b in range(a + 1):
             acc = d2 if a == b else 0.0
             for k in range(n):
                 acc += J[a, k] * J[b, k]
             S[a, b] = acc
+            S[b, a] = acc
     # S is factored once for both solves (LU where it is not positive definite: k = 0, J singular)
     L = matrix_view(scratch, m, m)
     dd = scratch[m * m:m * m + m]

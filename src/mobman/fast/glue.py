@@ -304,8 +304,10 @@ def _rhs_source(plan, S: _Slots) -> str:
                       '    """The closed-loop right-hand side into out; a status (DIVERGED: W[0:3] = t, index, value)."""',
                       *b])
     n_p, n_w = S.P.size, S.W.size
+    # x and B outlive the call: unmanaged views spare the slices' reference counting (atomic operations)
     text += ("\n\n\n@njit(cache=True)\ndef rhs_packed(t, x, B):\n"
              '    """rhs with P, W and out packed in one array B (fewer arguments: cheaper from Python)."""\n'
+             "    x = unmanaged(x)\n    B = unmanaged(B)\n"
              f"    return rhs(t, x, B[0:{n_p}], B[{n_p}:{n_p + n_w}], B[{n_p + n_w}:{n_p + n_w + nx}])")
     return text
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -105,6 +105,27 @@ class FastLoop:
         """[P, W, out] in one array for ``module.rhs_packed(t, x, B)`` (the cheapest call from
         Python); the derivative is ``B[-nx:]`` after the call."""
         return np.concatenate([self.P if P is None else P, self.work(), np.zeros(self.nx)])
+
+    def rhs_entry(self) -> Callable[[float, np.ndarray, np.ndarray], int]:
+        """The compiled ``rhs_packed(t, x, B)`` without numba's dispatcher: its CPython entry
+        for (float64, float64[::1], float64[::1]), the cheapest call of the RHS from Python.
+
+        The dispatcher works out the arguments' types on every call (measured: half of
+        a call's cost from Python); the entry does not check them. ``t`` must be a float,
+        ``x`` a C-contiguous float64 array of ``nx`` entries and ``B`` an array of
+        :meth:`packed`; anything else is read as if it were (wrong results, or a crash).
+        Call :attr:`module`'s ``rhs_packed`` (or :meth:`rhs`) where that is not certain.
+
+        Returns
+        -------
+        callable
+            ``entry(t, x, B) -> status``; the derivative is ``B[-nx:]`` after the call.
+        """
+        fn = self.module.rhs_packed
+        entry = fn.compile("(float64, float64[::1], float64[::1])")   # from numba's cache when it is there
+        if not callable(entry):   # pragma: no cover (numba internals): the dispatcher itself
+            return fn
+        return entry
 
     def rhs(self, t: float, x: np.ndarray, P: np.ndarray | None = None, W: np.ndarray | None = None) -> np.ndarray:
         """f(t, x), raising what closed_loop_rhs raises (Diverged, ValueError, LinAlgError)."""
