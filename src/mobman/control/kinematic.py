@@ -83,6 +83,75 @@ def task_velocity(R: np.ndarray, J: np.ndarray, pe: np.ndarray, eta: np.ndarray,
 
 
 @jit(inline="always")
+def _dls_tall(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, damping: float,
+              eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
+    """:func:`dls_command` for more task rows than columns (m > n) and k > 0, in n x n systems.
+
+    A = J^T (J J^T + k^2 I)^-1 = (J^T J + k^2 I)^-1 J^T (push-through identity, k > 0), so
+    with G = J^T J + k^2 I: G eta_c = J^T nu, and differentiating G eta_c = J^T nu,
+    G eta_c_dot = J_dot^T (nu - J eta_c) + J^T (nu_dot - J_dot eta_c). G is positive
+    definite for k > 0 (LDL^T; LU if rounding says otherwise). Same law, smaller systems
+    (case 1: 4 x 4 instead of 5 x 5).
+
+    Parameters
+    ----------
+    J, J_dot : (m, n) ndarray
+    nu, nu_dot : (m,) ndarray
+    damping : float
+        k > 0.
+    eta_c, eta_c_dot : (n,) ndarray
+        Output.
+    work : (>= 2 n * n + 3 n + 2 m,) ndarray
+        Scratch space (within :func:`dls_command`'s m * m + 5 m + n for m > n).
+
+    Returns
+    -------
+    int
+        OK, or SINGULAR.
+    """
+    m, n = J.shape
+    G = matrix_view(work, n, n)
+    c = work[n * n:n * n + n]
+    r = work[n * n + n:n * n + n + m]
+    r2 = work[n * n + n + m:n * n + n + 2 * m]
+    scratch = work[n * n + n + 2 * m:]
+    d2 = damping * damping
+    for a in range(n):           # the lower triangle, mirrored (the LU fallback reads all of G)
+        for b in range(a + 1):
+            acc = d2 if a == b else 0.0
+            for k in range(m):
+                acc += J[k, a] * J[k, b]
+            G[a, b] = acc
+            G[b, a] = acc
+    L = matrix_view(scratch, n, n)
+    dd = scratch[n * n:n * n + n]
+    spd = ldl_factor(G, L, dd)
+    rmatvec(J, nu, c)
+    if spd:
+        ldl_solve(L, dd, c, eta_c)
+    elif solve(G, c, eta_c, scratch, 0.0) != 0:
+        return st.SINGULAR
+    for a in range(m):
+        acc = nu[a]
+        acc2 = nu_dot[a]
+        for k in range(n):
+            acc -= J[a, k] * eta_c[k]
+            acc2 -= J_dot[a, k] * eta_c[k]
+        r[a] = acc
+        r2[a] = acc2
+    for k in range(n):
+        acc = 0.0
+        for a in range(m):
+            acc += J_dot[a, k] * r[a] + J[a, k] * r2[a]
+        c[k] = acc
+    if spd:
+        ldl_solve(L, dd, c, eta_c_dot)
+    elif solve(G, c, eta_c_dot, scratch, 0.0) != 0:
+        return st.SINGULAR
+    return st.OK
+
+
+@jit(inline="always")
 def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, damping: float,
                 eta_c: np.ndarray, eta_c_dot: np.ndarray, work: np.ndarray) -> int:
     """eta_c = A nu and eta_c_dot = A_dot nu + A nu_dot, A = J^T (J J^T + k^2 I)^-1 (Eq. 3.22).
@@ -99,15 +168,22 @@ def dls_command(J: np.ndarray, J_dot: np.ndarray, nu: np.ndarray, nu_dot: np.nda
         k.
     eta_c, eta_c_dot : (n,) ndarray
         Output.
-    work : (>= m * m + 5 m + n,) ndarray
-        Scratch space.
+    work : (>= m * m + 5 m + n, and >= 2 n * n + 3 n + 2 m when m > n,) ndarray
+        Scratch space (:func:`work_size` covers both).
 
     Returns
     -------
     int
         OK, or SINGULAR (k = 0 and J rank-deficient).
+
+    Notes
+    -----
+    With more rows than columns (m > n) and k > 0, the same A is applied through the n x n
+    system of :func:`_dls_tall` (A = (J^T J + k^2 I)^-1 J^T): the smaller factorisation.
     """
     m, n = J.shape
+    if m > n and damping > 0.0:
+        return _dls_tall(J, J_dot, nu, nu_dot, damping, eta_c, eta_c_dot, work)
     S = matrix_view(work, m, m)
     w = work[m * m:m * m + m]
     w2 = work[m * m + m:m * m + 2 * m]
