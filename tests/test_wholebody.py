@@ -215,6 +215,7 @@ def test_panda_base_circle_tracks_on_the_kinematic_plant(tmp_path):
     (["interface.command=torque"], "interface.command"),
     (["controller.accel=[1, 2]"], "controller.accel"),
     (["controller.joint_damper.safety=0.5"], "controller.joint_damper"),
+    (["controller.orientation='sideways'"], "controller.orientation"),
 ])
 def test_bad_qp_input_is_one_line_and_exit_2(tmp_path, capsys, sets, words):
     from mobman.cli import main
@@ -248,3 +249,85 @@ def test_the_qp_is_the_kinematic_level_of_the_adaptive_torque_controller():
     assert e[0] > 0.09 and e[-1] < 5e-3, (e[0], e[-1])
     effort = np.asarray(plant.robot.effort_limits())
     assert np.all(np.abs(r.tau).max(axis=0) <= effort + 1e-9)
+
+
+def test_rotation_vector_against_scipy():
+    """The log map against scipy's as_rotvec, including angles near 0 and near pi."""
+    from scipy.spatial.transform import Rotation
+
+    from mobman.control.wholebody import rotation_vector
+
+    rng = np.random.default_rng(5)
+    vecs = list(rng.normal(size=(20, 3))) + [np.array([1e-9, 0, 0]), np.array([0, 0, math.pi - 1e-7]),
+                                             np.array([0.0, math.pi, 0.0])]
+    for v in vecs:
+        R = Rotation.from_rotvec(v).as_matrix()
+        got = rotation_vector(R)
+        want = Rotation.from_matrix(R).as_rotvec()
+        if abs(np.linalg.norm(want) - math.pi) < 1e-6:        # +-axis both right at pi
+            assert np.allclose(np.abs(got), np.abs(want), atol=1e-6), (v, got, want)
+        else:
+            assert np.allclose(got, want, atol=1e-9), (v, got, want)
+
+
+@needs_erd
+def test_angular_jacobian_against_pinocchio_and_finite_differences():
+    """The last link's rotation from Chain equals Pinocchio's panda_hand rotation up to a constant
+    (the hand's fixed offset), and its angular Jacobian matches the rotation's finite difference."""
+    import pinocchio as pin
+    from mobman.robots.kinematics import Chain
+    from mobman.control.wholebody import rotation_vector
+
+    robot = presets.panda_base()
+    ch = Chain(robot)
+    pm = pin.buildModelFromUrdf(str(presets.example_robot_data_file("panda_description", "urdf", "panda.urdf")))
+    pd = pm.createData()
+    fid = pm.getFrameId("panda_hand")
+    rng = np.random.default_rng(2)
+    lo, hi = np.asarray(robot.position_limits()).T
+    offsets = []
+    for _ in range(5):
+        q = np.concatenate((rng.normal(size=3), rng.uniform(lo, hi)))
+        qa = pin.neutral(pm)
+        qa[:7] = q[3:]
+        pin.framesForwardKinematics(pm, pd, qa)
+        c, s = math.cos(q[2]), math.sin(q[2])
+        Rb = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+        R_pin = Rb @ pd.oMf[fid].rotation
+        R = ch.frames(q)[-1, :3, :3]
+        offsets.append(R.T @ R_pin)
+        J = ch.angular_jacobian(ch.frames(q))
+        qd = rng.normal(size=q.size)
+        h = 1e-6
+        dR = ch.frames(q + h * qd)[-1, :3, :3] @ ch.frames(q - h * qd)[-1, :3, :3].T
+        np.testing.assert_allclose(rotation_vector(dR) / (2 * h), J @ qd, atol=1e-7)
+    for o in offsets[1:]:
+        np.testing.assert_allclose(o, offsets[0], atol=1e-12)
+
+
+@needs_erd
+def test_orientation_hold_keeps_the_hands_orientation(tmp_path):
+    """orientation = "hold" on panda-base-circle (kinematic plant): the hand keeps its start
+    orientation to 1e-3 rad after 5 s while the position task still tracks to 0.1 mm; without it
+    the hand turns with the circle."""
+    from mobman.robots.kinematics import Chain
+    from mobman.control.wholebody import rotation_vector
+
+    ch = Chain(presets.panda_base())
+    errs = {}
+    for o in ("hold", None):
+        ov = {"sim.t_final": 8.0, "plant.engine": "kinematic"}
+        if o:
+            ov["controller.orientation"] = o
+        from mobman.scenarios import load_scenario
+        from mobman.sim import simulate
+
+        plant, ctrl, ref, kw = load_scenario("panda-base-circle", ov).build()
+        r = simulate(plant, ctrl, ref, **kw)
+        assert r.success, r.message
+        R0 = ch.frames(r.q[0])[-1, :3, :3]
+        late = r.t >= 5.0
+        errs[o] = max(np.linalg.norm(rotation_vector(R0 @ ch.frames(x)[-1, :3, :3].T)) for x in r.q[late])
+        e = np.linalg.norm(r.ee - r.ee_d, axis=1)[late].max()
+        assert e < 1e-4, (o, e)
+    assert errs["hold"] < 1e-3 and errs[None] > 0.1, errs

@@ -18,7 +18,7 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "sampled_share", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
-           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_TASK_MAX", "QP_TASK_SPEED", "QP_WEIGHTS",
+           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_TASK_MAX", "QP_TASK_SPEED", "QP_ORIENTATION_WEIGHT", "QP_WEIGHTS",
            "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER", "QP_RATE_MARGIN", "QP_ACCEL_TIME"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -70,6 +70,11 @@ ideal plant and the start's 0.1 m takes 5 s to close (chattering; 50/s: see theo
 QP_TASK_SPEED = 0.5
 """The task feedback's largest speed, m/s: a goal metres away is approached at 0.5 m/s, not at
 K times its distance (which put every joint at its rate limit in the first period)."""
+QP_ORIENTATION_WEIGHT = 1e3
+"""w_o of the optional orientation task, per (rad/s)^2 (the arm's rates weigh 1, the position
+task's slack 1e4 per (m/s)^2: position first, then orientation, then the rest). On
+panda-base-circle: the start's orientation held to 1e-4 rad after 5 s (7e-3 rad with w_o = 10),
+the EE at 5.9e-5 m."""
 QP_WEIGHTS: dict[str, float] = {"base": 0.1, "arm": 1.0, "slack": 1e4}
 """The cost's weights: the base's (v, omega) (per (m/s)^2, (rad/s)^2), the arm joints' rates and
 the task's slack (per (m/s)^2): the base moves before the arm stretches, the task holds unless a

@@ -4,7 +4,8 @@ At each sample t_k (period T) it solves, for y = [v, omega, q_dot_arm, s] (the b
 speed and turning rate, so the base stays nonholonomic: no virtual joints; the arm's joint
 rates; a slack s on the task):
 
-    minimize   1/2 (w_b |(v, omega)|^2 + w_a |q_dot_arm - k (q_nom - q_arm)|^2 + w_s |s|^2)
+    minimize   1/2 (w_b |(v, omega)|^2 + w_a |q_dot_arm - k (q_nom - q_arm)|^2 + w_s |s|^2
+                    [+ w_o |J_w eta - K e_R|^2 with orientation = "hold"])
     subject to J_t(q) eta - s = p_dot_d + (T/2) p_ddot_d + K (p_d - p)        (the task)
                (the feedback K (p_d - p) at most task_speed long)
                base: -reverse <= v <= speed, |omega| <= turn, |dv| <= accel T, |domega| <= turn_accel T
@@ -55,7 +56,7 @@ from mobman.control.base import ControlOutput
 from mobman.numerics.jit import jit
 from mobman.reference import RefSample
 
-__all__ = ["WholeBodyQP", "qp_bounds"]
+__all__ = ["WholeBodyQP", "qp_bounds", "rotation_vector"]
 
 
 class WholeBodyQP:
@@ -77,6 +78,12 @@ class WholeBodyQP:
     task_speed : float
         The feedback's largest speed, m/s: a far goal is approached at it (the reference's own
         velocity is fed forward in full).
+    orientation : {None, "hold"}
+        "hold": keep the end effector's orientation at the start's, a weighted task (the cost
+        w_o |J_w x - K e_R|^2, e_R the rotation vector of R_start R(q)^T, J_w the last link's
+        angular Jacobian on the rolling manifold).
+    orientation_weight : float
+        w_o, per (rad/s)^2 (the arm's rates weigh 1).
     weights : mapping, optional
         ``base``, ``arm``, ``slack`` (default :data:`~mobman.control.defaults.QP_WEIGHTS`).
     posture : float
@@ -107,12 +114,18 @@ class WholeBodyQP:
                  weights: dict | None = None, posture: float = D.QP_POSTURE, q_nominal: Any = None,
                  accel: Any = None, joint_damper: dict | None = None, obstacle_damper: dict | None = None,
                  collision: Any = None, solver: str = D.QP_SOLVER, rate_margin: float = D.QP_RATE_MARGIN,
-                 task_max: float = D.QP_TASK_MAX, task_speed: float = D.QP_TASK_SPEED) -> None:
+                 task_max: float = D.QP_TASK_MAX, task_speed: float = D.QP_TASK_SPEED,
+                 orientation: str | None = None, orientation_weight: float = D.QP_ORIENTATION_WEIGHT) -> None:
         errors = []
         if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
             errors.append(f"controller.control_rate: expected a positive rate (Hz), got {control_rate!r}")
         if not (isinstance(task_share, (int, float)) and 0 < task_share <= 1):
             errors.append(f"controller.task_share: expected a number in (0, 1], got {task_share!r}")
+        if orientation not in (None, "hold"):
+            errors.append(f"controller.orientation: expected 'hold' or none, got {orientation!r:.40}")
+        if not (isinstance(orientation_weight, (int, float)) and math.isfinite(orientation_weight)
+                and orientation_weight > 0):
+            errors.append(f"controller.orientation_weight: expected a positive number, got {orientation_weight!r}")
         if not (isinstance(task_speed, (int, float)) and task_speed > 0):
             errors.append(f"controller.task_speed: expected a positive number (m/s), got {task_speed!r}")
         if not (isinstance(task_max, (int, float)) and task_max > 0):
@@ -158,6 +171,12 @@ class WholeBodyQP:
         self.task_share = float(task_share)
         self.K = min(self.task_share / self.T, float(task_max))
         self.task_speed = float(task_speed)
+        self.orientation, self.orientation_weight = orientation, float(orientation_weight)
+        self._chain = None
+        if orientation is not None:
+            from mobman.robots.kinematics import Chain
+
+            self._chain = Chain(model.robot)
         self.weights, self.posture = w, float(posture)
         self.q_nominal = None if q_nominal is None else np.asarray(q_nominal, dtype=float)
         self.joint_damper, self.obstacle_damper = dampers["joint_damper"], dampers["obstacle_damper"]
@@ -199,7 +218,8 @@ class WholeBodyQP:
     def describe(self) -> dict:
         """The options, JSON-ready."""
         return {"type": "WholeBodyQP", "control_rate": 1.0 / self.T, "task_share": self.task_share,
-                "K": self.K, "task_speed": self.task_speed, "weights": dict(self.weights), "posture": self.posture,
+                "K": self.K, "task_speed": self.task_speed, "orientation": self.orientation,
+                "orientation_weight": self.orientation_weight if self.orientation else None, "weights": dict(self.weights), "posture": self.posture,
                 "accel": [None if not math.isfinite(a) else float(a) for a in self.accel],
                 "joint_damper": dict(self.joint_damper), "obstacle_damper": dict(self.obstacle_damper),
                 "base": {k: (None if not math.isfinite(v) else v) for k, v in self.base.items()},
@@ -243,6 +263,8 @@ class WholeBodyQP:
             self._prev = np.linalg.solve(self.E, np.asarray(eta, dtype=float))
             self.relaxed = 0
             self._q_nom = q[3:].copy() if self.q_nominal is None else self.q_nominal
+            if self._chain is not None:
+                self._R_hold = self._chain.frames(q)[-1, :3, :3].copy()
         self._t_prev = t
         basis, jacobian, position = self._kin                # the generated functions (q checked here)
         if q.shape != (m.nq,) or not np.all(np.isfinite(q)):
@@ -258,6 +280,15 @@ class WholeBodyQP:
         w = self.weights
         c = np.zeros(n)
         c[2:ne] = -w["arm"] * self.posture * (self._q_nom - q[3:])
+        P = self.P
+        if self._chain is not None:                         # the weighted orientation task
+            frames = self._chain.frames(q)
+            Jw = self._chain.angular_jacobian(frames) @ H @ self.E
+            w_cmd = self.K * rotation_vector(self._R_hold @ frames[-1, :3, :3].T)
+            wo = self.orientation_weight
+            P = P.copy()
+            P[:ne, :ne] += wo * Jw.T @ Jw
+            c[:ne] -= wo * Jw.T @ w_cmd
         lb, ub, lb0, ub0 = self._bounds(q)
         A = self._A_task
         A[:, :ne] = JE
@@ -283,14 +314,14 @@ class WholeBodyQP:
         c0 = time.perf_counter()
         lo_, hi_ = np.concatenate(lo), np.concatenate(hi)
         try:
-            y = qp.solve(self.P, c, Aall, lo_, hi_, lb, ub, solver=self.solver)
+            y = qp.solve(P, c, Aall, lo_, hi_, lb, ub, solver=self.solver)
         except qp.QpFailed:       # a damper the acceleration limits cannot obey in time: safety first
             self.relaxed += 1
             try:
-                y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
+                y = qp.solve(P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
             except qp.QpFailed:   # the base too: it moves towards a pair faster than it can stop
                 lb0[:2], ub0[:2] = self._base_free
-                y = qp.solve(self.P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
+                y = qp.solve(P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
         self.solve_times.append(time.perf_counter() - c0)
         x = y[:ne]
         step = x - self._prev
@@ -307,6 +338,34 @@ class WholeBodyQP:
         self._base_free = lb0[:2].copy(), ub0[:2].copy()   # the last resort's (no acceleration bound)
         lb0[:2], ub0[:2] = lb[:2], ub[:2]          # the base's acceleration stays (its servo enforces it)
         return lb, ub, lb0, ub0
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle, rad) of a rotation matrix: the log map.
+
+    Parameters
+    ----------
+    R : (3, 3) ndarray
+
+    Returns
+    -------
+    (3,) ndarray
+    """
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = math.sqrt(float(v @ v))
+    c = 0.5 * (float(np.trace(R)) - 1.0)
+    angle = math.atan2(s, c)
+    if s < 1e-12:
+        return v if c > 0 else _half_turn(R)
+    return v * (angle / s)
+
+
+def _half_turn(R: np.ndarray) -> np.ndarray:
+    """The rotation vector of a rotation by pi (its axis from R + I)."""
+    B = 0.5 * (R + np.eye(3))
+    k = int(np.argmax(np.diag(B)))
+    axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
+    return math.pi * axis
 
 
 @jit

@@ -38,7 +38,6 @@ computed in one batch.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -46,7 +45,7 @@ import numpy as np
 
 from mobman.model.collision_geometry import RobotShape, coal_shape, reference_q, robot_geometry
 from mobman.model.obstacles import Obstacle
-from mobman.robots._urdf_xml import pose as _pose, rpy_matrix as _rpy
+from mobman.robots.kinematics import Chain
 
 __all__ = ["CollisionModel", "Distances", "Obstacle"]
 
@@ -127,11 +126,8 @@ class CollisionModel:
         self._centers = np.array([s.center for s in self.shapes]).reshape(g, 3)
         self._radii = np.r_[[s.radius for s in self.shapes], [o.bounding_radius() for o in self.obstacles]]
         self._obs_centers = np.array([o.position for o in self.obstacles], dtype=float).reshape(n_obs, 3)
-        self._mount = _pose(_rpy(robot.mount_rpy), robot.mount_xyz)
-        self._origins = [_pose(_rpy(ln.origin_rpy), ln.origin_xyz) for ln in robot.links]
-        self._axes = np.array([ln.axis for ln in robot.links], dtype=float).reshape(-1, 3)
-        self._prismatic = np.array([ln.joint == "prismatic" for ln in robot.links], dtype=bool)
-        self._kx = [np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]]) for k in self._axes]
+        self._chain = Chain(robot)
+        self._origins, self._axes, self._prismatic = self._chain.origins, self._chain.axes, self._chain.prismatic
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -200,24 +196,7 @@ class CollisionModel:
     # ------------------------------------------------------------------ kinematics
     def _frames(self, q: np.ndarray) -> np.ndarray:
         """The base frame and each link's frame (after its joint) in the world: (n + 1, 4, 4)."""
-        c, s = math.cos(q[2]), math.sin(q[2])
-        t = np.array([[c, -s, 0.0, q[0]], [s, c, 0.0, q[1]], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-        out = np.empty((len(self._origins) + 1, 4, 4))
-        out[0] = t
-        t = t @ self._mount
-        m = np.eye(4)
-        for i, origin in enumerate(self._origins):
-            v = float(q[3 + i])
-            if self._prismatic[i]:
-                m[:3, :3] = np.eye(3)
-                m[:3, 3] = v * self._axes[i]
-            else:
-                kx = self._kx[i]
-                m[:3, :3] = np.eye(3) + math.sin(v) * kx + (1.0 - math.cos(v)) * (kx @ kx)
-                m[:3, 3] = 0.0
-            t = t @ origin @ m
-            out[i + 1] = t
-        return out
+        return self._chain.frames(q)
 
     def shape_poses(self, q: Any) -> np.ndarray:
         """The robot's shapes in the world at q.

@@ -8,13 +8,14 @@ collision model (:mod:`mobman.model.collision`) place bodies with it.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 import numpy as np
 
 from mobman.robots._urdf_xml import pose as _pose, rpy_matrix as _rpy
 
-__all__ = ["axis_rotations", "base_transforms", "link_frames"]
+__all__ = ["Chain", "axis_rotations", "base_transforms", "link_frames"]
 
 
 def axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
@@ -83,3 +84,70 @@ def link_frames(robot: Any, q: np.ndarray) -> np.ndarray:
         t = t @ m
         out.append(t)
     return np.stack(out, axis=1)
+
+
+class Chain:
+    """The same kinematics for one configuration at a time, with the constant transforms made
+    once (the collision model and the whole-body QP call it every control step).
+
+    Parameters
+    ----------
+    robot : RobotSpec
+    """
+
+    def __init__(self, robot: Any) -> None:
+        self.mount = _pose(_rpy(robot.mount_rpy), robot.mount_xyz)
+        self.origins = [_pose(_rpy(ln.origin_rpy), ln.origin_xyz) for ln in robot.links]
+        self.axes = np.array([ln.axis for ln in robot.links], dtype=float).reshape(-1, 3)
+        self.prismatic = np.array([ln.joint == "prismatic" for ln in robot.links], dtype=bool)
+        self._kx = [np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]]) for k in self.axes]
+
+    def frames(self, q: np.ndarray) -> np.ndarray:
+        """The base frame and each link's frame (after its joint) in the world: (n + 1, 4, 4).
+
+        Parameters
+        ----------
+        q : (nq,) ndarray
+
+        Returns
+        -------
+        (n + 1, 4, 4) ndarray
+        """
+        c, s = math.cos(q[2]), math.sin(q[2])
+        t = np.array([[c, -s, 0.0, q[0]], [s, c, 0.0, q[1]], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+        out = np.empty((len(self.origins) + 1, 4, 4))
+        out[0] = t
+        t = t @ self.mount
+        m = np.eye(4)
+        for i, origin in enumerate(self.origins):
+            v = float(q[3 + i])
+            if self.prismatic[i]:
+                m[:3, :3] = np.eye(3)
+                m[:3, 3] = v * self.axes[i]
+            else:
+                kx = self._kx[i]
+                m[:3, :3] = np.eye(3) + math.sin(v) * kx + (1.0 - math.cos(v)) * (kx @ kx)
+                m[:3, 3] = 0.0
+            t = t @ origin @ m
+            out[i + 1] = t
+        return out
+
+    def angular_jacobian(self, frames: np.ndarray) -> np.ndarray:
+        """d omega / d q_dot of the last link (world frame), (3, nq): the base's yaw about z, each
+        revolute joint's world axis, zero for x, y and the prismatic joints.
+
+        Parameters
+        ----------
+        frames : (n + 1, 4, 4) ndarray
+            :meth:`frames` at the configuration.
+
+        Returns
+        -------
+        (3, nq) ndarray
+        """
+        n = len(self.origins)
+        J = np.zeros((3, n + 3))
+        J[2, 2] = 1.0
+        axes = np.einsum("lij,lj->li", frames[1:, :3, :3], self.axes)
+        J[:, 3:] = np.where(self.prismatic[:, None], 0.0, axes).T
+        return J

@@ -205,7 +205,8 @@ def _whole_body_qp(cfg: ScenarioConfig, model, kwargs: Mapping[str, Any]):
     with _field_errors("controller"):
         return WholeBodyQP(model, control_rate=float(rate), base=base_limits(model.robot, iface),
                            collision=collision, rate_margin=c.rate_margin,
-                           task_share=c.task_share, task_max=c.task_max, task_speed=c.task_speed, weights=None if c.weights is None else dict(c.weights),
+                           task_share=c.task_share, task_max=c.task_max, task_speed=c.task_speed,
+                           orientation=c.orientation, orientation_weight=c.orientation_weight, weights=None if c.weights is None else dict(c.weights),
                            posture=c.posture, q_nominal=c.q_nominal, accel=c.accel,
                            joint_damper=None if c.joint_damper is None else dict(c.joint_damper),
                            obstacle_damper=None if c.obstacle_damper is None else dict(c.obstacle_damper),

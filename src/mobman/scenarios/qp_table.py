@@ -29,6 +29,9 @@ class WholeBodyQpConfig(Table):
         The task gain's ceiling, 1/s (default 50): K = min(task_share / T, task_max).
     task_speed : float
         The task feedback's largest speed, m/s (default 0.5).
+    orientation : "hold", optional
+        Keep the end effector's orientation at the start's, weighted by ``orientation_weight``
+        (default 1000; the position task comes first).
     weights : table, optional
         ``base``, ``arm``, ``slack`` (default :data:`mobman.control.defaults.QP_WEIGHTS`).
     posture : float
@@ -54,6 +57,8 @@ class WholeBodyQpConfig(Table):
     task_share: float = _opt(S.number(gt=0, hi=1), D.QP_TASK_SHARE)
     task_max: float = _opt(S.number(gt=0), D.QP_TASK_MAX)
     task_speed: float = _opt(S.number(gt=0), D.QP_TASK_SPEED)
+    orientation: str | None = _opt(S.string(choices=("hold",)))
+    orientation_weight: float = _opt(S.number(gt=0), D.QP_ORIENTATION_WEIGHT)
     weights: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (base, arm, slack)"))
     posture: float = _opt(S.number(lo=0), D.QP_POSTURE)
     q_nominal: tuple[float, ...] | None = _opt(S.array(S.number(), min_len=1))
