@@ -229,14 +229,15 @@ class WholeBodyQP:
                 "relaxed_steps": self.relaxed}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
-        """The command at t: eta_c held over the period (no torque level: tau_bar = 0)."""
+        """The command at t: the ramp eta_c, eta_c_dot over the period (no torque level: tau_bar = 0)."""
         eta_c, eta_c_dot = self.command(q, eta, ref, t)
         e = np.zeros(0)
         return ControlOutput(tau_bar=np.zeros(self.model.n_eta), z_dot=e, eta_c=eta_c, eta_c_dot=eta_c_dot,
                              zeta=e, zeta_d=e)
 
     def command(self, q: np.ndarray, eta: np.ndarray, ref: RefSample, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Solve the step's QP: the commanded velocity eta_c and its rate (zero: held).
+        """Solve the step's QP: the commanded velocity eta_c and its rate eta_c_dot (the ramp whose
+        mean over the period is the QP's solution; module docstring).
 
         Parameters
         ----------
