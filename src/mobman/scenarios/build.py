@@ -95,6 +95,9 @@ def _common(cfg: ScenarioConfig, source: str, sim_extra: Mapping[str, Any] | Non
                 interface.check_rate(sim.get("control_rate"))
         except ValueError as exc:
             errors.append(str(exc))
+    if cfg.plant is not None and cfg.plant.engine == "kinematic" and interface is None:
+        errors.append("plant.engine: 'kinematic' carries out velocity commands; expected "
+                      "[interface] command = 'velocity' (--set interface.command=velocity)")
     if errors:
         raise ValueError("; ".join(errors))
     kwargs = dict(q0=q0, eta0=eta0, effects=effects if effects.active else None, **sim)
