@@ -96,6 +96,7 @@ def test_m4_exact_adaptive_start_equals_the_known_parameter_torque():
     np.testing.assert_allclose(a.result.tau[0], k.result.tau[0], rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow     # 23 s: seven runs of six structures compiled (test_compare's API tests cover the table)
 def test_cli_compare_m4_short(tmp_path, capsys):
     out = tmp_path / "m4"
     assert main(["compare", "--m4", "--set-all", "sim.t_final=0.3", "--out", str(out), "--quiet"]) == 0
