@@ -13,24 +13,17 @@ from __future__ import annotations
 import logging
 import os
 import time
-import warnings
 from typing import Any, Callable
 
 import numpy as np
 
 from mobman.fast.loop import FastLoop, _stop_message, get_loop
+from mobman.sim.integrators.drive import WALL_CHUNK
 
 __all__ = ["try_simulate", "run_checked", "register", "WALL_CHUNK"]
 
 log = logging.getLogger(__name__)
 _sim_log = logging.getLogger("mobman.sim.simulate")
-
-_EPS = np.finfo(float).eps
-
-
-#: RHS calls between two looks at the clock when a wall-time limit is set (a few ms to tens of
-#: ms of compiled work, far more than the cost of returning to Python).
-WALL_CHUNK = 10_000
 
 
 def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_final: float, dt: float = 0.01,
@@ -127,7 +120,7 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                   f"{'' if kin is None else ' (' + type(kin).__name__ + ')'}, {type(reference).__name__}"
                   f"{'' if effects is None else ', effects'}")
     from mobman.fast import kernels as kn
-    from mobman.sim.integrators import drive as stiff_drive, rosenbrock as stiff
+    from mobman.sim.integrators import drive as adaptive, rosenbrock as stiff
 
     f = loop.rhs_c
     x0 = a["x0"]
@@ -178,44 +171,15 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
                             sample(float(grid[kend]), xs[kend])
                     k = kend
         elif method is Integrator.ROS34PW2:
-            n_ok, out_of_time, t_reached = stiff_drive.drive(
+            n_ok, out_of_time, t_reached = adaptive.drive(
                 stiff.ros34pw2_run, f, grid, xs, info, rtol=a["rtol"], atol=a["atol"], bound=bound_, P=P, W=W,
                 max_step=a["max_step"], max_nfev=max_nfev_, min_step=a["min_step"], progress=progress,
                 max_wall_time=wall_max, t_start=t_start)
         else:
-            rtol_ = a["rtol"]
-            if rtol_ < 100 * _EPS:
-                warnings.warn("At least one element of `rtol` is too small. "
-                              f"Setting `rtol = np.maximum(rtol, {100 * _EPS})`.", stacklevel=2)
-                rtol_ = max(rtol_, 100 * _EPS)
-            atol_v = np.ascontiguousarray(np.broadcast_to(a["atol"], (loop.nx,)), dtype=float)
-            S = np.zeros(kn.N_S)
-            S[:4] = [grid[0], 0.0, a["max_step"], 1.0]
-            lim = np.array([float(max_nfev_), a["min_step"], np.inf])
-            y = x0.copy()
-            fbuf = np.empty(loop.nx)
-            prog = np.empty(n + 1)
-            if progress is None and wall_max is None:
-                kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf, n, prog, lim)
-            else:
-                step = max(1, n // 100) if progress is not None else n
-                while True:
-                    if wall_max is not None:
-                        if clock() - t_start > wall_max:
-                            out_of_time, t_reached = True, float(S[0])
-                            break
-                        lim[2] = info[0] + WALL_CHUNK
-                    kn.rk45_run(f, grid, rtol_, atol_v, bound_, P, W, xs, info, S, y, fbuf,
-                                min(n, int(S[3]) + step), prog, lim)
-                    if progress is not None:
-                        for i in range(int(S[4])):
-                            progress(float(prog[i]))
-                        if sample is not None and S[4] > 0:
-                            sample(float(grid[int(S[3]) - 1]), xs[int(S[3]) - 1])
-                    S[4] = 0.0
-                    if info[1] != 0 or int(S[3]) >= n:
-                        break
-            n_ok = int(S[3])
+            n_ok, out_of_time, t_reached = adaptive.drive(
+                kn.rk45_run, f, grid, xs, info, rtol=a["rtol"], atol=a["atol"], bound=bound_, P=P, W=W,
+                max_step=a["max_step"], max_nfev=max_nfev_, min_step=a["min_step"], progress=progress,
+                max_wall_time=wall_max, t_start=t_start, rosenbrock=False)
     wall = clock() - t_start
     if out_of_time:
         msg = f"failed at t = {t_reached:.6g} s: wall time {wall_max:g} s (max_wall_time) exceeded"

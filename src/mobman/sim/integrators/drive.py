@@ -1,5 +1,6 @@
-"""Driving the ROS34PW2 kernel (:mod:`mobman.sim.integrators.rosenbrock`): pauses for progress and
-the wall-time limit, the Python path's run of the same kernel (as Python) and the stop messages."""
+"""Driving the adaptive kernels (RK45, :mod:`mobman.sim.integrators.runge_kutta`; ROS34PW2,
+:mod:`mobman.sim.integrators.rosenbrock`): pauses for progress and the wall-time limit, the Python
+path's run of the ROS34PW2 kernel (as Python) and the stop messages."""
 
 from __future__ import annotations
 
@@ -18,22 +19,24 @@ from mobman.numerics.status import (DIVERGED as ST_DIVERGED, MAX_NFEV as ST_MAX_
 __all__ = ["WALL_CHUNK", "drive", "run_python", "stop_message"]
 
 
-#: RHS calls between two looks at the clock when a wall-time limit is set (as the compiled RK45).
+#: RHS calls between two looks at the clock when a wall-time limit is set (a few ms to tens of ms of
+#: compiled work, far more than the cost of returning to Python).
 WALL_CHUNK = 10_000
 
 
 def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np.ndarray, *, rtol: float,
           atol: Any, bound: float, P: np.ndarray, W: np.ndarray, max_step: float, max_nfev: int,
           min_step: float, progress: Callable[[float], None] | None = None, max_wall_time: float | None = None,
-          t_start: float | None = None) -> tuple[int, bool, float]:
-    """Run ``kernel`` (``ros34pw2_run`` or ``ros34pw2_python``) over the grid, pausing for
-    progress reports and the wall-time limit as the compiled RK45 does.
+          t_start: float | None = None, rosenbrock: bool = True) -> tuple[int, bool, float]:
+    """Run an adaptive ``kernel`` over the grid, pausing for progress reports and the wall-time
+    limit.
 
     Parameters
     ----------
     kernel : callable
-        :func:`~mobman.sim.integrators.rosenbrock.ros34pw2_run` (compiled) or
-        :func:`~mobman.sim.integrators.rosenbrock.ros34pw2_python` (Python).
+        :func:`~mobman.sim.integrators.rosenbrock.ros34pw2_run` (compiled),
+        :func:`~mobman.sim.integrators.rosenbrock.ros34pw2_python` (Python) or, with
+        ``rosenbrock=False``, :func:`~mobman.sim.integrators.runge_kutta.rk45_run`.
     rhs : cfunc or callable
         The right-hand side ``rhs(t, x, P, W, out) -> status``.
     grid : ndarray
@@ -60,6 +63,9 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
         Wall-clock limit (s), read about every :data:`WALL_CHUNK` calls.
     t_start : float, optional
         ``time.perf_counter()`` at the run's start (default: now).
+    rosenbrock : bool
+        The kernel's kind: a Rosenbrock-W kernel takes a Jacobian buffer and the Jacobian's ages
+        in its limits; an explicit one neither.
 
     Returns
     -------
@@ -75,15 +81,16 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
     atol_v = np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float)
     S = np.zeros(N_S)
     S[:4] = [grid[0], 0.0, max_step, 1.0]
-    lim = np.array([float(max_nfev), min_step, np.inf, float(JAC_MAX_AGE), float(JAC_REJECT_AGE)])
+    lim = np.array([float(max_nfev), min_step, np.inf] + ([float(JAC_MAX_AGE), float(JAC_REJECT_AGE)]
+                                                          if rosenbrock else []))
     y = xs[0].copy()
     f = np.empty(nx)
-    J = np.zeros((nx, nx + 1))
+    bufs = (y, f, np.zeros((nx, nx + 1))) if rosenbrock else (y, f)
     prog = np.empty(n + 1)
     clock = time.perf_counter
     t0 = clock() if t_start is None else t_start
     if progress is None and max_wall_time is None:
-        kernel(rhs, grid, rtol, atol_v, bound, P, W, xs, info, S, y, f, J, n, prog, lim)
+        kernel(rhs, grid, rtol, atol_v, bound, P, W, xs, info, S, *bufs, n, prog, lim)
         return int(S[3]), False, 0.0
     step = max(1, n // 100) if progress is not None else n
     from mobman.sim.hooks import sample_hook
@@ -94,7 +101,7 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
             if clock() - t0 > max_wall_time:
                 return int(S[3]), True, float(S[0])
             lim[2] = info[0] + WALL_CHUNK
-        kernel(rhs, grid, rtol, atol_v, bound, P, W, xs, info, S, y, f, J, min(n, int(S[3]) + step), prog, lim)
+        kernel(rhs, grid, rtol, atol_v, bound, P, W, xs, info, S, *bufs, min(n, int(S[3]) + step), prog, lim)
         if progress is not None:
             for i in range(int(S[4])):
                 progress(float(prog[i]))
