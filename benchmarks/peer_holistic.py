@@ -507,12 +507,8 @@ def _mobman_row(run_dir: Path, rate: float, plant: str, ee: Any) -> dict[str, An
     rates = np.abs(np.diff(arm, axis=0)) / np.diff(t)[:, None]     # finite differences of the saved q
     viol = {"joint_range": int(np.sum((arm < lo - LIMIT_TOL) | (arm > hi + LIMIT_TOL))),
             "joint_rate": int(np.sum(rates > vmax * (1 + 1e-6)))}
-    try:
-        from mobman.control import defaults as D
-
-        kp = min(float(D.QP_TASK_SHARE) * rate, float(D.QP_TASK_MAX))  # K = min(task_share / T, task_max)
-    except (ImportError, AttributeError):
-        kp = None
+    meta = run_dir / "metadata.json"                # the task gain K the run's controller used
+    kp = json.loads(meta.read_text()).get("controller", {}).get("K") if meta.is_file() else None
     if base_vel.ndim == 2 and base_vel.shape[1] >= 2:       # (x_dot, y_dot) of the axle midpoint; omega from theta
         viol["base_v"] = int(np.sum(np.hypot(base_vel[:, 0], base_vel[:, 1]) > BASE_LIMITS[0] * (1 + 1e-6)))
         omega = np.abs(np.diff(q[:, 2])) / np.diff(t)

@@ -318,10 +318,10 @@ class WholeBodyQP:
             y = qp.solve(P, c, Aall, lo_, hi_, lb, ub, solver=self.solver)
         except qp.QpFailed:       # a damper the acceleration limits cannot obey in time: safety first
             self.relaxed += 1
+            lba, uba = np.r_[lb[:2], lb0[2:]], np.r_[ub[:2], ub0[2:]]    # the base's stay (its servo's)
             try:
-                y = qp.solve(P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
+                y = qp.solve(P, c, Aall, lo_, hi_, lba, uba, solver=self.solver)
             except qp.QpFailed:   # the base too: it moves towards a pair faster than it can stop
-                lb0[:2], ub0[:2] = self._base_free
                 y = qp.solve(P, c, Aall, lo_, hi_, lb0, ub0, solver=self.solver)
         self.solve_times.append(time.perf_counter() - c0)
         x = y[:ne]
@@ -330,14 +330,12 @@ class WholeBodyQP:
         return self.E @ (x - 0.5 * step), self.E @ (step / T)
 
     def _bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The bounds on y with and without the arm's acceleration limits (:func:`qp_bounds`)."""
+        """The bounds on y with and without the acceleration limits (:func:`qp_bounds`)."""
         n = self.n_arm + 5
         lb, ub, lb0, ub0 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
         jd = self.joint_damper
         qp_bounds(q, self._prev, self._speed, self._acc, self.range, jd["influence"], jd["safety"],
                   min(jd["gain"], (jd["influence"] - jd["safety"]) / self.T), lb, ub, lb0, ub0)
-        self._base_free = lb0[:2].copy(), ub0[:2].copy()   # the last resort's (no acceleration bound)
-        lb0[:2], ub0[:2] = lb[:2], ub[:2]          # the base's acceleration stays (its servo enforces it)
         return lb, ub, lb0, ub0
 
 
