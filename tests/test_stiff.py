@@ -41,7 +41,7 @@ def _run(rhs, L, x0, t_end, *, rtol, atol, max_step=np.inf, n=2, max_nfev=10**7,
     xs[0] = x0
     info = np.zeros(kn.N_INFO)
     P = np.asarray(L, float).ravel() if P is None else P
-    n_ok, _, _ = stiff_drive.drive(stiff.ros34pw2_run, rhs, grid, xs, info, rtol=rtol, atol=atol, bound=1e6, P=P,
+    n_ok = stiff_drive.drive(stiff.ros34pw2_run, rhs, grid, xs, info, rtol=rtol, atol=atol, bound=1e6, P=P,
                              W=np.zeros(3), max_step=max_step, max_nfev=max_nfev, min_step=0.0)
     return grid, xs, info, n_ok
 

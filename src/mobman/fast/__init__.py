@@ -27,8 +27,8 @@ under the mobman cache folder, so later processes start in well under a second.
 
 from mobman.fast.loop import (FastLoop as FastLoop, compile_kernels as compile_kernels, get_loop as get_loop,
                               kernels_cached as kernels_cached)
-from mobman.fast.run import WALL_CHUNK as WALL_CHUNK, register, run_checked as run_checked, try_simulate as try_simulate
+from mobman.fast.run import WALL_CHUNK as WALL_CHUNK, compiled_loop as compiled_loop, register, try_simulate as try_simulate
 
-__all__ = ["try_simulate", "FastLoop", "get_loop", "run_checked", "kernels_cached", "compile_kernels", "WALL_CHUNK"]
+__all__ = ["try_simulate", "FastLoop", "get_loop", "compiled_loop", "kernels_cached", "compile_kernels", "WALL_CHUNK"]
 
 register()

@@ -341,7 +341,7 @@ def _output_source(plan, S: _Slots) -> str:
     b += [f"    d = {S.w('dist')}", "    d[:] = 0.0", f"    tba = {S.w('tba')}",
           f"    if actuate(HB, {S.w('tb')}, {S.p('sat') if sat else 'SAT_NONE'}, d, o[{3 * ne}:{4 * ne}], tba, "
           f"{S.w('work')}) != 0:", "        return st.SINGULAR"]
-    b += [f"    tbr = {'tba' if plan.effects else S.w('tb')}",     # as simulate._assemble records it
+    b += [f"    tbr = {'tba' if plan.effects else S.w('tb')}",     # as python_path._assemble records it
           f"    for i in range({ne}):", f"        o[{2 * ne} + i] = tbr[i]"]
     if nzeta:
         b += [f"    zeta = {S.w('zeta')}", f"    for i in range({nzeta}):", f"        o[{4 * ne} + i] = zeta[i]"]

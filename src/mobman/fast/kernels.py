@@ -75,7 +75,7 @@ from mobman.sim.integrators.tableaus import RK_A, RK_B, RK_C, RK_E, RK_P  # noqa
 # ---------------------------------------------------------------- result assembly
 @jit
 def assemble(output, t, xs, n, P, W, o, eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d, zeta, zeta_d, ok):
-    """What simulate._assemble computes, for the first n rows.
+    """What python_path._assemble computes, for the first n rows.
 
     ``output(t, x, P, W, o)`` evaluates the loop's glue at a sample into
     o = [eta_c, eta_c_dot, tau_bar, tau, zeta, ee, base_vel, ref base_vel, ref ee, ref zeta]

@@ -3,16 +3,16 @@
 :func:`try_simulate` has the semantics and output of :func:`mobman.sim.simulate` (same
 SimResult fields, metadata, nfev counting right-hand-side calls, divergence handling)
 and returns None where the fast path does not apply (see :mod:`mobman.fast`).
-:func:`run_checked` is the back end registered as "fast" (:func:`register`): it drives the
-integrators of :mod:`mobman.sim.integrators` (RK4, RK45 and ROS34PW2)
-over the loop of :func:`mobman.fast.loop.get_loop` and assembles the SimResult.
+:func:`compiled_loop` is the back end registered as "fast" (:func:`register`): the run's
+:class:`CompiledLoop`, the loop of :func:`mobman.fast.loop.get_loop` under the integrators of
+:mod:`mobman.sim.integrators` (RK4, RK45 and ROS34PW2), which the one closed-loop driver
+(:func:`mobman.sim.driver.drive`) runs and turns into the SimResult.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import time
 from typing import Any, Callable
 
 import numpy as np
@@ -20,10 +20,9 @@ import numpy as np
 from mobman.fast.loop import FastLoop, _stop_message, get_loop
 from mobman.sim.integrators.drive import WALL_CHUNK
 
-__all__ = ["try_simulate", "run_checked", "register", "WALL_CHUNK"]
+__all__ = ["try_simulate", "compiled_loop", "CompiledLoop", "register", "WALL_CHUNK"]
 
 log = logging.getLogger(__name__)
-_sim_log = logging.getLogger("mobman.sim.simulate")
 
 
 def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_final: float, dt: float = 0.01,
@@ -69,14 +68,20 @@ def try_simulate(plant, controller, reference, *, q0: Any, eta0: Any = None, t_f
                             progress=progress, effects=effects)
     except (ValueError, TypeError, AttributeError) as exc:
         return no(f"invalid arguments ({exc})")
-    return run_checked(plant, controller, reference, a, dict(method=method, rtol=rtol, atol=atol, dt=dt,
-                                                             substeps=substeps, max_step=max_step, t_final=t_final),
-                       metadata=metadata, effects=effects, progress=progress, require=require)
+    loop = compiled_loop(plant, controller, reference, a, effects=effects, require=require)
+    if loop is None:
+        return None
+    from mobman.sim.arguments import budget_of
+    from mobman.sim.driver import drive
+
+    return drive(loop, controller=controller, effects=effects, metadata=metadata, progress=progress,
+                 options=dict(method=method, rtol=rtol, atol=atol, dt=dt, substeps=substeps, max_step=max_step,
+                              t_final=t_final), budget=budget_of(a), max_wall_time=a["max_wall_time"])
 
 
-def run_checked(plant, controller, reference, a: dict, options: dict, *, metadata: dict | None = None, effects=None,
-                progress: Callable[[float], None] | None = None, require: bool = False):
-    """The compiled back end (registered in :mod:`mobman.sim.backends` as "fast").
+def compiled_loop(plant, controller, reference, a: dict, *, effects=None, require: bool = False):
+    """The compiled back end (registered in :mod:`mobman.sim.backends` as "fast"): the run's
+    :class:`CompiledLoop`, or None where the compiled path does not apply.
 
     Parameters
     ----------
@@ -84,17 +89,13 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
         As :func:`mobman.sim.simulate` takes them.
     a : dict
         The checked arguments (:func:`mobman.sim.arguments.check_arguments`).
-    options : dict
-        The caller's method, rtol, atol, dt, substeps, max_step and t_final as given.
-    metadata, effects, progress : Any
-        As :func:`mobman.sim.simulate` takes them.
+    effects : Effects, optional
     require : bool
         Raise a ValueError naming the reason instead of returning None.
 
     Returns
     -------
-    SimResult or None
-        None where the compiled path does not apply.
+    CompiledLoop or None
     """
     def no(reason: str):
         if require:
@@ -105,12 +106,10 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
     method = a["method"]
     if os.environ.get("MOBMAN_FAST", "1") == "0":
         return no("disabled by MOBMAN_FAST=0")
-    from mobman.sim.arguments import Integrator, budget_of
-    from mobman.sim.metadata import run_metadata
+    from mobman.sim.arguments import Integrator
 
     if not method.compiled:
         return no(f"method {method.value!r} (fast path: {', '.join(m.value for m in Integrator if m.compiled)})")
-
     if effects is not None and not effects.active:
         effects = None
     loop = get_loop(plant, controller, reference, plant_params=a["p_plant"], bound=a["bound"], effects=effects)
@@ -119,82 +118,90 @@ def run_checked(plant, controller, reference, a: dict, options: dict, *, metadat
         return no(f"unsupported combination {type(plant).__name__}, {type(controller).__name__}"
                   f"{'' if kin is None else ' (' + type(kin).__name__ + ')'}, {type(reference).__name__}"
                   f"{'' if effects is None else ', effects'}")
-    from mobman.fast import kernels as kn
-    from mobman.sim.integrators import drive as adaptive, rosenbrock as stiff
-
-    f = loop.rhs_c
-    x0 = a["x0"]
-    if x0.size != loop.nx:
+    if a["x0"].size != loop.nx:
         return no("controller state size")
-    n = a["n_samples"]
-    grid = np.linspace(0.0, (n - 1) * a["dt"], n)
-    xs = np.empty((n, loop.nx))
-    xs[0] = x0
-    info = np.zeros(kn.N_INFO)
-    P = loop.P
-    W = loop.work()
-    bound_ = a["bound"]
-    max_nfev_ = a["max_nfev"]
-    wall_max = a["max_wall_time"]
-    clock = time.perf_counter
-    t_start = clock()
-    out_of_time = False
-    from mobman.sim.hooks import sample_hook
+    return CompiledLoop(loop, a)
 
-    sample = sample_hook(progress)
-    with np.errstate(all="ignore"):
-        if method is Integrator.RK4:
-            sub = a["substeps"]
-            nfev_cap = float(max_nfev_)
-            if progress is None and wall_max is None:
-                n_ok = kn.rk4_run(f, grid, 0, n - 1, sub, bound_, P, W, xs, info, nfev_cap)
-            else:
-                per_chunk = max(1, WALL_CHUNK // (4 * sub))
-                k = 0
-                n_ok = 1
-                while k < n - 1:
-                    if wall_max is not None and clock() - t_start > wall_max:
-                        out_of_time, t_reached = True, float(grid[k])
-                        break
-                    kend = n - 1
-                    if progress is not None:
-                        kstop = k if k % 50 == 0 else (k // 50 + 1) * 50
-                        kend = min(kstop + 1, kend)
-                    if wall_max is not None:
-                        kend = min(k + per_chunk, kend)
-                    n_ok = kn.rk4_run(f, grid, k, kend, sub, bound_, P, W, xs, info, nfev_cap)
-                    if info[1] != 0:
-                        break
-                    if progress is not None and (kend - 1) % 50 == 0:
-                        progress(grid[kend])
-                        if sample is not None:
-                            sample(float(grid[kend]), xs[kend])
-                    k = kend
-        elif method is Integrator.ROS34PW2:
-            n_ok, out_of_time, t_reached = adaptive.drive(
-                stiff.ros34pw2_run, f, grid, xs, info, rtol=a["rtol"], atol=a["atol"], bound=bound_, P=P, W=W,
-                max_step=a["max_step"], max_nfev=max_nfev_, min_step=a["min_step"], progress=progress,
-                max_wall_time=wall_max, t_start=t_start)
+
+class CompiledLoop:
+    """The continuous closed loop on the compiled path (a :class:`mobman.sim.driver.Loop`): the
+    loop's generated right-hand side integrated by the compiled RK4, RK45 or ROS34PW2 kernel,
+    which runs uninterrupted unless the driver asks for stretches (progress, wall time: then it
+    returns to Python about every :data:`WALL_CHUNK` right-hand-side calls).
+
+    Parameters
+    ----------
+    loop : FastLoop
+    a : dict
+        The checked arguments.
+    """
+
+    backend = "fast"
+
+    def __init__(self, loop: FastLoop, a: dict) -> None:
+        from mobman.fast import kernels as kn
+        from mobman.sim.arguments import Integrator
+        from mobman.sim.integrators import drive as adaptive, rosenbrock as stiff
+
+        self.loop, self.a = loop, a
+        n = a["n_samples"]
+        self.grid = np.linspace(0.0, (n - 1) * a["dt"], n)
+        self.xs = np.empty((n, loop.nx))
+        self.xs[0] = a["x0"]
+        self.info = np.zeros(kn.N_INFO)
+        self.P, self.W = loop.P, loop.work()
+        self.message = ""
+        self.method = a["method"]
+        self.k = 1
+        self.run = None
+        if self.method is not Integrator.RK4:
+            ros = self.method is Integrator.ROS34PW2
+            self.run = adaptive.Adaptive(stiff.ros34pw2_run if ros else kn.rk45_run, loop.rhs_c, self.grid, self.xs,
+                                         self.info, rtol=a["rtol"], atol=a["atol"], bound=a["bound"], P=self.P,
+                                         W=self.W, max_step=a["max_step"], max_nfev=a["max_nfev"],
+                                         min_step=a["min_step"], rosenbrock=ros)
+
+    @property
+    def evaluations(self) -> int:
+        """Right-hand-side calls so far."""
+        return int(self.info[0])
+
+    def start(self) -> int:
+        """At t = 0: the initial state is output sample 0."""
+        return 1
+
+    def advance(self, target: int, chunked: bool) -> int:
+        """Integrate until ``target`` samples are done or the kernel stops (``message``)."""
+        from mobman.fast import kernels as kn
+
+        if self.run is not None:
+            self.k = self.run.advance(target, chunked)
         else:
-            n_ok, out_of_time, t_reached = adaptive.drive(
-                kn.rk45_run, f, grid, xs, info, rtol=a["rtol"], atol=a["atol"], bound=bound_, P=P, W=W,
-                max_step=a["max_step"], max_nfev=max_nfev_, min_step=a["min_step"], progress=progress,
-                max_wall_time=wall_max, t_start=t_start, rosenbrock=False)
-    wall = clock() - t_start
-    if out_of_time:
-        msg = f"failed at t = {t_reached:.6g} s: wall time {wall_max:g} s (max_wall_time) exceeded"
-    elif info[1] != 0:
-        msg = _stop_message(loop, info, W, method=method.value, max_nfev=max_nfev_)
-    else:
-        msg = ""
-    status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
-    if msg:
-        _sim_log.warning("simulation stopped: %s", msg)
-    res = _assemble(loop, grid[:n_ok], xs[:n_ok], P, W)
-    res.status, res.message = status, msg or f"reached t = {grid[n_ok - 1]:.6g} s"
-    res.nfev, res.wall_time = int(info[0]), wall
-    res.metadata = run_metadata(controller, effects, metadata, **options, budget=budget_of(a))
-    return res
+            sub = self.a["substeps"]
+            kend = target - 1
+            if chunked:
+                kend = min(self.k - 1 + max(1, WALL_CHUNK // (4 * sub)), kend)
+            self.k = kn.rk4_run(self.loop.rhs_c, self.grid, self.k - 1, kend, sub, self.a["bound"], self.P, self.W,
+                                self.xs, self.info, float(self.a["max_nfev"]))
+        if self.info[1] != 0:
+            self.message = _stop_message(self.loop, self.info, self.W, method=self.method.value,
+                                         max_nfev=self.a["max_nfev"])
+        return self.k
+
+    def time(self) -> float:
+        """The time the integrator reached, s."""
+        return self.run.t if self.run is not None else float(self.grid[self.k - 1])
+
+    def state(self, k: int) -> np.ndarray:
+        """Output sample k's state [q, eta, z]."""
+        return self.xs[k]
+
+    def finish(self, n: int):
+        """The result of the first n samples (the compiled controller evaluated at each)."""
+        return _assemble(self.loop, self.grid[:n], self.xs[:n], self.P, self.W), ""
+
+    def describe(self, metadata: dict) -> None:
+        """Nothing beyond the driver's metadata."""
 
 
 def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: np.ndarray, n: int | None = None):
@@ -224,7 +231,7 @@ def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: n
         if good.size == 0:
             zeta = np.full((N, 0), np.nan)
             zeta_d = np.full((N, 0), np.nan)
-        elif good.size < N:   # as simulate._assemble: successful rows first
+        elif good.size < N:   # as python_path._assemble: successful rows first
             zz, zd = zeta[good].copy(), zeta_d[good].copy()
             zeta[:], zeta_d[:] = np.nan, np.nan
             zeta[:good.size], zeta_d[:good.size] = zz, zd
@@ -233,10 +240,10 @@ def _assemble(loop: FastLoop, t: np.ndarray, xs: np.ndarray, P: np.ndarray, W: n
 
 
 def register() -> None:
-    """Register the compiled back ends in :mod:`mobman.sim.backends` ("fast": :func:`run_checked`;
+    """Register the compiled back ends in :mod:`mobman.sim.backends` ("fast": :func:`compiled_loop`;
     "fast.sampled": :func:`mobman.fast.sampled.sampled_parts`)."""
     from mobman.fast.sampled import sampled_parts
     from mobman.sim import backends
 
-    backends.register("fast", run_checked)
+    backends.register("fast", compiled_loop)
     backends.register("fast.sampled", sampled_parts)

@@ -1,18 +1,19 @@
 """The back ends that run a checked simulation: a registry, so that sim/ imports none of them.
 
 :func:`mobman.sim.simulate` checks its arguments once and hands them to a registered back
-end (:func:`get`); where none applies (None returned) it runs the Python path itself. The
+end (:func:`get`) for the run's loop; where none applies (None returned) it makes the Python
+path's loop itself, and the one closed-loop driver (:func:`mobman.sim.driver.drive`) runs it. The
 compiled back end (:mod:`mobman.fast`) registers itself when imported; :data:`PROVIDERS`
 names the module that provides each back end, imported on first use.
 
-A back end is a callable ``runner(plant, controller, reference, checked, options, *,
-metadata, effects, progress, require) -> SimResult | None`` where ``checked`` is what
-:func:`mobman.sim.arguments.check_arguments` returned and ``options`` the caller's
-integrator options as given (for the metadata).
+``"fast"`` is a callable ``make(plant, controller, reference, checked, *, effects, require) ->
+Loop | None`` (:func:`mobman.fast.run.compiled_loop`) where ``checked`` is what
+:func:`mobman.sim.arguments.check_arguments` returned and the Loop a
+:class:`mobman.sim.driver.Loop`.
 
 ``"fast.sampled"`` provides the compiled pieces of a sampled-data run
 (:func:`mobman.fast.sampled.sampled_parts`: the controller called once per control period
-and the ideal plant between samples), composed by :func:`mobman.sim.sampled.run_sampled`.
+and the ideal plant between samples), composed into a loop by :func:`mobman.sim.sampled.sampled_loop`.
 """
 
 from __future__ import annotations

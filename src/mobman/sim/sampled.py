@@ -1,7 +1,8 @@
 """Sampled-data control: the controller runs every 1/control_rate s and the actuators hold its
 torques until the next sample (zero-order hold), on any plant.
 
-One driver (:func:`run_sampled`) serves every combination: the ODE plant advanced by fixed
+One loop (:class:`SampledLoop`, run by the closed-loop driver :func:`mobman.sim.driver.drive`) serves
+every combination: the ODE plant advanced by fixed
 RK4 steps between samples or an engine that steps itself (MuJoCo,
 :mod:`mobman.plants.mujoco`), and a controller that is the compiled glue's ``sample``
 (:mod:`mobman.fast.sampled`) or the Python controller object (:class:`PythonSampler`).
@@ -17,7 +18,7 @@ The result is recorded on the output grid: the plant's state and end effector at
 output time, the controller's outputs (eta_c, eta_c_dot, tau, zeta) of its latest sample
 at or before it, and tau_bar the reduced input reaching the plant then.
 
-Pieces a driver composes
+Pieces the loop composes
 ------------------------
 A **plant** (:class:`SampledPlant`) holds the true state and advances itself:
 ``reset(q0, eta0)``, ``reading()`` (the sensors' [q, eta] before noise), ``hold(tau)``,
@@ -39,11 +40,12 @@ from mobman.numerics.status import Diverged
 from mobman.plants.ode import check_state
 from mobman.sim.sampled_parts import OdePlant, PlantStop, PythonSampler
 
-__all__ = ["SampledPlant", "PlantStop", "OdePlant", "PythonSampler", "run_sampled", "u_size", "period_steps"]
+__all__ = ["SampledPlant", "PlantStop", "OdePlant", "PythonSampler", "SampledLoop", "sampled_loop", "u_size",
+           "period_steps"]
 
 
 class SampledPlant(Protocol):
-    """What :func:`run_sampled` needs of a plant (see the module docstring)."""
+    """What :class:`SampledLoop` needs of a plant (see the module docstring)."""
 
     nq: int
     ne: int
@@ -97,17 +99,18 @@ def period_steps(span: float, step: float, name: str, what: str = "") -> int:
     return k
 
 
-def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.ndarray], None], *, z0: np.ndarray,
-                grid: np.ndarray, period: float, delay_steps: int, u_len: int, bound: float = 1e6,
-                max_wall_time: float | None = None, progress: Callable[[float], None] | None = None,
-                describe_error: Callable[[BaseException], str] | None = None, timings: list | None = None
-                ) -> tuple[np.ndarray, np.ndarray, int, str, int]:
-    """Run a sampled-data closed loop over the output grid (see the module docstring).
+class SampledLoop:
+    """A sampled-data closed loop (a :class:`mobman.sim.driver.Loop`; see the module docstring):
+    the controller every ``period`` on the reading ``delay_steps`` periods old, the plant
+    advancing itself in between, recorded on the output grid.
+
+    Made by :func:`sampled_loop`, which chooses the pieces; the plant is already reset.
 
     Parameters
     ----------
     plant : SampledPlant
-        Already reset to the initial state.
+        What advances: the ideal plant (Python or compiled RK4), an engine, or the velocity
+        interface's servo around one.
     sampler : callable
         ``sampler(t, xm, u)``.
     z0 : ndarray
@@ -122,126 +125,148 @@ def run_sampled(plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.nd
         Length of the sampler's output (:func:`u_size`).
     bound : float
         The controller state's divergence bound (the plant checks its own).
-    max_wall_time : float, optional
-        Wall-clock budget, s (checked every control period).
-    progress : callable, optional
-        Called with the time reached, about every 1 % of the run; its ``sample(t, x)``, if it
-        has one, with the latest output sample's time and state [q, eta, z]
-        (:mod:`mobman.sim.hooks`).
-    describe_error : callable, optional
-        The words of a failed run for an exception of the sampler (default ``str``).
-    timings : list, optional
-        Appended with the wall time of each controller call, s.
+    describe_error : callable
+        The words of a failed run for an exception of the sampler.
+    finish, describe : callable
+        ``finish(xs, U, n) -> SimResult`` and ``describe(metadata, calls, timings)``: what the
+        run's builder makes of the arrays and adds to the metadata.
+    backend : str
+        "fast" (the compiled sampler) or "reference".
 
     A plant with a ``command(t, eta_c, eta_c_dot)`` method (the velocity interface,
     :class:`mobman.sim.interface.ServoPlant`) gets the controller's kinematic level in place of
     its torques, and the controller's state stays where it is (its torque level does not run).
-
-    Returns
-    -------
-    tuple
-        (xs (N, nq + ne + nz) states at the output times reached, U (N, u_len) the
-        controller's outputs held at them, output samples done, "" or the stop message,
-        controller calls).
     """
-    nq, ne = plant.nq, plant.ne
-    nz = z0.size
-    N = grid.size
-    xs = np.empty((N, nq + ne + nz))
-    U = np.zeros((N, u_len))
-    z = np.array(z0, dtype=float)
-    u = np.zeros(u_len)
-    xm = np.empty(nq + ne + nz)
-    tau = u[:ne]                                      # a view: the plant copies what it holds
-    ring = [plant.reading().copy() for _ in range(delay_steps + 1)]
-    head = 0
-    tol = 1e-9 * period
-    clock = time.perf_counter
-    commands = getattr(plant, "command", None)
-    t_start = clock()
-    every = max(1, N // 100)
-    from mobman.sim.hooks import sample_hook
 
-    hook = sample_hook(progress)
-    calls = 0
-    Wz = np.zeros(3)
-    t = 0.0
-    j = 0
-    k = 0
+    #: Control periods between two returns to the driver when it reads the clock.
+    WALL_PERIODS = 100
 
-    def sample(t_now: float) -> None:
-        nonlocal head, calls
-        if delay_steps:
-            ring[head] = plant.reading().copy()       # the newest reading replaces the oldest
-            head = (head + 1) % len(ring)
-            xm[:nq + ne] = ring[head]                # ... which is delay_steps periods old
+    def __init__(self, plant: SampledPlant, sampler: Callable[[float, np.ndarray, np.ndarray], None], *,
+                 z0: np.ndarray, grid: np.ndarray, period: float, delay_steps: int, u_len: int, bound: float,
+                 describe_error: Callable[[BaseException], str], finish: Callable, describe: Callable,
+                 backend: str) -> None:
+        self.plant, self.sampler, self.grid, self.period = plant, sampler, grid, float(period)
+        self.bound, self.backend, self.message = float(bound), backend, ""
+        self._err, self._finish, self._describe = describe_error, finish, describe
+        nq, ne = plant.nq, plant.ne
+        self.nq, self.ne, self.nz = nq, ne, z0.size
+        N = grid.size
+        self.xs = np.empty((N, nq + ne + self.nz))
+        self.U = np.zeros((N, u_len))
+        self.z = np.array(z0, dtype=float)
+        self.u = np.zeros(u_len)
+        self.xm = np.empty(nq + ne + self.nz)
+        self.delay_steps = delay_steps
+        self.ring = [plant.reading().copy() for _ in range(delay_steps + 1)]
+        self.head = 0
+        self.commands = getattr(plant, "command", None)
+        self.calls = 0
+        self.timings: list[float] = []
+        self.times = grid.tolist()
+        self.t, self.j, self.k = 0.0, 0, 0
+        self._Wz = np.zeros(3)
+
+    @property
+    def evaluations(self) -> int:
+        """The plant's right-hand-side calls or engine steps so far."""
+        return int(self.plant.evaluations)
+
+    def _sample(self, t_now: float) -> None:
+        plant, nq, ne, nz, u, xm = self.plant, self.nq, self.ne, self.nz, self.u, self.xm
+        if self.delay_steps:
+            self.ring[self.head] = plant.reading().copy()     # the newest reading replaces the oldest
+            self.head = (self.head + 1) % len(self.ring)
+            xm[:nq + ne] = self.ring[self.head]              # ... which is delay_steps periods old
         else:
             xm[:nq + ne] = plant.reading()
-        xm[nq + ne:] = z
-        c0 = clock()
-        sampler(t_now, xm, u)
-        if timings is not None:
-            timings.append(clock() - c0)
-        if commands is not None:
+        xm[nq + ne:] = self.z
+        c0 = time.perf_counter()
+        self.sampler(t_now, xm, u)
+        self.timings.append(time.perf_counter() - c0)
+        if self.commands is not None:
             u[ne:ne + nz] = 0.0
-            commands(t_now, u[ne + nz:2 * ne + nz], u[2 * ne + nz:3 * ne + nz])
+            self.commands(t_now, u[ne + nz:2 * ne + nz], u[2 * ne + nz:3 * ne + nz])
         else:
-            plant.hold(tau)
-        calls += 1
+            plant.hold(u[:ne])                               # the plant copies what it holds
+        self.calls += 1
 
-    def record(i: int) -> None:
-        xs[i, :nq + ne] = plant.state()
-        xs[i, nq + ne:] = z
-        U[i] = u
-        plant.record(i)
+    def _record(self, i: int) -> None:
+        self.xs[i, :self.nq + self.ne] = self.plant.state()
+        self.xs[i, self.nq + self.ne:] = self.z
+        self.U[i] = self.u
+        self.plant.record(i)
 
-    err = describe_error or (lambda e: str(e))
-    try:
+    def _try_sample(self, t_now: float) -> bool:
+        """Sample at t_now; False (and the message) when the sampler cannot act there."""
         try:
-            sample(0.0)
+            self._sample(t_now)
         except (Diverged, PlantStop):
             raise
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            return xs[:0], U[:0], 0, f"failed at t = 0 s: {err(exc)}", calls
-        record(0)
-        k = 1
-        times = grid.tolist()
-        while k < N:
-            if max_wall_time is not None and clock() - t_start > max_wall_time:
-                return xs[:k], U[:k], k, (f"failed at t = {t:.6g} s: wall time {max_wall_time:g} s "
-                                          "(max_wall_time) exceeded"), calls
-            t_c = (j + 1) * period
-            t_o = times[k]
-            if t_c <= t_o + tol:
-                plant.advance(t, t_c)
-                t = t_c
-                j += 1
-                z += period * u[ne:ne + nz]
-                if nz and not check_state(t, z, bound, Wz):
-                    raise Diverged(t, f"z[{int(Wz[1])}] = {Wz[2]:.6g}")
-                try:
-                    sample(t)
-                except (Diverged, PlantStop):
-                    raise
-                except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                    return xs[:k], U[:k], k, f"failed at t = {t:.6g} s: {err(exc)}", calls
-                if abs(t_o - t_c) <= tol:
-                    record(k)
-                    k += 1
-            else:
-                plant.advance(t, t_o)
-                t = t_o
-                record(k)
-                k += 1
-            if progress is not None and k % every == 0:
-                progress(t)
-                if hook is not None:
-                    hook(float(grid[k - 1]), xs[k - 1])
-    except Diverged as exc:
-        return xs[:k], U[:k], k, str(exc), calls
-    except PlantStop as exc:
-        return xs[:k], U[:k], k, str(exc), calls
-    return xs, U, N, "", calls
+            self.message = f"failed at t = {t_now:.6g} s: {self._err(exc)}"
+            return False
+        return True
+
+    def start(self) -> int:
+        """The first sample at t = 0 and output sample 0."""
+        try:
+            if not self._try_sample(0.0):
+                return 0
+        except (Diverged, PlantStop) as exc:
+            self.message = str(exc)
+            return 0
+        self._record(0)
+        self.k = 1
+        return 1
+
+    def advance(self, target: int, chunked: bool) -> int:
+        """Run control periods until ``target`` output samples are done or the loop stops; with
+        ``chunked``, return after :data:`WALL_PERIODS` periods."""
+        plant, ne, nz, period = self.plant, self.ne, self.nz, self.period
+        tol = 1e-9 * period
+        times = self.times
+        periods = 0
+        try:
+            while self.k < target and not (chunked and periods >= self.WALL_PERIODS):
+                t_c = (self.j + 1) * period
+                t_o = times[self.k]
+                if t_c <= t_o + tol:
+                    plant.advance(self.t, t_c)
+                    self.t = t_c
+                    self.j += 1
+                    periods += 1
+                    self.z += period * self.u[ne:ne + nz]
+                    if nz and not check_state(self.t, self.z, self.bound, self._Wz):
+                        raise Diverged(self.t, f"z[{int(self._Wz[1])}] = {self._Wz[2]:.6g}")
+                    if not self._try_sample(self.t):
+                        return self.k
+                    if abs(t_o - t_c) <= tol:
+                        self._record(self.k)
+                        self.k += 1
+                else:
+                    plant.advance(self.t, t_o)
+                    self.t = t_o
+                    self._record(self.k)
+                    self.k += 1
+        except (Diverged, PlantStop) as exc:
+            self.message = str(exc)
+        return self.k
+
+    def time(self) -> float:
+        """The time reached, s."""
+        return self.t
+
+    def state(self, k: int) -> np.ndarray:
+        """Output sample k's state [q, eta, z]."""
+        return self.xs[k]
+
+    def finish(self, n: int) -> tuple[Any, str]:
+        """The SimResult of the first n samples (:func:`assemble`, by the run's builder)."""
+        return self._finish(self.xs, self.U, n), ""
+
+    def describe(self, metadata: dict) -> None:
+        """The sampling, the interface, the controller's step times and the plant."""
+        self._describe(metadata, self.calls, np.asarray(self.timings, dtype=float))
 
 
 def assemble(model: Any, reference: Any, effects: Any, t: np.ndarray, xs: np.ndarray, U: np.ndarray, *,
@@ -331,11 +356,10 @@ def control_timing(steps: np.ndarray) -> dict:
             "step_first_s": float(steps[0]) if steps.size else None, "steps": int(steps.size)}
 
 
-def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, control_rate: float, delay: float,
-                     effects: Any, metadata: dict | None, progress: Callable[[float], None] | None, backend: str,
-                     options: dict, interface: Any = None) -> Any:
-    """:func:`mobman.sim.simulate` with a sampled controller (``control_rate`` given) or an
-    engine plant: the pieces of the run chosen and composed by :func:`run_sampled`.
+def sampled_loop(plant: Any, controller: Any, reference: Any, a: dict, *, control_rate: float, delay: float,
+                 effects: Any, backend: str, interface: Any = None) -> SampledLoop:
+    """The :class:`SampledLoop` of :func:`mobman.sim.simulate` with a sampled controller
+    (``control_rate`` given) or an engine plant: its pieces chosen, the plant reset.
 
     Parameters
     ----------
@@ -349,25 +373,19 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
         Hz.
     delay : float
         Measurement delay, s (a whole number of control periods).
-    effects, metadata, progress : Any
-        As :func:`mobman.sim.simulate` takes them.
+    effects : Effects or None
     backend : {"auto", "fast", "reference"}
         The controller (and the ODE plant) compiled where possible, required, or Python.
-    options : dict
-        The caller's integrator options (for the metadata).
     interface : Interface, optional
         The command interface (:mod:`mobman.sim.interface`; None: torque).
 
     Returns
     -------
-    SimResult
+    SampledLoop
     """
-    import logging
-
+    from mobman.numerics.status import numeric_failure
     from mobman.sim import backends
     from mobman.sim.arguments import budget_of
-    from mobman.sim.metadata import run_metadata
-    from mobman.numerics.status import numeric_failure
 
     engine = getattr(plant, "engine", None)
     model = plant.model if engine else plant
@@ -397,7 +415,7 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
         ode = None if engine else OdePlant(model, a["p_plant"], step=period / a["substeps"], bound=a["bound"],
                                            effects=effects, max_nfev=a["max_nfev"])
 
-    def describe(exc: BaseException) -> str:
+    def describe_error(exc: BaseException) -> str:
         if isinstance(exc, (np.linalg.LinAlgError, ArithmeticError)):
             return numeric_failure(exc)
         return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -419,45 +437,33 @@ def simulate_sampled(plant: Any, controller: Any, reference: Any, a: dict, *, co
     target.reset(a["q0"], a["eta0"])
     if engine:
         plant.set_disturbance(effects.disturbance if effects is not None else None)
-    t0 = time.perf_counter()
-    timings: list[float] = []
-    with np.errstate(all="ignore"):
-        xs, U, n_ok, msg, calls = run_sampled(target, sampler, z0=z0, grid=grid, period=period,
-                                              delay_steps=delay_steps, u_len=u_size(ne, z0.size, nzeta),
-                                              bound=a["bound"], max_wall_time=a["max_wall_time"], progress=progress,
-                                              describe_error=describe, timings=timings)
-    wall = time.perf_counter() - t0
-    extra = plant.recorded(n_ok) if engine else {}
-    if servo is not None:   # the torques the servo applied, and the base's limited setpoint
-        U[:n_ok, :ne] = servo.taus[:n_ok]
-        extra["base_command"] = servo.base_cmd[:n_ok].copy()
-    res = assemble(model, reference, effects, grid[:n_ok], xs, U, nzeta=nzeta, ee=extra.pop("ee", None),
-                   base_vel=extra.pop("base_vel", None))
-    res.extras = extra
-    status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
-    if msg:
-        logging.getLogger("mobman.sim.simulate").warning("simulation stopped: %s", msg)
-    res.status = status
-    res.message = msg or f"reached t = {grid[n_ok - 1]:.6g} s"
-    res.nfev, res.wall_time = int(target.evaluations), wall
-    opts = dict(options)
-    if not engine:
-        opts["method"] = "RK4"
-    res.metadata = run_metadata(controller, effects, metadata, **opts, budget=budget_of(a))
-    res.metadata["sampled"] = {"control_rate": float(control_rate), "delay": float(delay), "samples": int(calls),
-                               "hold": "zero-order" if servo is None else "velocity setpoint, first-order"}
-    res.metadata["interface"] = (interface.describe(getattr(model, "robot", None)) if interface is not None
-                                 else {"command": "torque"})
-    if engine == "kinematic":
-        res.metadata["interface"] = {"command": "velocity", "servo": None,
-                                     "hold": "first-order (eta_c + (t - t_k) eta_c_dot), carried out exactly"}
-    steps = np.asarray(timings, dtype=float)
-    res.metadata["control"] = control_timing(steps)
-    if engine:
-        res.metadata["plant"] = plant.describe()
-        res.metadata["integrator"] = {"method": f"{engine} ({plant.integrator})", "timestep": plant.timestep,
-                                      "dt": a["dt"], **budget_of(a)}
-    else:
-        res.metadata["integrator"]["substeps_per_period"] = int(a["substeps"])
-    res.metadata["backend"] = "fast" if parts is not None else "reference"
-    return res
+
+    def finish(xs: np.ndarray, U: np.ndarray, n_ok: int) -> Any:
+        extra = plant.recorded(n_ok) if engine else {}
+        if servo is not None:   # the torques the servo applied, and the base's limited setpoint
+            U[:n_ok, :ne] = servo.taus[:n_ok]
+            extra["base_command"] = servo.base_cmd[:n_ok].copy()
+        res = assemble(model, reference, effects, grid[:n_ok], xs, U, nzeta=nzeta, ee=extra.pop("ee", None),
+                       base_vel=extra.pop("base_vel", None))
+        res.extras = extra
+        return res
+
+    def describe(md: dict, calls: int, steps: np.ndarray) -> None:
+        md["sampled"] = {"control_rate": float(control_rate), "delay": float(delay), "samples": int(calls),
+                         "hold": "zero-order" if servo is None else "velocity setpoint, first-order"}
+        md["interface"] = (interface.describe(getattr(model, "robot", None)) if interface is not None
+                           else {"command": "torque"})
+        if engine == "kinematic":
+            md["interface"] = {"command": "velocity", "servo": None,
+                               "hold": "first-order (eta_c + (t - t_k) eta_c_dot), carried out exactly"}
+        md["control"] = control_timing(steps)
+        if engine:
+            md["plant"] = plant.describe()
+            md["integrator"] = {"method": f"{engine} ({plant.integrator})", "timestep": plant.timestep,
+                                "dt": a["dt"], **budget_of(a)}
+        else:
+            md["integrator"]["substeps_per_period"] = int(a["substeps"])
+
+    return SampledLoop(target, sampler, z0=z0, grid=grid, period=period, delay_steps=delay_steps,
+                       u_len=u_size(ne, z0.size, nzeta), bound=a["bound"], describe_error=describe_error,
+                       finish=finish, describe=describe, backend="fast" if parts is not None else "reference")

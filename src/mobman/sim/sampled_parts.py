@@ -1,4 +1,4 @@
-"""The pieces of a sampled run that :func:`mobman.sim.sampled.run_sampled` composes on the
+"""The pieces of a sampled run that :class:`mobman.sim.sampled.SampledLoop` composes on the
 Python path: the ideal plant advanced by RK4 between samples (:class:`OdePlant`) and the Python
 controller as a sampler (:class:`PythonSampler`); :class:`PlantStop`, what a plant raises when
 it cannot advance. :mod:`mobman.sim.sampled` re-exports them."""

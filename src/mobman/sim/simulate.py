@@ -12,98 +12,35 @@ and, optionally, at most ``max_wall_time`` seconds. A run that exhausts its budg
 whose right-hand side meets a singular matrix or an arithmetic error, stops with status
 "failed" and a message naming the cause and the time, keeping every output sample
 computed before it. The number of output samples is at most :data:`MAX_SAMPLES`.
+
+simulate() checks its arguments, makes the run's loop for its timing, execution and plant
+(:class:`mobman.sim.python_path.PythonLoop`, :class:`mobman.fast.run.CompiledLoop`,
+:class:`mobman.sim.sampled.SampledLoop`) and hands it to the one closed-loop driver,
+:func:`mobman.sim.driver.drive`.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import time
 from typing import Any, Callable
 
 import numpy as np
 
 from mobman.control.base import Controller
 from mobman.model import Model
-from mobman.plants.ode import check_state, ode_rhs
-from mobman.sim import backends
-from mobman.numerics.status import Diverged as Diverged, numeric_failure as numeric_failure, state_name
+from mobman.numerics.status import Diverged as Diverged, numeric_failure as numeric_failure
 from mobman.reference import Reference
+from mobman.sim import backends
 from mobman.sim.arguments import (INTEGRATORS, MAX_SAMPLES, MIN_STEP, Integrator, _short, budget_of,  # noqa: F401
                                   check_arguments, default_max_nfev)
+from mobman.sim.driver import drive
 from mobman.sim.effects import Effects
 from mobman.sim.metadata import run_metadata as run_metadata
-from mobman.sim.python_path import _PYTHON_PATH, _guarded
+from mobman.sim.python_path import PythonLoop, closed_loop_rhs as closed_loop_rhs, state_check as state_check
 from mobman.sim.result import SimResult
 
 __all__ = ["simulate", "INTEGRATORS", "closed_loop_rhs", "Diverged", "MAX_SAMPLES", "MIN_STEP",
            "default_max_nfev", "check_arguments", "numeric_failure", "check_sampling"]
-
-log = logging.getLogger(__name__)
-
-def closed_loop_rhs(plant: Model, controller: Controller, reference: Reference, *,
-                    plant_params: np.ndarray | None = None, bound: float = 1e6,
-                    counter: list[int] | None = None, effects: Effects | None = None
-                    ) -> Callable[[float, np.ndarray], np.ndarray]:
-    """The closed-loop right-hand side f(t, x) with x = [q, eta, z].
-
-    With ``effects``, the controller sees noisy measurements, its actuator torques are
-    saturated, and disturbance torques are added before they reach the plant.
-    """
-    nq, ne = plant.nq, plant.n_eta
-    p = plant.parameter_vector() if plant_params is None else np.asarray(plant_params, float)
-    check = state_check(nq, ne, bound)
-
-    work = np.zeros(ne * (ne + 2) + 4)
-
-    def rhs(t: float, x: np.ndarray) -> np.ndarray:
-        if counter is not None:
-            counter[0] += 1
-        check(t, x)
-        q, eta, z = x[:nq], x[nq:nq + ne], x[nq + ne:]
-        if effects is None:
-            out = controller(t, q, eta, z, reference(t))
-            tau_bar = out.tau_bar
-        else:
-            qm, em = effects.measure(t, q, eta)
-            out = controller(t, qm, em, z, reference(t))
-            tau_bar = effects.actuate(t, plant.reduced_input_map(q), out.tau_bar)[1]
-        mbar, cbar, gbar = plant.reduced_dynamics(q, eta, p)
-        eta = np.ascontiguousarray(eta, dtype=float)
-        xdot = np.empty(nq + ne + np.size(out.z_dot))
-        code = ode_rhs(plant.constraint_basis(q), eta, mbar, np.ascontiguousarray(cbar @ eta + gbar, dtype=float),
-                       np.ascontiguousarray(tau_bar, dtype=float), np.ascontiguousarray(out.z_dot, dtype=float),
-                       xdot, work)
-        if code != 0:
-            raise np.linalg.LinAlgError("Singular matrix")
-        return xdot
-
-    return rhs
-
-
-def state_check(nq: int, ne: int, bound: float) -> Callable[[float, np.ndarray], None]:
-    """A function raising :class:`Diverged`, naming the quantity, for a non-finite or
-    out-of-bounds closed-loop state x = [q, eta, z]."""
-    name = _state_name(nq, ne)
-    W = np.zeros(3)
-
-    def check(t: float, x: np.ndarray) -> None:
-        if not check_state(float(t), np.ascontiguousarray(x, dtype=float), float(bound), W):
-            raise Diverged(t, f"{name(int(W[1]))} = {W[2]:.6g}")
-
-    return check
-
-
-def _state_name(nq: int, ne: int) -> Callable[[int], str]:
-    """Index of x = [q, eta, z] -> its name as :func:`state_check` words it (``eta[1]``)."""
-    def name(i: int) -> str:
-        return state_name(i, nq, ne)
-
-    return name
-
-
-
-
 
 
 def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: Any, eta0: Any = None,
@@ -242,51 +179,28 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
                 steps = max(steps, int(math.ceil(a["t_final"] * interface.servo_rate)))
             a["max_nfev"] = (4 * (steps + a["n_samples"]) + 4 if engine is None   # + output samples between
                              else int(math.ceil(a["t_final"] / plant.timestep)) + 1)
-        return sampled.simulate_sampled(plant, controller, reference, a, control_rate=rate, delay=delay_,
-                                        effects=effects, metadata=metadata, progress=progress, backend=backend,
-                                        options=dict(method=method, rtol=rtol, atol=atol, dt=dt, substeps=substeps,
-                                                     max_step=max_step, t_final=t_final), interface=interface)
+        loop = sampled.sampled_loop(plant, controller, reference, a, control_rate=rate, delay=delay_,
+                                    effects=effects, backend=backend, interface=interface)
+        options = dict(method=method if engine is not None else "RK4", rtol=rtol, atol=atol, dt=dt,
+                       substeps=substeps, max_step=max_step, t_final=t_final)
+        return drive(loop, controller=controller, effects=effects, metadata=metadata, options=options,
+                     budget=budget_of(a), progress=progress, max_wall_time=a["max_wall_time"])
     a = check_arguments(plant, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method=method, rtol=rtol,
                         atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params, bound=bound,
                         max_nfev=max_nfev, max_wall_time=max_wall_time, min_step=min_step, metadata=metadata,
                         progress=progress, effects=effects)
+    options = dict(method=method, rtol=rtol, atol=atol, dt=dt, substeps=substeps, max_step=max_step, t_final=t_final)
+    loop = None
     if backend != "reference":
-        runner = backends.get("fast")
-        res = None if runner is None else runner(
-            plant, controller, reference, a, dict(method=method, rtol=rtol, atol=atol, dt=dt, substeps=substeps,
-                                                  max_step=max_step, t_final=t_final),
-            metadata=metadata, effects=effects, progress=progress, require=backend == "fast")
-        if runner is None and backend == "fast":
+        make = backends.get("fast")
+        if make is None and backend == "fast":
             raise ValueError("fast path: no compiled back end is registered")
-        if res is not None:
-            res.metadata["backend"] = "fast"
-            return res
-    nq, ne = plant.nq, plant.n_eta
-    x0, n_steps = a["x0"], a["n_samples"] - 1
-    grid = np.linspace(0.0, n_steps * a["dt"], n_steps + 1)
-    counter = [0]
-    if effects is not None and not effects.active:
-        effects = None
-    rhs = closed_loop_rhs(plant, controller, reference, plant_params=a["p_plant"], bound=a["bound"],
-                          counter=counter, effects=effects)
-    t0 = time.perf_counter()
-    rhs = _guarded(rhs, counter, a["max_nfev"], a["max_wall_time"], t0)
-    check = state_check(nq, ne, a["bound"])
-    with np.errstate(all="ignore"):   # overflow and the like show as a non-finite state
-        xs, n_ok, msg = _PYTHON_PATH[a["method"]](rhs, x0, grid, a, progress, check, _state_name(nq, ne))
-        wall = time.perf_counter() - t0
-        res, msg_a = _assemble(plant, controller, reference, grid[:n_ok], xs[:n_ok], effects)
-    msg = msg or msg_a
-    status = "success" if not msg else ("diverged" if msg.startswith("diverged") else "failed")
-    if msg:
-        log.warning("simulation stopped: %s", msg)
-    res.status = status
-    res.message = msg or f"reached t = {grid[n_ok - 1]:.6g} s"
-    res.nfev, res.wall_time = counter[0], wall
-    res.metadata = run_metadata(controller, effects, metadata, method=method, rtol=rtol, atol=atol, dt=dt,
-                                substeps=substeps, max_step=max_step, t_final=t_final, budget=budget_of(a))
-    res.metadata["backend"] = "reference"
-    return res
+        loop = None if make is None else make(plant, controller, reference, a, effects=effects,
+                                              require=backend == "fast")
+    if loop is None:
+        loop = PythonLoop(plant, controller, reference, a, effects)
+    return drive(loop, controller=controller, effects=effects, metadata=metadata, options=options,
+                 budget=budget_of(a), progress=progress, max_wall_time=a["max_wall_time"])
 
 
 #: Most control periods (or engine steps) a sampled run may take (at about 30 us each, some five
@@ -334,71 +248,3 @@ def check_sampling(control_rate: Any, delay: Any, timestep: float | None = None)
     if not (math.isfinite(d) and d >= 0):
         raise ValueError(f"delay: expected a number of seconds >= 0, got {_short(delay)}")
     return rate, d
-
-
-def _assemble(plant: Model, controller: Controller, reference: Reference, t: np.ndarray, xs: np.ndarray,
-              effects: Effects | None) -> tuple[SimResult, str]:
-    """The result's arrays on the samples (t, xs), and "" or the message of a stop.
-
-    A controller that raises ValueError, LinAlgError or an ArithmeticError at a sample
-    leaves that sample's controller outputs zero (e.g. a singular map at the last state);
-    :class:`Diverged`, a LinAlgError or an ArithmeticError elsewhere (reference, effects,
-    plant) ends the result before that sample, with a "diverged" or "failed" message.
-    """
-    nq, ne = plant.nq, plant.n_eta
-    N = t.size
-    eta_c = np.zeros((N, ne))
-    eta_c_dot = np.zeros((N, ne))
-    tau_bar = np.zeros((N, ne))
-    tau = np.zeros((N, ne))
-    ee = np.zeros((N, 3))
-    ee_d = np.full((N, 3), np.nan)
-    bv = np.zeros((N, 2))
-    bv_d = np.full((N, 2), np.nan)
-    zeta, zeta_d = [], []
-    msg = ""
-    for k in range(N):
-        try:
-            ref = reference(t[k])
-            qm, em = (xs[k, :nq], xs[k, nq:nq + ne]) if effects is None else effects.measure(
-                t[k], xs[k, :nq], xs[k, nq:nq + ne])
-            try:
-                out = controller(t[k], qm, em, xs[k, nq + ne:], ref)
-            except (ValueError, np.linalg.LinAlgError, ArithmeticError):  # e.g. a singular map at the last state
-                out = None
-            q_k, eta_k = xs[k, :nq], xs[k, nq:nq + ne]
-            hb = plant.reduced_input_map(q_k)
-            h = plant.constraint_basis(q_k)
-            tb_k = out.tau_bar if out is not None else np.zeros(ne)
-            if effects is not None:   # the saturated actuator torques and what they give
-                tau_k = effects.actuate(t[k], hb, tb_k)[0]
-                tb_k = hb @ tau_k
-            else:
-                tau_k = Effects().actuate(t[k], hb, tb_k)[0]
-            ee_k = plant.ee_position(q_k)
-        except Diverged as exc:
-            N, msg = k, str(exc)
-            break
-        except (np.linalg.LinAlgError, ArithmeticError) as exc:
-            N, msg = k, f"failed at t = {t[k]:.6g} s: {numeric_failure(exc)}"
-            break
-        if out is not None:
-            eta_c[k], eta_c_dot[k] = out.eta_c, out.eta_c_dot
-            zeta.append(out.zeta)
-            zeta_d.append(out.zeta_d)
-        tau_bar[k], tau[k], ee[k], ee_d[k] = tb_k, tau_k, ee_k, ref.ee
-        bv[k] = h[:2] @ eta_k
-        bv_d[k] = ref.base_vel
-    t, xs = t[:N], xs[:N]
-    eta_c, eta_c_dot, tau_bar, tau, ee, ee_d, bv, bv_d = (a[:N] for a in (eta_c, eta_c_dot, tau_bar, tau, ee, ee_d,
-                                                                          bv, bv_d))
-    q, eta, z = xs[:, :nq], xs[:, nq:nq + ne], xs[:, nq + ne:]
-    width = max((zz.size for zz in zeta), default=0)
-    zeta_arr = np.full((N, width), np.nan)
-    zeta_d_arr = np.full((N, width), np.nan)
-    for k, (zz, zd) in enumerate(zip(zeta[:N], zeta_d[:N])):
-        if zz.size == width:
-            zeta_arr[k], zeta_d_arr[k] = zz, zd
-    res = SimResult(t=t, q=q, eta=eta, eta_c=eta_c, eta_c_dot=eta_c_dot, tau=tau, tau_bar=tau_bar, p_hat=z,
-                    ee=ee, ee_d=ee_d, base_vel=bv, base_vel_d=bv_d, zeta=zeta_arr, zeta_d=zeta_d_arr)
-    return res, msg

@@ -1,22 +1,20 @@
-"""Driving the adaptive kernels (RK45, :mod:`mobman.sim.integrators.runge_kutta`; ROS34PW2,
-:mod:`mobman.sim.integrators.rosenbrock`): pauses for progress and the wall-time limit, the Python
-path's run of the ROS34PW2 kernel (as Python) and the stop messages."""
+"""Running the adaptive kernels (RK45, :mod:`mobman.sim.integrators.runge_kutta`; ROS34PW2,
+:mod:`mobman.sim.integrators.rosenbrock`) in stretches (:class:`Adaptive`: the closed-loop driver,
+:mod:`mobman.sim.driver`, pauses between them for progress and the wall-time budget), and their
+stop messages."""
 
 from __future__ import annotations
 
-import math
-import time
 import warnings
 from typing import Any, Callable
 
 import numpy as np
 
-from mobman.sim.integrators.core import EPS as _EPS, N_INFO, N_S
-from mobman.sim.integrators.rosenbrock import JAC_MAX_AGE, JAC_REJECT_AGE, METHOD, ros34pw2_python
-from mobman.numerics.status import (DIVERGED as ST_DIVERGED, MAX_NFEV as ST_MAX_NFEV, MIN_STEP as ST_MIN_STEP,
-                           SINGULAR as ST_SINGULAR, STEP_TOO_SMALL as ST_STEP_TOO_SMALL)
+from mobman.numerics.status import MAX_NFEV as ST_MAX_NFEV, MIN_STEP as ST_MIN_STEP, STEP_TOO_SMALL as ST_STEP_TOO_SMALL
+from mobman.sim.integrators.core import EPS as _EPS, N_S
+from mobman.sim.integrators.rosenbrock import JAC_MAX_AGE, JAC_REJECT_AGE, METHOD
 
-__all__ = ["WALL_CHUNK", "drive", "run_python", "stop_message"]
+__all__ = ["WALL_CHUNK", "Adaptive", "drive", "stop_message"]
 
 
 #: RHS calls between two looks at the clock when a wall-time limit is set (a few ms to tens of ms of
@@ -24,12 +22,9 @@ __all__ = ["WALL_CHUNK", "drive", "run_python", "stop_message"]
 WALL_CHUNK = 10_000
 
 
-def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np.ndarray, *, rtol: float,
-          atol: Any, bound: float, P: np.ndarray, W: np.ndarray, max_step: float, max_nfev: int,
-          min_step: float, progress: Callable[[float], None] | None = None, max_wall_time: float | None = None,
-          t_start: float | None = None, rosenbrock: bool = True) -> tuple[int, bool, float]:
-    """Run an adaptive ``kernel`` over the grid, pausing for progress reports and the wall-time
-    limit.
+class Adaptive:
+    """An adaptive ``kernel`` run over the grid in stretches: each :meth:`advance` continues where
+    the last stopped, bit for bit (the kernel's solver state S is kept).
 
     Parameters
     ----------
@@ -44,7 +39,7 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
     xs : ndarray
         (n, nx) output; xs[0] is the initial state.
     info : ndarray
-        (N_INFO,) zeros on entry; on return [nfev, status, a, b, c, t_stop].
+        (N_INFO,) zeros on entry; [nfev, status, a, b, c, t_stop] as it runs.
     rtol : float
         Relative tolerance (raised to 100 eps with scipy's warning).
     atol : float or ndarray
@@ -55,130 +50,56 @@ def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np
         The right-hand side's inputs and work array.
     max_step, max_nfev, min_step : float, int, float
         Largest step, evaluation budget, smallest relative step.
-    progress : callable, optional
-        Called with the time of each step that reached a grid point (at most about 100
-        times); its ``sample(t, x)``, if it has one, with the latest grid sample after them
-        (:mod:`mobman.sim.hooks`).
-    max_wall_time : float, optional
-        Wall-clock limit (s), read about every :data:`WALL_CHUNK` calls.
-    t_start : float, optional
-        ``time.perf_counter()`` at the run's start (default: now).
     rosenbrock : bool
         The kernel's kind: a Rosenbrock-W kernel takes a Jacobian buffer and the Jacobian's ages
         in its limits; an explicit one neither.
-
-    Returns
-    -------
-    tuple
-        (grid points done, out of wall time, time reached when out of wall time).
     """
-    n = grid.size
-    nx = xs.shape[1]
-    if rtol < 100 * _EPS:
-        warnings.warn("At least one element of `rtol` is too small. "
-                      f"Setting `rtol = np.maximum(rtol, {100 * _EPS})`.", stacklevel=3)
-        rtol = max(rtol, 100 * _EPS)
-    atol_v = np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float)
-    S = np.zeros(N_S)
-    S[:4] = [grid[0], 0.0, max_step, 1.0]
-    lim = np.array([float(max_nfev), min_step, np.inf] + ([float(JAC_MAX_AGE), float(JAC_REJECT_AGE)]
-                                                          if rosenbrock else []))
-    y = xs[0].copy()
-    f = np.empty(nx)
-    bufs = (y, f, np.zeros((nx, nx + 1))) if rosenbrock else (y, f)
-    prog = np.empty(n + 1)
-    clock = time.perf_counter
-    t0 = clock() if t_start is None else t_start
-    if progress is None and max_wall_time is None:
-        kernel(rhs, grid, rtol, atol_v, bound, P, W, xs, info, S, *bufs, n, prog, lim)
-        return int(S[3]), False, 0.0
-    step = max(1, n // 100) if progress is not None else n
-    from mobman.sim.hooks import sample_hook
 
-    sample = sample_hook(progress)
-    while True:
-        if max_wall_time is not None:
-            if clock() - t0 > max_wall_time:
-                return int(S[3]), True, float(S[0])
-            lim[2] = info[0] + WALL_CHUNK
-        kernel(rhs, grid, rtol, atol_v, bound, P, W, xs, info, S, *bufs, min(n, int(S[3]) + step), prog, lim)
-        if progress is not None:
-            for i in range(int(S[4])):
-                progress(float(prog[i]))
-            if sample is not None and S[4] > 0:
-                sample(float(grid[int(S[3]) - 1]), xs[int(S[3]) - 1])
-        S[4] = 0.0
-        if info[1] != 0 or int(S[3]) >= n:
-            return int(S[3]), False, 0.0
+    def __init__(self, kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np.ndarray, *,
+                 rtol: float, atol: Any, bound: float, P: np.ndarray, W: np.ndarray, max_step: float,
+                 max_nfev: int, min_step: float, rosenbrock: bool = True) -> None:
+        nx = xs.shape[1]
+        if rtol < 100 * _EPS:
+            warnings.warn("At least one element of `rtol` is too small. "
+                          f"Setting `rtol = np.maximum(rtol, {100 * _EPS})`.", stacklevel=4)
+            rtol = max(rtol, 100 * _EPS)
+        self._kernel, self._rhs, self.grid, self.xs, self.info = kernel, rhs, grid, xs, info
+        self._args = (float(rtol), np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float), float(bound),
+                      P, W)
+        self.S = np.zeros(N_S)
+        self.S[:4] = [grid[0], 0.0, max_step, 1.0]
+        self._lim = np.array([float(max_nfev), min_step, np.inf] + ([float(JAC_MAX_AGE), float(JAC_REJECT_AGE)]
+                                                                   if rosenbrock else []))
+        y = xs[0].copy()
+        self._bufs = (y, np.empty(nx), np.zeros((nx, nx + 1))) if rosenbrock else (y, np.empty(nx))
+        self._prog = np.empty(grid.size + 1)
+
+    @property
+    def done(self) -> int:
+        """Grid points done (xs[:done] filled)."""
+        return int(self.S[3])
+
+    @property
+    def t(self) -> float:
+        """The time the solver reached, s."""
+        return float(self.S[0])
+
+    def advance(self, target: int, chunked: bool = False) -> int:
+        """Integrate until ``target`` grid points are done or the kernel stops (info[1] != 0);
+        with ``chunked``, return after about :data:`WALL_CHUNK` more right-hand-side calls.
+        Returns the grid points done."""
+        self._lim[2] = self.info[0] + WALL_CHUNK if chunked else np.inf
+        rtol, atol, bound, P, W = self._args
+        self._kernel(self._rhs, self.grid, rtol, atol, bound, P, W, self.xs, self.info, self.S, *self._bufs,
+                     min(self.grid.size, int(target)), self._prog, self._lim)
+        self.S[4] = 0.0
+        return self.done
 
 
-def run_python(rhs: Callable[[float, np.ndarray], np.ndarray], x0: np.ndarray, grid: np.ndarray, *,
-               rtol: float, atol: Any, bound: float, max_step: float, max_nfev: int, min_step: float,
-               names: Callable[[int], str], progress: Callable[[float], None] | None = None
-               ) -> tuple[np.ndarray, int, str, int]:
-    """The Python path of ROS34PW2: the kernel run as Python with a Python right-hand side.
-
-    Parameters
-    ----------
-    rhs : callable
-        ``rhs(t, x) -> dx/dt``, raising ``Diverged`` for a bad state and the Python path's
-        stop exception (``_Stop``: a budget or a numeric failure; anything with a
-        ``message(t)`` method) otherwise.
-    x0 : ndarray
-        Initial state.
-    grid : ndarray
-        Output times.
-    rtol, atol, bound, max_step, max_nfev, min_step : Any
-        As :func:`drive` takes them.
-    names : callable
-        Index of a state entry -> its name (``q[0]``, ...).
-    progress : callable, optional
-        As :func:`drive`.
-
-    Returns
-    -------
-    tuple
-        (xs, grid points done, "" or the stop message, right-hand-side calls of the kernel).
-    """
-    from mobman.numerics.status import Diverged
-
-    last: list[BaseException | None] = [None]
-
-    def prhs(t: float, x: np.ndarray, P: np.ndarray, W: np.ndarray, out: np.ndarray) -> int:
-        try:
-            out[:] = rhs(t, x)
-        except Diverged as exc:
-            last[0] = exc
-            W[0], W[1], W[2] = exc.t, -1.0, math.nan
-            return ST_DIVERGED
-        except Exception as exc:   # the path's budget or numeric stop (_Stop): a failed run
-            if not hasattr(exc, "message"):
-                raise
-            last[0] = exc
-            return ST_SINGULAR
-        last[0] = None
-        return 0
-
-    xs = np.empty((grid.size, x0.size))
-    xs[0] = x0
-    info = np.zeros(N_INFO)
-    W = np.zeros(3)
-    n_ok, _, _ = drive(ros34pw2_python, prhs, grid, xs, info, rtol=rtol, atol=atol, bound=bound,
-                       P=np.zeros(1), W=W, max_step=max_step, max_nfev=max_nfev, min_step=min_step,
-                       progress=progress)
-    st = int(info[1])
-    exc = last[0]
-    if st == 0:
-        msg = ""
-    elif st == ST_DIVERGED and info[3] >= 0:
-        msg = f"diverged at t = {info[2]:.6g} s: {names(int(info[3]))} = {info[4]:.6g}"
-    elif st == ST_DIVERGED:
-        msg = str(exc)
-    elif st == ST_SINGULAR and exc is not None:
-        msg = exc.message(float(info[5]))
-    else:
-        msg = stop_message(info, max_nfev)
-    return xs[:n_ok], n_ok, msg, int(info[0])
+def drive(kernel: Callable, rhs: Any, grid: np.ndarray, xs: np.ndarray, info: np.ndarray, **options: Any) -> int:
+    """Run an adaptive ``kernel`` over the whole grid at once (:class:`Adaptive`'s arguments);
+    the grid points done."""
+    return Adaptive(kernel, rhs, grid, xs, info, **options).advance(grid.size)
 
 
 def stop_message(info: np.ndarray, max_nfev: int) -> str:

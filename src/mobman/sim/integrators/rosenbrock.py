@@ -23,8 +23,8 @@ of signature :data:`~mobman.fast.kernels.RHS_SIG`) and shares its conventions, s
 control, budget (``max_nfev`` counts every call, Jacobian columns included; ``min_step``;
 a pause for the wall-time limit), divergence restarts and grid sampling. The Python path
 runs the same kernel as Python (:func:`ros34pw2_python`, the core's ``py_func``) with a
-Python right-hand side of the same signature (:func:`mobman.sim.integrators.drive.run_python`;
-the pauses and stop messages are there too).
+Python right-hand side of the same signature (:class:`mobman.sim.python_path._Ros34pw2`, with
+the stop messages; the pauses are :class:`mobman.sim.integrators.drive.Adaptive`'s).
 """
 
 from __future__ import annotations

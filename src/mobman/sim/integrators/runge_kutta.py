@@ -2,10 +2,10 @@
 
 Both take the closed loop's right-hand side as a first-class function ``rhs(t, x, P, W, out)
 -> status`` (a numba cfunc of signature ``mobman.fast.kernels.RHS_SIG``), so they are compiled
-once for every loop and cached by numba. RK4 follows ``mobman.sim.simulate._rk4`` step by
+once for every loop and cached by numba. RK4 follows ``mobman.sim.python_path._Rk4`` step by
 step; RK45 is the adaptive kernel of :mod:`mobman.sim.integrators.core` with the
 Dormand-Prince tableau (:mod:`mobman.sim.integrators.tableaus`): scipy's RK45, stepped and
-sampled as ``simulate._scipy`` (scipy's error norm, step-size controller, initial step
+sampled as ``python_path._Scipy`` (scipy's error norm, step-size controller, initial step
 selection and dense output; grid sampling, state checks, restarts and the budget as
 simulate).
 """
@@ -108,7 +108,7 @@ def rk4_run(rhs, grid, k0, k1, substeps, bound, P, W, xs, info, max_nfev):
 
 @jit
 def rk45_run(rhs, grid, rtol, atol, bound, P, W, xs, info, S, y, f, k_stop, prog, lim):
-    """scipy's RK45 from S[0] (grid[0] first) to grid[-1], stepped and sampled as simulate._scipy.
+    """scipy's RK45 from S[0] (grid[0] first) to grid[-1], stepped and sampled as python_path._Scipy.
 
     After each accepted step the grid points up to t_new (+ 1e-12 relative) are taken
     from the dense output and checked; a divergence (in a stage or at a grid point)
