@@ -377,7 +377,8 @@ def sampled_loop(plant: Any, controller: Any, reference: Any, a: dict, *, contro
     backend : {"auto", "fast", "reference"}
         The controller (and the ODE plant) compiled where possible, required, or Python.
     interface : Interface, optional
-        The command interface (:mod:`mobman.sim.interface`; None: torque).
+        The command interface (:mod:`mobman.sim.interface`; None: torque), its rate already
+        checked against ``control_rate`` (``Interface.check_rate``, by simulate()).
 
     Returns
     -------
@@ -428,7 +429,6 @@ def sampled_loop(plant: Any, controller: Any, reference: Any, a: dict, *, contro
     elif interface is not None and interface.command == "velocity":
         from mobman.sim.interface import ServoPlant
 
-        interface.check_rate(control_rate)
         if engine:
             period_steps(1.0 / interface.servo_rate, plant.timestep, "interface.servo_rate (its period)")
         effort = (np.full(ne, np.inf) if effects is None or effects.saturation is None

@@ -150,15 +150,18 @@ def simulate(plant: Model, controller: Controller, reference: Reference, *, q0: 
 
         if not isinstance(interface, Interface):
             raise ValueError(f"interface: expected a mobman.sim.interface.Interface, got {_short(interface)}")
-        if engine is None:
-            interface.check_rate(control_rate)
-    if engine is not None or control_rate is not None or delay != 0.0:
+    sampled_run = engine is not None or control_rate is not None or delay != 0.0
+    if interface is not None and not sampled_run:
+        interface.check_rate(None)
+    if sampled_run:
         from mobman.sim import sampled
 
         if engine is not None and plant_params is not None:
             raise ValueError(f"plant_params: the {engine} plant's parameters are its model's; expected None, "
                              f"got {_short(plant_params)}")
         rate, delay_ = check_sampling(control_rate, delay, None if engine is None else plant.timestep)
+        if interface is not None and engine != "kinematic":   # the kinematic plant has no servo
+            interface.check_rate(rate)
         model = plant.model if engine is not None else plant
         a = check_arguments(model, controller, q0=q0, eta0=eta0, t_final=t_final, dt=dt, method="RK4", rtol=rtol,
                             atol=atol, max_step=max_step, substeps=substeps, plant_params=plant_params,
