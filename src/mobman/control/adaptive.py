@@ -16,6 +16,11 @@ Anti-windup (an option, off by default): a controller that knows its actuators' 
 the update by the share :func:`saturation_share` the actuators leave: the law above while every
 commanded actuator torque stays below (1 - band) of its limit, no adaptation at the limit,
 where the tracking error is the saturation's and not the parameters'.
+
+Command limits (an option, off by default; the improved controller's sampled design sets the
+wheels' traction, docs/theory.md section 14): the controller clips the actuator torques it
+commands to its own limits (:func:`command_limit`), and its anti-windup pauses the update at
+them as at the actuators' limits.
 """
 
 from __future__ import annotations
@@ -26,20 +31,46 @@ import numpy as np
 from mobman.control import defaults
 from mobman.control.base import ControlOutput, as_gain_matrix
 from mobman.control.kinematic import BacksteppingKinematic
-from mobman.control.laws import (adaptation_rate, adaptive_torque, composite_rate, composite_sizes, configuration_gain,
-                                known_torque, normalised_share, saturation_share)
+from mobman.control.laws import (adaptation_rate, adaptive_torque, command_limit, composite_rate, composite_sizes,
+                                configuration_gain, known_torque, normalised_share, saturation_share)
 from mobman.model import Model
 from mobman.reference import RefSample
 from mobman.numerics.status import error_of
 
 __all__ = ["ADAPTATIONS", "AdaptiveController", "KnownParameterController", "adaptive_torque", "adaptation_rate",
-           "composite_rate", "composite_sizes", "configuration_gain", "known_torque", "normalised_share",
+           "command_limit", "composite_rate", "composite_sizes", "configuration_gain", "known_torque", "normalised_share",
            "saturation_share"]
 
 ADAPTATIONS = ("gradient", "composite")
 """Update laws of :class:`AdaptiveController`: the tracking-error gradient (Eq. 3.34) or composite."""
 
 _EMPTY = np.zeros(0)
+
+
+def _limits(value, n: int, name: str) -> np.ndarray | None:
+    """Positive per-actuator limits from a number or n numbers (None: none)."""
+    if value is None:
+        return None
+    lim = np.asarray(value, dtype=float)
+    if lim.ndim > 1 or lim.size not in (1, n) or np.any(np.isnan(lim)) or np.any(lim <= 0):
+        raise ValueError(f"controller.{name}: expected a positive number or {n} positive numbers, "
+                         f"got {np.ravel(lim).tolist()}")
+    return np.broadcast_to(lim, (n,)).astype(float)
+
+
+def _command_described(limits: np.ndarray | None, origin) -> dict:
+    """describe()'s entries of the command limits."""
+    if limits is None:
+        return {}
+    return {"command_limits": [float(v) if np.isfinite(v) else None for v in limits],
+            **({"command_limits_origin": dict(origin)} if origin else {})}
+
+
+def _limit_command(model, q: np.ndarray, tau_bar: np.ndarray, limits: np.ndarray, HB: np.ndarray | None = None) -> None:
+    """tau_bar limited in place to the actuator torques ``limits`` (:func:`command_limit`)."""
+    n = tau_bar.size
+    HB = np.ascontiguousarray(model.reduced_input_map(q), dtype=float) if HB is None else HB
+    command_limit(HB, tau_bar, limits, np.zeros(n * n + 2 * n))
 
 
 class AdaptiveController:
@@ -91,6 +122,13 @@ class AdaptiveController:
         1/s >= 0: the velocity gain is K1(q) = gain_bandwidth Mbar(q), scheduled on the
         controller model's inertia at its nominal parameters (:func:`configuration_gain`), in
         place of the constant K1; 0 (default): the constant K1.
+    command_limits : float or (n_eta,) array_like, optional
+        The controller's own limits |tau_i| <= c_i on the actuator torques it commands (inf:
+        none for that actuator): tau_bar is clipped by :func:`command_limit`, and the update
+        pauses at them as at ``torque_limits``. None (default): none.
+    command_origin : mapping, optional
+        Where the command limits come from (the traction rule's inputs), recorded by
+        :meth:`describe`.
 
     Notes
     -----
@@ -103,7 +141,7 @@ class AdaptiveController:
                  adaptation: str = defaults.ADAPTATION, composite_gain: float = defaults.COMPOSITE_GAIN,
                  filter_bandwidth: float = defaults.FILTER_BANDWIDTH, torque_limits=None,
                  windup_band: float = defaults.WINDUP_BAND, adaptation_horizon: float = 0.0,
-                 gain_bandwidth: float = 0.0) -> None:
+                 gain_bandwidth: float = 0.0, command_limits=None, command_origin=None) -> None:
         self.model = model
         self.kinematic = kinematic
         self.parameter_set = parameter_set
@@ -160,13 +198,12 @@ class AdaptiveController:
         if not (isinstance(gain_bandwidth, (int, float)) and np.isfinite(gain_bandwidth) and gain_bandwidth >= 0):
             raise ValueError(f"controller.gain_bandwidth: expected a non-negative number, got {gain_bandwidth!r}")
         self.gain_bandwidth = float(gain_bandwidth)
-        self.torque_limits = None
-        if torque_limits is not None:
-            lim = np.asarray(torque_limits, dtype=float)
-            if lim.ndim > 1 or lim.size not in (1, model.n_eta) or np.any(np.isnan(lim)) or np.any(lim <= 0):
-                raise ValueError(f"controller.torque_limits: expected a positive number or {model.n_eta} positive "
-                                 f"numbers, got {np.ravel(lim).tolist()}")
-            self.torque_limits = np.broadcast_to(lim, (model.n_eta,)).astype(float)
+        self.torque_limits = _limits(torque_limits, model.n_eta, "torque_limits")
+        self.command_limits = _limits(command_limits, model.n_eta, "command_limits")
+        self.command_origin = None if command_origin is None else dict(command_origin)
+        # the anti-windup pauses at the actuators' limits it knows and at its own, whichever is lower
+        known = [lim for lim in (self.torque_limits, self.command_limits) if lim is not None]
+        self._windup_limits = np.minimum.reduce(known) if known else None
 
     def initial_state(self) -> np.ndarray:
         """z(0): p_hat(0); for composite adaptation also tau_f(0) = 0, W_z(0) = 0 and Q(0) = Gamma."""
@@ -193,6 +230,8 @@ class AdaptiveController:
                 "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD",
                 **({"torque_limits": self.torque_limits.tolist(), "windup_band": self.windup_band}
                    if self.torque_limits is not None else {}),
+                **({"windup_band": self.windup_band} if self._windup_limits is not None else {}),
+                **_command_described(self.command_limits, self.command_origin),
                 **({"adaptation_horizon": self.adaptation_horizon} if self.adaptation_horizon > 0 else {}),
                 **({"gain_bandwidth": self.gain_bandwidth, "K1_rule": "K1(q) = gain_bandwidth Mbar(q; p nominal)"}
                    if self.gain_bandwidth > 0 else {}),
@@ -219,12 +258,13 @@ class AdaptiveController:
                 "dz": np.array([self.dead_zone]), "sigma": np.array([self.sigma]),
                 "emod": np.array([float(self.e_modification)]), "p0": self._p0,
                 "bounded": np.array([float(self.bounds is not None)]), "lo": lo, "hi": hi,
-                "tmax": np.full(self.model.n_eta, np.inf) if self.torque_limits is None else self.torque_limits,
-                "wband": np.array([0.0 if self.torque_limits is None else self.windup_band]),
+                "tmax": np.full(self.model.n_eta, np.inf) if self._windup_limits is None else self._windup_limits,
+                "wband": np.array([0.0 if self._windup_limits is None else self.windup_band]),
                 "K1i": self._K1_inv, "nh": np.array([self.adaptation_horizon]),
                 "gbw": np.array([self.gain_bandwidth]), "pn": np.asarray(self.model.parameter_vector(), dtype=float),
                 **({"kappa": np.array([self.composite_gain]), "lam": np.array([self.filter_bandwidth])}
-                   if self.adaptation == "composite" else {})}
+                   if self.adaptation == "composite" else {}),
+                **({"cmax": self.command_limits} if self.command_limits is not None else {})}
 
     def gains_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The velocity gain K1 and its inverse at q (constant, or scheduled on Mbar(q)).
@@ -271,26 +311,34 @@ class AdaptiveController:
             if self.adaptation_horizon > 0:
                 z_dot *= normalised_share(Y, self._Gamma_inv, self._diagonal, K1_inv, self.adaptation_horizon,
                                           np.zeros(z.size))
-        if self.adapt and self.torque_limits is not None:
+        HB = None
+        if self.adapt and self._windup_limits is not None:
             n = e.size
-            f = saturation_share(np.ascontiguousarray(self.model.reduced_input_map(q), dtype=float), tau_bar,
-                                 self.torque_limits, self.windup_band, np.zeros(n * n + 2 * n))
+            HB = np.ascontiguousarray(self.model.reduced_input_map(q), dtype=float)
+            f = saturation_share(HB, tau_bar, self._windup_limits, self.windup_band, np.zeros(n * n + 2 * n))
             z_dot[:self._p0.size] *= f
+        if self.command_limits is not None:
+            _limit_command(self.model, q, tau_bar, self.command_limits, HB)
         return ControlOutput(tau_bar, z_dot, eta_c, eta_c_dot, _EMPTY, _EMPTY)
 
 
 class KnownParameterController:
     """Known-parameter law (Eq. 3.31): tau_bar = Mbar eta_c_dot + Cbar eta_c + Gbar - K1 eta_e.
 
-    Uses the controller model's own parameter values (exact or mismatched).
+    Uses the controller model's own parameter values (exact or mismatched). ``command_limits``
+    and ``command_origin`` as :class:`AdaptiveController`'s: the actuator torques it commands
+    clipped to its own limits.
     """
 
     n_state = 0
 
-    def __init__(self, model: Model, kinematic: BacksteppingKinematic, *, K1=defaults.K1) -> None:
+    def __init__(self, model: Model, kinematic: BacksteppingKinematic, *, K1=defaults.K1, command_limits=None,
+                 command_origin=None) -> None:
         self.model = model
         self.kinematic = kinematic
         self.K1 = as_gain_matrix(K1, model.n_eta, "controller.K1")
+        self.command_limits = _limits(command_limits, model.n_eta, "command_limits")
+        self.command_origin = None if command_origin is None else dict(command_origin)
 
     def initial_state(self) -> np.ndarray:
         """No internal state."""
@@ -298,11 +346,13 @@ class KnownParameterController:
 
     def describe(self) -> dict:
         """Gains and options, JSON-ready."""
-        return {"kind": "backstepping_known", **self.kinematic.describe(), "K1": self.K1.tolist()}
+        return {"kind": "backstepping_known", **self.kinematic.describe(), "K1": self.K1.tolist(),
+                **_command_described(self.command_limits, self.command_origin)}
 
     def law_inputs(self) -> dict[str, np.ndarray]:
         """The run-time inputs of the compiled law (the gain and the model's parameters), by name."""
-        return {"K1": self.K1, "pc": self.model.parameter_vector()}
+        return {"K1": self.K1, "pc": self.model.parameter_vector(),
+                **({"cmax": self.command_limits} if self.command_limits is not None else {})}
 
     def __call__(self, t: float, q: np.ndarray, eta: np.ndarray, z: np.ndarray, ref: RefSample) -> ControlOutput:
         eta_c, eta_c_dot = self.kinematic.command(q, eta, ref, t)
@@ -310,4 +360,6 @@ class KnownParameterController:
         tau_bar = np.zeros(eta_c.size)
         known_torque(np.ascontiguousarray(mbar @ eta_c_dot + cbar @ eta_c + gbar, dtype=float), self.K1,
                      np.ascontiguousarray(eta - eta_c, dtype=float), tau_bar)
+        if self.command_limits is not None:
+            _limit_command(self.model, q, tau_bar, self.command_limits)
         return ControlOutput(tau_bar, np.zeros(0), eta_c, eta_c_dot, _EMPTY, _EMPTY)

@@ -18,7 +18,8 @@ __all__ = ["ROWS", "INVERSE", "DAMPING", "K", "K1", "GAMMA", "PARAMETER_SET", "S
            "DEAD_ZONE", "KP", "KZETA", "KI", "PRIORITY_K", "K_THETA", "W_SPEED", "W_HEADING", "W_YAW", "EPSILON",
            "ADAPTATION", "COMPOSITE_GAIN", "WINDUP_BAND", "ANTI_WINDUP", "FILTER_BANDWIDTH", "LAMBDA_MAX", "OBJECTIVE", "K_OBJECTIVE", "FD_ORDER", "RAMP", "K_SING",
            "MARGIN", "K_LIMIT", "VELOCITY_BANDWIDTH", "ADAPTATION_BANDWIDTH", "GAMMA_FLOOR", "SOFT_START", "SAMPLED_SHARE", "sampled_share", "ADAPTATION_RATIO", "HORIZON_SAMPLES", "HORIZON_CONTINUOUS",
-           "SOFT_START_LIMITED", "gamma_floors", "improved_gains", "soft_start", "QP_TASK_SHARE", "QP_TASK_MAX", "QP_TASK_SPEED", "QP_ORIENTATION_WEIGHT", "QP_WEIGHTS",
+           "SOFT_START_LIMITED", "TRACTION_FRICTION", "TRACTION_SHARE", "gamma_floors", "improved_gains", "soft_start",
+           "traction_limits", "QP_TASK_SHARE", "QP_TASK_MAX", "QP_TASK_SPEED", "QP_ORIENTATION_WEIGHT", "QP_WEIGHTS",
            "QP_POSTURE", "QP_JOINT_DAMPER", "QP_OBSTACLE_DAMPER", "QP_SOLVER", "QP_RATE_MARGIN", "QP_ACCEL_TIME"]
 
 # -- kinematic backstepping (BacksteppingKinematic, controller.rows/inverse/damping/K)
@@ -189,6 +190,18 @@ s: the limits bound the torque, a shorter start reaches the reference sooner (ca
 and 200 N m: EE error max after 2 s 8.8e-3 and 7.5e-3 m, against 1.25e-2 and 1.01e-2 with 0.5 s;
 docs/theory.md section 13)."""
 
+TRACTION_FRICTION = 0.5
+"""Sampled-data design: the design friction mu_d between the driving wheels and the floor, for
+the wheels' traction limit (:func:`traction_limits`). Rubber on a dry floor has 0.6-1.0 (MuJoCo's
+default contact 1.0), less on a dusty, wet or polished one: 0.5 stays below what most floors carry."""
+TRACTION_SHARE = 0.5
+"""Sampled-data design: the share of the robot's weight the driving wheels carry, assumed (a
+RobotSpec has no casters, and the share moves with the arm and under acceleration). Statically
+it is 1 - |c_x| / d for a CoM c_x ahead of the axle and a caster at d (all of it with the CoM over
+the axle), but the wheels' load drops while the base and the arm accelerate: on case1-z1 on
+MuJoCo at 200 Hz (static 186 N a wheel) to 109 N in the run that tracks, and to 0 where the
+wheels pushed at 47 N m (docs/theory.md section 14). Half of the weight."""
+
 
 def sampled_share(delay_steps: int = 0) -> float:
     """a = T w_v of the sampled velocity loop: SAMPLED_SHARE of its stability bound with
@@ -209,6 +222,46 @@ def sampled_share(delay_steps: int = 0) -> float:
         raise ValueError(f"delay_steps: expected a non-negative integer, got {delay_steps!r}")
     return SAMPLED_SHARE * 2.0 * math.sin(math.pi / (2 * (2 * d + 1)))
 
+
+def traction_limits(robot, friction: float = TRACTION_FRICTION, share: float = TRACTION_SHARE) -> np.ndarray:
+    """The sampled design's limit on the actuator torques: the driving wheels' traction.
+
+    tau_w_max = mu_d s m g R / 2 on each of the two wheels (m the robot's whole mass, base and
+    arm, g its gravity, R the wheel radius, s the share of the weight on the driving wheels,
+    shared by the two), none on the arm's joints. A sampled controller asks a wheel for more
+    than traction carries, the wheel slips, and a slipping wheel meets only its own spin
+    inertia: the wheels' sampled loop gain T lambda_max(K1_w) / I_w then passes its bound 2
+    (docs/theory.md section 14). Inside traction the wheel rolls and moves the whole robot.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+        The controller's robot.
+    friction : float
+        mu_d > 0 (default TRACTION_FRICTION).
+    share : float
+        s in (0, 1] (default TRACTION_SHARE).
+
+    Returns
+    -------
+    (2 + n,) ndarray
+        [tau_w_max, tau_w_max, inf, ...] in mobman's actuator order (N m).
+
+    Raises
+    ------
+    ValueError
+        A friction or share out of range, or a robot without gravity (no traction to derive).
+    """
+    if not (np.isfinite(friction) and friction > 0):
+        raise ValueError(f"traction_friction: expected a positive number, got {friction}")
+    if not (np.isfinite(share) and 0 < share <= 1):
+        raise ValueError(f"traction_share: expected a number in (0, 1], got {share}")
+    mass = robot.base.mass + sum(link.mass for link in robot.links)
+    tau = float(friction) * float(share) * mass * robot.gravity * robot.base.wheel_radius / 2.0
+    if not tau > 0:
+        raise ValueError(f"traction: robot {robot.name!r} has gravity {robot.gravity}: no traction to derive "
+                         "(give improved.traction a number of N m, or 'off')")
+    return np.array([tau, tau] + [np.inf] * len(robot.links))
 
 def soft_start(saturation=None) -> float:
     """The improved controller's soft start: SOFT_START, or SOFT_START_LIMITED when it knows

@@ -6,6 +6,7 @@
   robust options (sigma, e-modification, dead zone, projection);
 - :func:`normalised_share`: the normalised update (bounded rate of the estimates);
 - :func:`saturation_share`: anti-windup at known actuator limits;
+- :func:`command_limit`: the controller's own limit on the actuator torques it commands;
 - :func:`composite_rate`: composite (tracking + prediction error) adaptation;
 - :func:`known_torque`: Eq. 3.31;
 - :func:`configuration_gain`: the velocity gain K1(q) = w Mbar(q) and its inverse.
@@ -21,8 +22,8 @@ from mobman.numerics.jit import jit
 from mobman.numerics.linalg import ldl_factor, ldl_solve, matrix_view, solve, spd_solve
 from mobman.numerics.status import SINGULAR
 
-__all__ = ["adaptive_torque", "adaptation_rate", "composite_rate", "composite_sizes", "configuration_gain",
-           "known_torque", "normalised_share", "saturation_share"]
+__all__ = ["adaptive_torque", "adaptation_rate", "command_limit", "composite_rate", "composite_sizes",
+           "configuration_gain", "known_torque", "normalised_share", "saturation_share"]
 
 
 @jit(inline="always")
@@ -206,6 +207,51 @@ def saturation_share(HB: np.ndarray, tau_bar: np.ndarray, tau_max: np.ndarray, b
         rho = max(rho, abs(tau[i]) / tau_max[i])
     s = min(1.0, max(0.0, (1.0 - rho) / band))
     return s * s * (3.0 - 2.0 * s)
+
+
+@jit
+def command_limit(HB: np.ndarray, tau_bar: np.ndarray, tau_max: np.ndarray, work: np.ndarray) -> int:
+    """Limit the actuator torques a reduced input commands: tau_bar <- H^T B clip(tau, -tau_max, tau_max).
+
+    With tau = solve(H^T B, tau_bar) the actuator torques the law asks for, a torque past its
+    limit is clipped and tau_bar becomes the reduced input of the clipped torques. Where every
+    torque is inside its limit, tau_bar is left as it is, bit for bit. The controller's own
+    limit (the improved controller's wheel traction, docs/theory.md section 14), applied before
+    the actuators' saturation, which then sees torques inside it.
+
+    Parameters
+    ----------
+    HB : (n, n) ndarray
+        H^T B of the controller's model.
+    tau_bar : (n,) ndarray
+        The law's reduced input; limited in place.
+    tau_max : (n,) ndarray
+        The limits, positive (inf: none).
+    work : (>= n * n + 2 n,) ndarray
+        Scratch space.
+
+    Returns
+    -------
+    int
+        0, or SINGULAR where H^T B is singular (tau_bar then left to the actuators, which
+        report it themselves).
+    """
+    n = tau_bar.shape[0]
+    tau = work[0:n]
+    if solve(HB, tau_bar, tau, work[n:], 0.0) != 0:
+        return SINGULAR
+    clipped = False
+    for i in range(n):
+        if abs(tau[i]) > tau_max[i]:
+            tau[i] = tau_max[i] if tau[i] > 0.0 else -tau_max[i]
+            clipped = True
+    if clipped:
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += HB[i, j] * tau[j]
+            tau_bar[i] = acc
+    return 0
 
 
 def composite_sizes(n_eta: int, n_p: int) -> tuple[int, int, int, int]:

@@ -118,8 +118,8 @@ from mobman.numerics import status as st
 from mobman.numerics.linalg import matrix_view, matvec, unmanaged
 from mobman.control.kinematic import task_velocity, dls_command, exact_command, pinv_command
 from mobman.control.priority import priority_velocity, joint_limit_gradient, fd_combine
-from mobman.control.laws import (adaptive_torque, adaptation_rate, composite_rate, configuration_gain, known_torque,
-                                 normalised_share, saturation_share)
+from mobman.control.laws import (adaptive_torque, adaptation_rate, command_limit, composite_rate, configuration_gain,
+                                 known_torque, normalised_share, saturation_share)
 from mobman.control.computed_torque import computed_torque_reference, computed_torque_output
 from mobman.sim.effects import sensor_noise, actuate, actuator_command, actuator_output
 from mobman.plants.ode import check_state, ode_rhs
@@ -214,6 +214,9 @@ def _control_source(plan, S: _Slots) -> str:
                   f"        HBc = {S.w('HBc')}", f"        ctrl_basis(x, T, {S.w('Hc')}, HBc)",
                   f"        f = saturation_share(HBc, tb, {S.p('tmax')}, {S.p0('wband')}, work)",
                   f"        for j in range({plan.n_set}):", "            zd[j] *= f"]
+        if any(name == "cmax" for name, _ in plan.inputs):   # the controller's own limit on its torques
+            b += [f"    HBc = {S.w('HBc')}", f"    ctrl_basis(x, T, {S.w('Hc')}, HBc)",
+                  f"    command_limit(HBc, tb, {S.p('cmax')}, work)"]
     elif plan.kind == "computed_torque":
         b += [f"    zeta = {S.w('zeta')}", f"    r = {S.w('r')}", f"    v = {S.w('v')}", f"    a = {S.w('a')}",
               f"    s = computed_torque_reference(q, eta, R, {S.p('Wc')}, {S.p('Kz')}, zeta, r, v, a, work)",

@@ -295,10 +295,12 @@ def build_improved(cfg: ScenarioConfig, source: str):
         if horizon is None:   # it belongs to the rule's K1 and Gamma together; else Eq. 3.34 as it is
             horizon = derived["adaptation_horizon"] if rule_K1 and rule_Gamma else 0.0
         iface = kwargs.get("interface")
-        if rate is not None and gain_bw == 0.0 and (iface is None or iface.command == "torque"):
+        torque_interface = iface is None or iface.command == "torque"
+        if rate is not None and gain_bw == 0.0 and torque_interface:
             _warn_sampled_gain(ctrl_model, K1, kwargs["q0"], rate)
+        command, origin = _traction(imp, ctrl_model, rate, torque_interface)
         if imp.torque == "known":
-            ctrl = KnownParameterController(ctrl_model, kin, K1=K1)
+            ctrl = KnownParameterController(ctrl_model, kin, K1=K1, command_limits=command, command_origin=origin)
         else:
             p0 = (ctrl_model.parameter_vector(imp.parameter_set) if imp.p_hat0 == "nominal"
                   else _p_hat0(imp.p_hat0))
@@ -309,11 +311,33 @@ def build_improved(cfg: ScenarioConfig, source: str):
                                       torque_limits=limits if imp.anti_windup else None,
                                       windup_band=imp.windup_band,
                                       adaptation_horizon=0.0 if imp.adaptation == "composite" else horizon,
-                                      gain_bandwidth=gain_bw)
+                                      gain_bandwidth=gain_bw, command_limits=command, command_origin=origin)
     return plant, ctrl, reference, kwargs
 
 
 _GAINS: dict = {}
+
+
+def _traction(imp: ImprovedConfig, model, rate: float | None, torque_interface: bool):
+    """The improved controller's own limit on the wheel torques it commands, and where it comes
+    from (for the run's metadata): [improved] traction's rule when the controller runs sampled
+    (:func:`mobman.control.defaults.traction_limits`), its number, or none ("off", continuous
+    time with the rule, or a velocity interface, whose servo applies the torques)."""
+    rule = imp.traction is None or imp.traction == "rule"
+    if imp.traction == "off" or not torque_interface or (rule and rate is None):
+        return None, None
+    robot = model.robot
+    if rule:
+        from mobman.control.defaults import traction_limits
+
+        limits = traction_limits(robot, imp.traction_friction, imp.traction_share)
+        mass = robot.base.mass + sum(link.mass for link in robot.links)
+        origin = {"rule": "traction: mu_d s m g R / 2 per driving wheel", "friction": imp.traction_friction,
+                  "share": imp.traction_share, "mass": mass, "gravity": robot.gravity,
+                  "wheel_radius": robot.base.wheel_radius, "wheel_torque": float(limits[0]), "control_rate": rate}
+        return limits, origin
+    limits = np.array([float(imp.traction)] * 2 + [np.inf] * (model.n_eta - 2))
+    return limits, {"rule": "improved.traction", "wheel_torque": float(imp.traction)}
 
 
 def _warn_sampled_gain(model, K1, q0, rate: float) -> None:

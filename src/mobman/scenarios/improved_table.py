@@ -56,6 +56,16 @@ class ImprovedConfig(Table):
         s: the normalised update keeps the estimates' fastest rate under 1 / horizon (0: off);
         None: the rule's (a few control periods sampled, the velocity loop's time constant in
         continuous time) with the rule's K1 and Gamma, off with a table's own.
+    traction : "rule", "off" or float, optional
+        The controller's limit on each driving wheel's torque (N m): None or "rule" the
+        traction mu_d s m g R / 2 of the controller's robot when the controller runs sampled
+        through the torque interface (:func:`mobman.control.defaults.traction_limits`), none
+        in continuous time; a number: that limit in every run through the torque interface;
+        "off": none. The controller clips the wheel torques it commands and pauses its
+        adaptation there; the plant's actuators are not changed.
+    traction_friction, traction_share : float
+        The rule's design friction mu_d > 0 and the share s in (0, 1] of the robot's weight on
+        the driving wheels (defaults TRACTION_FRICTION, TRACTION_SHARE: 0.5 and 0.5).
     p_hat0 : "zero", "nominal" or tuple of float
         Initial estimates ("nominal": the controller's model's parameters).
     nominal : mapping of str to float, optional
@@ -100,6 +110,10 @@ class ImprovedConfig(Table):
     velocity_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.VELOCITY_BANDWIDTH)
     adaptation_bandwidth: float = _opt(S.number(gt=0, hi=1e9), D.ADAPTATION_BANDWIDTH)
     adaptation_horizon: float | None = _opt(_NONNEG)
+    traction: str | float | None = _opt(S.either(S.string(choices=("rule", "off")), S.number(gt=0, hi=1e9),
+                                                 what="'rule', 'off' or a positive number (N m per wheel)"))
+    traction_friction: float = _opt(S.number(gt=0, hi=10), D.TRACTION_FRICTION)
+    traction_share: float = _opt(S.number(gt=0, hi=1), D.TRACTION_SHARE)
     nominal: Mapping[str, float] | None = _opt(S.numbers_table("a table of numbers (the preset's overrides)"))
     sim: SimOptions | None = _opt(SimOptions.as_field())
 
