@@ -157,3 +157,24 @@ def test_continuous_time_runs_are_the_same_as_without_the_traction_rule():
     for k in ("t", "q", "eta", "p_hat", "tau", "tau_bar"):
         assert np.array_equal(getattr(a, k), getattr(b, k)), k
     assert "command_limits" not in a.metadata["controller"]
+
+
+@pytest.mark.slow
+def test_case1_z1_on_mujoco_at_200_hz_tracks_inside_traction():
+    """Issue 23's target: case1-z1 with the rule's gains on MuJoCo at 200 Hz, the default wheel
+    inertia, no torque limits: EE error max after 5 s <= 2e-3 m from the saved arrays, the
+    wheels' commanded torque within traction (without the limit the wheels slip and the run
+    diverges at 0.22 s)."""
+    pytest.importorskip("mujoco", reason="the MuJoCo plant needs the mujoco package (mobman[mujoco])")
+    from mobman.runner import run_scenario
+
+    scn = load_scenario("case1-z1", {"sim.control_rate": 200.0, "plant.engine": "mujoco", **RULE})
+    res, m = run_scenario(scn, controller="improved", figures=False)
+    assert res.success, res.message
+    e = np.linalg.norm(np.asarray(res.ee) - np.asarray(res.ee_d), axis=1)
+    assert e[np.asarray(res.t) >= 5.0].max() <= 2e-3
+    assert m["verdict"]["result"] == "tracking"
+    lim = defaults.traction_limits(mobman.robots.thesis_5dof())[0]
+    assert np.abs(res.tau[:, :2]).max() <= lim * (1 + 1e-12)
+    assert res.metadata["controller"]["command_limits"][:2] == [lim, lim]
+    assert "saturation" not in res.metadata.get("effects", {})
