@@ -280,6 +280,19 @@ def test_chattering_at_the_effort_limit_without_saturation():
     assert v.result == "limits" and kinds(v) == ["chattering"]
 
 
+def test_chattering_at_the_controllers_own_command_limit():
+    """The improved controller's traction limit on the wheels (metadata controller.command_limits)
+    is a limit the torques can chatter at, though no actuator saturates there."""
+    t = run().t
+    r = with_torque(switching_torque(t, [2.0 + 0.1 * i for i in range(10)], limit=4.0), j=0, saturation=None)
+    assert verdict_of(r).result == "tracking"                  # no known limit at 4 N m
+    md = {**r.metadata, "controller": {**r.metadata.get("controller", {}),
+                                       "command_limits": [4.0, 4.0, None, None, None]}}
+    v = verdict_of(dataclasses.replace(r, metadata=md))
+    assert v.result == "limits" and kinds(v) == ["chattering"] and v.reasons[0]["limit"] == 4.0
+    assert v.checked["chattering"]
+
+
 # ------------------------------------------------------------------------ settings
 def test_settings_from_the_scenario_and_arguments():
     r = run(lambda t: 0.005 + 0 * t, verdict={"ee_tol": 0.002, "after": 1.0})

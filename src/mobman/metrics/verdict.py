@@ -15,7 +15,9 @@ The rule (docs/user-guide.md, "Verdicts"): a run is ``"tracking"`` only if all o
 4. no actuator chattered at its limit at any time: fewer than ``chatter_rate`` sign
    switches of the torque at the limit (|tau| >= (1 - ``saturation_band``) limit) within
    any window of :data:`CHATTER_WINDOW` = 1 s; the limit is ``[actuators] saturation``
-   (the run's effects), else the robot's effort limit;
+   (the run's effects), else the robot's effort limit, or the controller's own command limit
+   where that is lower (``metadata["controller"]["command_limits"]``: the improved
+   controller's traction limit on the wheels);
 5. no actuator's rate (wheel spin rate, joint rate) exceeded its velocity limit, and no
    torque its effort limit, by more than the relative ``limit_tol``.
 
@@ -333,6 +335,17 @@ def _over(t: np.ndarray, x: np.ndarray, limit: np.ndarray, names: list[str], tol
     return out
 
 
+def _command_limits(result: SimResult, n: int) -> np.ndarray:
+    """The controller's own limits on the torques it commands (None entries: none), else inf."""
+    lim = ((result.metadata or {}).get("controller") or {}).get("command_limits")
+    out = np.full(n, np.inf)
+    if isinstance(lim, (list, tuple)) and len(lim) == n:
+        for j, v in enumerate(lim):
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0:
+                out[j] = float(v)
+    return out
+
+
 def _saturation(result: SimResult, n: int) -> np.ndarray | None:
     sat = ((result.metadata or {}).get("effects") or {}).get("saturation")
     if sat is None:
@@ -397,7 +410,7 @@ def verdict_of(result: SimResult, *, ee_tol: float | None = None, after: float |
     names = _actuator_names(robot, n)
     effort = robot.effort_limits() if robot is not None else np.full(n, np.inf)
     sat = _saturation(result, n)
-    chatter_limit = sat if sat is not None else effort
+    chatter_limit = np.minimum(sat if sat is not None else effort, _command_limits(result, n))
     limits: list[dict] = []
     limits += _chattering(t, tau, chatter_limit, names, float(s["chatter_rate"]), float(s["saturation_band"]))
     if robot is not None:
