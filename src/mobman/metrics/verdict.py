@@ -337,7 +337,8 @@ def _over(t: np.ndarray, x: np.ndarray, limit: np.ndarray, names: list[str], tol
 
 def _command_limits(result: SimResult, n: int) -> np.ndarray:
     """The controller's own limits on the torques it commands (None entries: none), else inf."""
-    lim = ((result.metadata or {}).get("controller") or {}).get("command_limits")
+    ctrl = (result.metadata or {}).get("controller")
+    lim = ctrl.get("command_limits") if isinstance(ctrl, dict) else None
     out = np.full(n, np.inf)
     if isinstance(lim, (list, tuple)) and len(lim) == n:
         for j, v in enumerate(lim):
