@@ -126,8 +126,32 @@ def cold_cache(tmp_path_factory):
         os.environ["MOBMAN_CACHE"] = old
 
 
+def _warm_tasks():
+    t = _spec().tasks()[0]
+    bad = {"run": 1, "grid_index": 1, "sample": -1, "inputs": {}, "data": {"not": "a scenario"},
+           "source": "x", "controller": "seed"}
+    return [dict(t, data=_spec().base_scenario().data, source="x", controller="seed"), bad]
+
+
 @pytest.fixture(scope="module")
-def serial_table(tmp_path_factory, cold_cache):
+def warmed_cache(cold_cache):
+    """warm_cache run first into the module's fresh cache (with a bad task among the good
+    one): the loop it compiles is the one the sweeps below load, so that it is compiled once
+    for the module (a non-serial run_sweep calls warm_cache itself and then finds it cached).
+    Returns the loop caches' numba index files before and after."""
+    import os
+    from pathlib import Path
+
+    from mobman.sweep import warm_cache
+
+    root = Path(os.environ["MOBMAN_CACHE"])
+    before = list(root.glob("fast/loop_*/__pycache__/*.nbi"))
+    warm_cache(_warm_tasks())
+    return before, list(root.glob("fast/loop_*/__pycache__/*.nbi"))
+
+
+@pytest.fixture(scope="module")
+def serial_table(tmp_path_factory, warmed_cache):
     out = tmp_path_factory.mktemp("serial")
     return run_sweep(_spec(), out, executor="serial", quiet=True), out
 
@@ -250,14 +274,9 @@ def test_cli_unexpected_error_is_one_line(monkeypatch, capsys, tmp_path):
     assert err.startswith("mobman: error: AssertionError: daemonic")
 
 
-def test_warm_cache_compiles_into_the_cache_from_a_plain_subprocess(monkeypatch, tmp_path):
+def test_warm_cache_compiles_into_the_cache_from_a_plain_subprocess(warmed_cache):
     """warm_cache compiles in a child (not a multiprocessing child: Dask workers are daemonic)
     and leaves the compiled loop in the on-disk cache; a bad task does not crash it."""
-    from mobman.sweep import warm_cache
-
-    monkeypatch.setenv("MOBMAN_CACHE", str(tmp_path))
-    t = _spec().tasks()[0]
-    bad = {"run": 1, "grid_index": 1, "sample": -1, "inputs": {}, "data": {"not": "a scenario"},
-           "source": "x", "controller": "seed"}
-    warm_cache([dict(t, data=_spec().base_scenario().data, source="x", controller="seed"), bad])
-    assert list(tmp_path.glob("fast/loop_*/__pycache__/*.nbi"))
+    before, after = warmed_cache
+    assert before == []                    # a fresh cache: what is there, warm_cache put there
+    assert after
