@@ -31,7 +31,8 @@ filled in when the input is written to disk, so the inputs do not depend on wher
 Harness
 -------
 :func:`run_inputs` writes each input into its own folder under a work folder, forks a
-worker (from a parent that imported mobman and ran each built-in scenario once) and
+worker (from a parent that imported mobman, ran each built-in scenario once and compiled
+the loops of the fast family's built-in scenarios) and
 gives it a wall-time limit (60 s for the fast family and compiled-path payloads, 20 s
 otherwise); a worker past its limit is killed with its process group. The worker runs
 ``load_scenario`` + ``run_scenario(scn, out_dir, figures=False)`` (``controller="improved"``
@@ -856,11 +857,21 @@ def _code_exec(g: _Gen) -> None:
         d["robot"] = {"file": "robot.toml"}
         g.add("code_exec", f"robot.file:{pos}", f"case1: robot.file with {pos} = {_short(_NAMES[n], 50)}",
               "either", d, fresh_cache=True, robot_file=_toml(robot_with(pos, _NAMES[n])), names=("name",))
+    # on the compiled path each of these generates a model and compiles a loop of its own (tens of
+    # seconds): the default subset runs the one input that holds both names, the full set each alone
+    # too (heavy; the payloads reach the same generators either way)
     for pos, n in (("name", 8), ("links[0].name", 2)):
         d = g.scn("case1")
         d["robot"] = {"spec": robot_with(pos, _NAMES[n])}
         g.add("code_exec", f"robot.spec.{pos}", f"case1 (compiled): robot.spec.{pos} = {_short(_NAMES[n], 50)}",
-              "either", d, fresh_cache=True, fast=True, base="case1")
+              "either", d, fresh_cache=True, fast=True, base="case1", heavy=True)
+    d = copy.deepcopy(d)   # the last one's scenario (no draw from g.rng: the later families stay as they were)
+    rob = robot_with("name", _NAMES[8])
+    set_path(rob, "links[0].name", _NAMES[2])
+    d["robot"] = {"spec": rob}
+    g.add("code_exec", "robot.spec", f"case1 (compiled): robot.spec.name = {_short(_NAMES[8], 30)}, "
+          f"links[0].name = {_short(_NAMES[2], 30)}", "either", d, fresh_cache=True, fast=True, base="case1",
+          names=("name",))
 
 
 # ------------------------------------------------------------------ family: files
@@ -1031,7 +1042,7 @@ def digest(inputs: Iterable[FuzzInput]) -> str:
     return h.hexdigest()
 
 
-# default subset: every code-execution input plus this many of each other family
+# default subset: every code-execution input but the heavy ones plus this many of each other family
 DEFAULT_SAMPLE = {"types": 20, "keys": 10, "shapes": 10, "values": 12, "expressions": 16, "files": 10, "fast": 3,
                   "cli": 6}
 _DEFAULT_FAST = ("case1 (compiled): controller.K1 = 1000000000000.0", "case1 (compiled): sim.t_final = 1000000.0",
@@ -1048,7 +1059,9 @@ def subset(inputs: Sequence[FuzzInput], name: str = "fast", seed: int = SEED) ->
     inputs : sequence of FuzzInput
     name : {"fast", "default", "all"}
         "all": everything; "fast" (= "default", the default test): every ``code_exec``
-        input plus a seeded sample of the other families (:data:`DEFAULT_SAMPLE`; the
+        input but the heavy ones (the two compiled runs with one hostile name each: one
+        compiled run holding both names stands for them) plus a seeded sample of the other
+        families (:data:`DEFAULT_SAMPLE`; the
         ``fast`` family's sample is case 1's compiled runs with K1 = 1e12, t_final = 1e6
         and K1 = 300; the ``cli`` family's is refusals plus one exit-3 and one exit-0 run),
         leaving out inputs that are expensive even when handled right.
@@ -1064,7 +1077,7 @@ def subset(inputs: Sequence[FuzzInput], name: str = "fast", seed: int = SEED) ->
     if name not in ("fast", "default"):
         raise ValueError(f"subset: expected 'fast', 'default' or 'all', got {name!r}")
     rng = random.Random(seed + 1)
-    keep = {x.id for x in inputs if x.family == "code_exec"}
+    keep = {x.id for x in inputs if x.family == "code_exec" and not x.heavy}
     keep |= {x.id for x in inputs if x.family == "fast" and x.desc in _DEFAULT_FAST}
     keep |= {x.id for x in inputs if x.family == "cli" and x.desc in _DEFAULT_CLI}
     for fam, k in DEFAULT_SAMPLE.items():
@@ -1323,8 +1336,11 @@ def _child_main(inp: FuzzInput, paths: dict[str, Path]) -> None:
         os._exit(code)
 
 
-def _prewarm() -> None:
-    """Import mobman and run each built-in scenario briefly (Python path), in this process."""
+def _prewarm(inputs: Sequence[FuzzInput] = ()) -> None:
+    """Import mobman and run each built-in scenario briefly (Python path), in this process; and,
+    on the compiled path, the built-in scenario of each lane of the ``fast`` family in ``inputs``
+    (its loop and the integrators compile here once, not in the first worker of the lane under
+    its time limit, beside another compiled-path worker: 2 x 50 s of compiling on two cores)."""
     import logging
 
     import mobman  # noqa: F401
@@ -1345,6 +1361,15 @@ def _prewarm() -> None:
                     run_scenario(scn, None, controller=ctrl, figures=False)
                 except Exception as exc:  # noqa: BLE001 - a broken tree still gets fuzzed
                     print(f"fuzz: pre-warm {name}/{ctrl} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        # the fast family mutates values only (run-time inputs of the lane's loop)
+        os.environ["MOBMAN_FAST"] = "1"
+        for name, ctrl in sorted({(x.base, x.controller) for x in inputs if x.family == "fast" and x.base}):
+            try:
+                scn = load_scenario(name)
+                scn = scn.with_overrides({"sim.t_final": 2 * scn.data["sim"]["dt"]})
+                run_scenario(scn, None, controller=ctrl, figures=False)
+            except Exception as exc:  # noqa: BLE001
+                print(f"fuzz: pre-warm {name}/{ctrl} (compiled) failed: {type(exc).__name__}: {exc}", file=sys.stderr)
     finally:
         lg.setLevel(old_level)
         if old_fast is None:
@@ -1387,7 +1412,7 @@ def run_inputs(inputs: Sequence[FuzzInput], workdir: str | Path, *, jobs: int = 
     for sub in ("inputs", "canary", "results"):
         (root / sub).mkdir(parents=True, exist_ok=True)
     prepare_env(root)  # effective only if numba is not imported yet (main() calls it first)
-    _prewarm()
+    _prewarm(inputs)
     queue = collections.deque(sorted(inputs, key=lambda x: not x.fast))  # the long compiled runs first
     running: dict[int, tuple[FuzzInput, dict[str, Path], float]] = {}
     results: dict[str, Outcome] = {}

@@ -3,8 +3,9 @@
 The inputs and the harness are in ``tests/fuzz_inputs.py``. The harness runs in a child
 interpreter (``python tests/fuzz_inputs.py --json ...``) so that the mobman and numba
 caches, the canary files and every input live in pytest's ``tmp_path``, whatever this
-process imported before. The default run takes every code-execution input and a seeded
-sample of the other families (``subset(..., "fast")``); ``-m slow`` runs all of them.
+process imported before. The default run takes every code-execution input (the two compiled
+runs with one hostile name each through the one that holds both) and a seeded sample of the
+other families (``subset(..., "fast")``); ``-m slow`` runs all of them.
 """
 
 from __future__ import annotations
@@ -17,6 +18,11 @@ import sys
 from pathlib import Path
 
 import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 import fuzz_inputs as fz
 
@@ -40,7 +46,22 @@ def test_generator_is_deterministic_and_covers_every_family():
     assert any(x.fast for x in code) and any(x.fresh_cache for x in code)
     small = fz.subset(a, "fast")
     assert [x.id for x in small] == [x.id for x in fz.subset(b, "fast")]
-    assert {x.id for x in code} <= {x.id for x in small}
+    assert {x.id for x in code if not x.heavy} <= {x.id for x in small}
+    # the heavy ones (a model and a loop compiled each) are the compiled runs with one hostile
+    # name; the default's compiled run puts each of their names where they put it
+    heavy = [x for x in code if x.heavy]
+    both = [x for x in small if x.family == "code_exec" and x.fast and x.fresh_cache]
+    assert len(heavy) == 2 and all(x.fast and x.fresh_cache for x in heavy) and len(both) == 1
+
+    def spec(x):
+        return tomllib.loads(dict(x.files)[fz.MAIN].decode())["robot"]["spec"]
+
+    for h in heavy:
+        hs, bs, pos = spec(h), spec(both[0]), h.field.removeprefix("robot.spec.")
+        assert pos in ("name", "links[0].name")
+        assert (hs["name"] if pos == "name" else hs["links"][0]["name"]) == \
+            (bs["name"] if pos == "name" else bs["links"][0]["name"])
+        assert fz.CANARY.encode() in dict(h.files)[fz.MAIN]
     assert set(x.family for x in small) == set(fz.FAMILIES)
 
 
