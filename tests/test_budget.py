@@ -82,6 +82,13 @@ def test_stiff_gain_stops_quickly(backend, monkeypatch):
     if backend == "reference":
         monkeypatch.setenv("MOBMAN_FAST", "0")
     s = load_scenario("case1").with_overrides({"controller.K1": 1e12, "sim.t_final": 0.05})
+    if backend == "fast":
+        # the clock times the run, not the first compile of case 1's loop (K1 is a run-time
+        # input of it), which on a cold cache and a loaded machine alone took 62 s
+        from mobman import fast
+
+        plant, ctrl, ref, kw = s.build()
+        assert fast.get_loop(plant, ctrl, ref, effects=kw.get("effects")) is not None
     t0 = time.perf_counter()
     r, _ = run_scenario(s, None, figures=False)
     assert time.perf_counter() - t0 < 60.0          # sanity only; the budget is what stops it
