@@ -32,6 +32,20 @@ def three_link_robot() -> RobotSpec:
                      ee_xyz=(0.3, 0.02, -0.05), gravity=9.81)
 
 
+#: The longest files (cold cache, two workers), longest first: under ``--dist loadfile
+#: --no-loadscope-reorder`` (pyproject.toml) the workers take whole files in collection order,
+#: so these start first and the many short files fill in at the end (xdist's default order, by
+#: number of tests, left the fuzz's 3 tests for last). Files not named keep their order.
+LONGEST_FIRST = ("test_fast.py", "test_user_guide.py", "test_fuzz.py", "test_sweep.py", "test_budget.py",
+                 "test_interface.py", "test_kinematic.py", "test_composite.py", "test_mujoco_plant.py",
+                 "test_user_law.py", "test_anti_windup.py", "test_report.py", "test_cli.py", "test_wholebody.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable: within a file, as written
+
+
 @pytest.fixture(name="three_link_robot")
 def _three_link_robot_fixture() -> RobotSpec:
     return three_link_robot()
