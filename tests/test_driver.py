@@ -154,8 +154,12 @@ PATHS = [("reference", None, "PythonLoop"), ("fast", None, "CompiledLoop"), ("re
 
 @pytest.mark.parametrize("backend, rate, kind", PATHS)
 def test_simulate_hands_every_path_to_the_driver(backend, rate, kind, monkeypatch):
-    over = {"sim.t_final": 0.5, "sim.dt": 0.005, **({} if rate is None else {"sim.control_rate": rate})}
-    plant, ctrl, ref, kw = load_scenario("case1", {"improved": None}).with_overrides(over).build("improved")
+    # loops other files compile anyway: case1-z1's improved controller (test_fast's, among others)
+    # and, sampled at 200 Hz, with the rule's gains (test_traction's: the table's are unstable there)
+    over = {"sim.t_final": 0.5, "sim.dt": 0.005}
+    if rate is not None:
+        over.update({"sim.control_rate": rate, "improved.K1": "rule", "improved.Gamma": "rule"})
+    plant, ctrl, ref, kw = load_scenario("case1-z1", over).build("improved")
     seen = []
     real = driver.drive
 
