@@ -36,9 +36,10 @@ def three_link_robot() -> RobotSpec:
 #: --no-loadscope-reorder`` (pyproject.toml) the workers take whole files in collection order,
 #: so these start first and the many short files fill in at the end (xdist's default order, by
 #: number of tests, left the fuzz's 3 tests for last). Files not named keep their order.
-LONGEST_FIRST = ("test_fast.py", "test_user_guide.py", "test_fuzz.py", "test_sweep.py", "test_budget.py",
-                 "test_interface.py", "test_kinematic.py", "test_composite.py", "test_mujoco_plant.py",
-                 "test_user_law.py", "test_anti_windup.py", "test_report.py", "test_cli.py", "test_wholebody.py")
+LONGEST_FIRST = ("test_fast.py", "test_user_guide.py", "test_fuzz.py", "test_traction.py", "test_sweep.py",
+                 "test_budget.py", "test_interface.py", "test_kinematic.py", "test_composite.py",
+                 "test_mujoco_plant.py", "test_user_law.py", "test_anti_windup.py", "test_report.py", "test_cli.py",
+                 "test_wholebody.py")
 
 
 def pytest_collection_modifyitems(config, items):
