@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 
 from mobman.robots.spec import DiffDriveBase, Link, RobotSpec
@@ -45,6 +47,27 @@ LONGEST_FIRST = ("test_fast.py", "test_user_guide.py", "test_fuzz.py", "test_tra
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable: within a file, as written
+
+
+@pytest.fixture(scope="session")
+def _session_logger_levels() -> dict:
+    return {name: logging.getLogger(name).level for name in (None, "mobman", "numba")}
+
+
+@pytest.fixture(autouse=True)
+def _logger_levels(_session_logger_levels):
+    """Every test runs with the root, mobman and numba loggers at the levels the session
+    started with: ``mobman --quiet`` (cli.main) sets the root logger to ERROR and a serial
+    sweep (sweep.run_task) sets mobman's and numba's, in this process and for good (a
+    module-scoped sweep fixture before the test's own fixtures), which hid the driver's
+    warnings from test_driver when it ran after test_cli or test_sweep in a worker."""
+    def reset() -> None:
+        for name, level in _session_logger_levels.items():
+            logging.getLogger(name).setLevel(level)
+
+    reset()
+    yield
+    reset()
 
 
 @pytest.fixture(name="three_link_robot")
