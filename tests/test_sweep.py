@@ -110,6 +110,19 @@ def test_run_task_never_raises():
     assert row["status"] == "error" and "robot.overrides.m2" in row["message"]
 
 
+def test_run_task_silences_the_log_for_the_task_only(monkeypatch):
+    import logging
+
+    from mobman.sweep import executors
+
+    lg = logging.getLogger("mobman")
+    during = []
+    monkeypatch.setattr(lg, "level", logging.INFO)
+    monkeypatch.setattr(executors, "_run_task", lambda task: during.append(lg.level) or {"status": "success"})
+    assert run_task({}) == {"status": "success"}
+    assert during == [logging.ERROR] and lg.level == logging.INFO     # the caller's level is back
+
+
 # ---------------------------------------------------------------------------- executors
 @pytest.fixture(scope="module")
 def cold_cache(tmp_path_factory):

@@ -55,10 +55,20 @@ def run_task(task: Mapping[str, Any]) -> dict:
     dict
         {"run", "grid_index", "sample", "inputs", "status", "message", "metrics", "timing"}.
     """
+    loggers = [logging.getLogger(name) for name in ("mobman", "numba")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:      # a sweep of many runs would flood the log: silenced for the task only
+        lg.setLevel(logging.ERROR)
+    try:
+        return _run_task(task)
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
+
+
+def _run_task(task: Mapping[str, Any]) -> dict:
     from mobman.scenarios import scenario_from_data
 
-    for name in ("mobman", "numba"):
-        logging.getLogger(name).setLevel(logging.ERROR)
     t0 = time.perf_counter()
     row = {"run": task["run"], "grid_index": task["grid_index"], "sample": task["sample"],
            "inputs": dict(task["inputs"])}
