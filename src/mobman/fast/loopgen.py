@@ -35,7 +35,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import sympy
 
+from mobman import expr
 from mobman._io import atomic_write_text
 from mobman.fast.cache import FAST_VERSION, fast_cache_dir, sources_digest, versions
 from mobman.fast.layout import Layout
@@ -86,6 +88,9 @@ class Plan:
     @functools.cached_property
     def key(self) -> str:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        # the reference by its parsed expression, not its spelling: `1.05` and `0.05 + 1` generate
+        # the same code (glue_model.py generates it from the parse), so they share one loop
+        d["reference"] = [(k, sympy.srepr(expr.parse(v, k))) for k, v in self.reference]
         return codegen.digest(json.dumps(d, sort_keys=True), FAST_VERSION)
 
     @property
