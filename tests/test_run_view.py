@@ -49,6 +49,21 @@ def _check_samples(watch: Watch, res: SimResult) -> None:
         np.testing.assert_allclose(x[:res.q.shape[1]], res.q[k], rtol=0, atol=1e-12)
 
 
+def _run_in_background(scn, out, feed) -> threading.Thread:
+    """run_scenario streaming into ``feed`` on a daemon thread (the feed finished however it ends)."""
+    from mobman.runner import run_scenario
+
+    def run():
+        try:
+            run_scenario(scn, out, figures=False, live=feed)
+        finally:
+            feed.finish()
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread
+
+
 @pytest.mark.parametrize("method", ["RK45", "ROS34PW2"])
 def test_sample_hook_on_the_compiled_path(method):
     scn = load_scenario("case1").with_overrides({"sim.t_final": 1.0, "sim.method": method})
@@ -116,7 +131,6 @@ def _scene_json(html: str) -> dict:
 
 
 def test_events_stream_increasing_t_while_the_run_computes_then_the_report(tmp_path):
-    from mobman.runner import run_scenario
     from mobman.viz.report import write_report
 
     scn = load_scenario("panda-base-circle").with_overrides({"sim.t_final": 2.0, "plant.engine": "kinematic"})
@@ -128,14 +142,7 @@ def test_events_stream_increasing_t_while_the_run_computes_then_the_report(tmp_p
         body = urllib.request.urlopen(server.url, timeout=30).read().decode()   # before the run: a waiting page
         assert "being prepared" in body or "mobman-scene" in body
 
-        def run():
-            try:
-                run_scenario(scn, out, figures=False, live=feed)
-            finally:
-                feed.finish()
-
-        thread = threading.Thread(target=run, daemon=True)
-        thread.start()
+        thread = _run_in_background(scn, out, feed)
         assert begun.wait(120)
         live = _scene_json(urllib.request.urlopen(server.url, timeout=30).read().decode())
         assert live["live"] == {"events": "/events", "t_final": 2.0} and set(live["paths"]) == {"ee_d"}
@@ -207,8 +214,6 @@ def test_run_view_cli_writes_the_same_outputs(tmp_path, capsys):
 @needs_chromium
 @pytest.mark.slow
 def test_live_page_in_headless_chromium(tmp_path):
-    from mobman.runner import run_scenario
-
     scn = load_scenario("panda-base-circle").with_overrides({"sim.t_final": 3.0, "plant.engine": "kinematic"})
     out = tmp_path / "run"
 
@@ -224,14 +229,7 @@ def test_live_page_in_headless_chromium(tmp_path):
     with ReportServer(out, live=feed) as server, HeadlessPage(width=960, height=700, timeout=60) as page:
         server.start()
 
-        def run():
-            try:
-                run_scenario(scn, out, figures=False, live=feed)
-            finally:
-                feed.finish()
-
-        thread = threading.Thread(target=run, daemon=True)
-        thread.start()
+        thread = _run_in_background(scn, out, feed)
         assert begun.wait(120)
         page.goto(server.url)
         page.evaluate("window.mobman.viewer.ready")

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from typing import Any, Callable
+
+from mobman.cli.common import number_arg
 
 __all__ = ["add_run_commands", "arg_type", "set_option"]
 
@@ -88,24 +89,8 @@ def _summary(args: argparse.Namespace, result: Any, metrics: dict, out: str) -> 
     return 3 if args.strict and verdict.get("result") != "tracking" else 0
 
 
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"expected an integer in [0, 65535], got {text!r}")
-    return v
-
-
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
-    return v
+_port = number_arg(int, lambda v: 0 <= v <= 65535, "an integer in [0, 65535]", "port")
+_seconds = number_arg(float, lambda v: v >= 0, "a number of seconds >= 0", "seconds")
 
 
 def browser_available() -> bool:

@@ -6,6 +6,8 @@ import argparse
 import json
 import time
 
+from mobman.cli.common import number_arg
+
 from mobman.cli.run import arg_type, set_option
 
 __all__ = ["add_sweep_command"]
@@ -23,22 +25,8 @@ def _sample(text: str):
     return parse_sample(text)
 
 
-def _int_at_least(minimum: int):
-    """An argparse type: a whole number >= ``minimum``."""
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            v = None
-        if v is None or v < minimum:
-            raise argparse.ArgumentTypeError(f"expected a whole number >= {minimum}, got {text!r}")
-        return v
-    parse.__name__ = f"int>={minimum}"
-    return parse
-
-
-_positive_int = _int_at_least(1)
-_nonneg_int = _int_at_least(0)
+_positive_int = number_arg(int, lambda v: v >= 1, "a whole number >= 1", "int>=1")
+_nonneg_int = number_arg(int, lambda v: v >= 0, "a whole number >= 0", "int>=0")
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:

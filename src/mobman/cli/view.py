@@ -7,32 +7,16 @@ line on stderr and exit code 2, like argparse's own errors.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
+from mobman.cli.common import number_arg
 from mobman.cli.run import set_option
 
 __all__ = ["add_view_commands"]
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
-
-
-def _dpi(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer in [20, 400], got {text!r}") from None
-    if not 20 <= v <= 400:
-        raise argparse.ArgumentTypeError(f"expected an integer in [20, 400], got {text!r}")
-    return v
+_positive = number_arg(float, lambda v: v > 0, "a positive number", "positive")
+_dpi = number_arg(int, lambda v: 20 <= v <= 400, "an integer in [20, 400]", "dpi")
 
 
 def _run_dir(arg: str) -> Path:
@@ -68,14 +52,7 @@ def _urdf(args: argparse.Namespace) -> Path | None:
     return Path(args.urdf)
 
 
-def _triangles(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1000:
-        raise argparse.ArgumentTypeError(f"expected an integer of at least 1000, got {text!r}")
-    return v
+_triangles = number_arg(int, lambda v: v >= 1000, "an integer of at least 1000", "triangles")
 
 
 def _size(text: str) -> tuple[int, int]:
