@@ -228,8 +228,7 @@ class AdaptiveController:
                 "e_modification": self.e_modification, "dead_zone": self.dead_zone,
                 "bounds": None if self.bounds is None else self.bounds.tolist(),
                 "gamma_convention": "p_hat_dot = -Gamma^-1 Y^T (eta - eta_c), Gamma SPD",
-                **({"torque_limits": self.torque_limits.tolist(), "windup_band": self.windup_band}
-                   if self.torque_limits is not None else {}),
+                **({"torque_limits": self.torque_limits.tolist()} if self.torque_limits is not None else {}),
                 **({"windup_band": self.windup_band} if self._windup_limits is not None else {}),
                 **_command_described(self.command_limits, self.command_origin),
                 **({"adaptation_horizon": self.adaptation_horizon} if self.adaptation_horizon > 0 else {}),

@@ -209,14 +209,17 @@ def _control_source(plan, S: _Slots) -> str:
         else:
             b += [f"    taum = {S.w('taum')}", f"    ctrl_invdyn(x, eta, T, ec, ecd, {S.p('pc')}, taum)",
                   "    known_torque(taum, K1, err, tb)"]
+        cmax = any(name == "cmax" for name, _ in plan.inputs)   # the controller's own limit on its torques
+        basis = [f"HBc = {S.w('HBc')}", f"ctrl_basis(x, T, {S.w('Hc')}, HBc)"]
+        if cmax:                        # H^T B once, for the anti-windup and the limit
+            b += ["    " + line for line in basis]
         if plan.kind == "adaptive":     # anti-windup: the update scaled by the share the limits leave
             b += [f"    if {S.p0('wband')} > 0.0 and {S.p0('adapt')} != 0.0:",
-                  f"        HBc = {S.w('HBc')}", f"        ctrl_basis(x, T, {S.w('Hc')}, HBc)",
+                  *([] if cmax else ["        " + line for line in basis]),
                   f"        f = saturation_share(HBc, tb, {S.p('tmax')}, {S.p0('wband')}, work)",
                   f"        for j in range({plan.n_set}):", "            zd[j] *= f"]
-        if any(name == "cmax" for name, _ in plan.inputs):   # the controller's own limit on its torques
-            b += [f"    HBc = {S.w('HBc')}", f"    ctrl_basis(x, T, {S.w('Hc')}, HBc)",
-                  f"    command_limit(HBc, tb, {S.p('cmax')}, work)"]
+        if cmax:
+            b += [f"    command_limit(HBc, tb, {S.p('cmax')}, work)"]
     elif plan.kind == "computed_torque":
         b += [f"    zeta = {S.w('zeta')}", f"    r = {S.w('r')}", f"    v = {S.w('v')}", f"    a = {S.w('a')}",
               f"    s = computed_torque_reference(q, eta, R, {S.p('Wc')}, {S.p('Kz')}, zeta, r, v, a, work)",
